@@ -1,0 +1,289 @@
+//! Plane geometry shared by every part of bench: points, polylines, oriented boxes.
+//!
+//! World coordinates are metres in f64 (real logs sit far from the origin); box overlap tests
+//! are done by parry2d in f32 *relative to the first box*, so precision does not depend on
+//! where in the world the boxes are.
+
+use serde::{Deserialize, Serialize};
+
+/// A point or a vector in the plane, in metres (or m/s for velocities).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Point {
+    /// East / map x, m.
+    pub x: f64,
+    /// North / map y, m.
+    pub y: f64,
+}
+
+impl Point {
+    /// A point from its coordinates.
+    pub const fn new(x: f64, y: f64) -> Self {
+        Self { x, y }
+    }
+    /// The unit vector of heading `yaw_rad`.
+    pub fn from_heading(yaw_rad: f64) -> Self {
+        Self::new(yaw_rad.cos(), yaw_rad.sin())
+    }
+    /// Euclidean length.
+    pub fn norm(self) -> f64 {
+        self.x.hypot(self.y)
+    }
+    /// Distance to another point.
+    pub fn distance(self, other: Point) -> f64 {
+        (self - other).norm()
+    }
+    /// Dot product.
+    pub fn dot(self, other: Point) -> f64 {
+        self.x * other.x + self.y * other.y
+    }
+    /// z of the cross product: > 0 when `other` is to the left of `self`.
+    pub fn cross(self, other: Point) -> f64 {
+        self.x * other.y - self.y * other.x
+    }
+    /// This vector turned 90° to the left.
+    pub fn perp_left(self) -> Point {
+        Point::new(-self.y, self.x)
+    }
+    /// Heading of this vector, rad.
+    pub fn heading(self) -> f64 {
+        self.y.atan2(self.x)
+    }
+}
+
+impl std::ops::Add for Point {
+    type Output = Point;
+    fn add(self, o: Point) -> Point {
+        Point::new(self.x + o.x, self.y + o.y)
+    }
+}
+impl std::ops::Sub for Point {
+    type Output = Point;
+    fn sub(self, o: Point) -> Point {
+        Point::new(self.x - o.x, self.y - o.y)
+    }
+}
+impl std::ops::Mul<f64> for Point {
+    type Output = Point;
+    fn mul(self, k: f64) -> Point {
+        Point::new(self.x * k, self.y * k)
+    }
+}
+
+/// Wraps an angle to (-π, π].
+pub fn wrap_angle(a: f64) -> f64 {
+    let two_pi = std::f64::consts::TAU;
+    let mut r = a % two_pi;
+    if r <= -std::f64::consts::PI {
+        r += two_pi;
+    } else if r > std::f64::consts::PI {
+        r -= two_pi;
+    }
+    r
+}
+
+/// Length of a polyline, m.
+pub fn polyline_length(points: &[Point]) -> f64 {
+    points.windows(2).map(|w| w[0].distance(w[1])).sum()
+}
+
+/// Distance from `p` to the segment `a`–`b`, and the parameter in [0, 1] of the nearest point.
+pub fn point_segment_distance(p: Point, a: Point, b: Point) -> (f64, f64) {
+    let ab = b - a;
+    let len2 = ab.dot(ab);
+    let t = if len2 > 0.0 { ((p - a).dot(ab) / len2).clamp(0.0, 1.0) } else { 0.0 };
+    ((a + ab * t).distance(p), t)
+}
+
+/// Smallest distance from `p` to a polyline (a single point counts as a polyline).
+pub fn point_polyline_distance(p: Point, points: &[Point]) -> f64 {
+    match points {
+        [] => f64::INFINITY,
+        [only] => only.distance(p),
+        _ => points
+            .windows(2)
+            .map(|w| point_segment_distance(p, w[0], w[1]).0)
+            .fold(f64::INFINITY, f64::min),
+    }
+}
+
+/// Whether `p` lies inside the simple polygon `poly` (even-odd rule; the closing edge is implied).
+pub fn point_in_polygon(p: Point, poly: &[Point]) -> bool {
+    let mut inside = false;
+    let n = poly.len();
+    if n < 3 {
+        return false;
+    }
+    let mut j = n - 1;
+    for i in 0..n {
+        let (a, b) = (poly[i], poly[j]);
+        if (a.y > p.y) != (b.y > p.y) && p.x < (b.x - a.x) * (p.y - a.y) / (b.y - a.y) + a.x {
+            inside = !inside;
+        }
+        j = i;
+    }
+    inside
+}
+
+/// A polyline with its cumulative arc length, for sampling poses by distance along it.
+#[derive(Clone, Debug)]
+pub struct Path {
+    points: Vec<Point>,
+    cumulative: Vec<f64>,
+}
+
+/// A position and heading on a [`Path`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PathPose {
+    /// Position, m.
+    pub position: Point,
+    /// Heading of the segment, rad.
+    pub heading: f64,
+    /// Index of the segment that holds the pose (a hint for the next, nearby lookup).
+    pub segment: usize,
+}
+
+impl Path {
+    /// A path through `points` (at least two, distinct consecutive points expected).
+    pub fn new(points: Vec<Point>) -> Self {
+        let mut cumulative = Vec::with_capacity(points.len());
+        let mut s = 0.0;
+        for (i, p) in points.iter().enumerate() {
+            if i > 0 {
+                s += points[i - 1].distance(*p);
+            }
+            cumulative.push(s);
+        }
+        Self { points, cumulative }
+    }
+    /// Total length, m.
+    pub fn length(&self) -> f64 {
+        self.cumulative.last().copied().unwrap_or(0.0)
+    }
+    /// The points of the path.
+    pub fn points(&self) -> &[Point] {
+        &self.points
+    }
+    /// The pose at arc length `s` (clamped to the path), starting the segment search at `hint`.
+    pub fn pose_at(&self, s: f64, hint: usize) -> PathPose {
+        let n = self.points.len();
+        debug_assert!(n >= 2);
+        let s = s.clamp(0.0, self.length());
+        let mut i = hint.min(n - 2);
+        while i > 0 && self.cumulative[i] > s {
+            i -= 1;
+        }
+        while i + 2 < n && self.cumulative[i + 1] < s {
+            i += 1;
+        }
+        let (a, b) = (self.points[i], self.points[i + 1]);
+        let seg = self.cumulative[i + 1] - self.cumulative[i];
+        let t = if seg > 0.0 { (s - self.cumulative[i]) / seg } else { 0.0 };
+        PathPose { position: a + (b - a) * t, heading: (b - a).heading(), segment: i }
+    }
+    /// Arc length of the point of the path nearest to `p`, and the distance to it.
+    pub fn project(&self, p: Point) -> (f64, f64) {
+        let mut best = (0.0, f64::INFINITY);
+        for i in 0..self.points.len().saturating_sub(1) {
+            let (d, t) = point_segment_distance(p, self.points[i], self.points[i + 1]);
+            if d < best.1 {
+                let seg = self.cumulative[i + 1] - self.cumulative[i];
+                best = (self.cumulative[i] + t * seg, d);
+            }
+        }
+        best
+    }
+}
+
+/// An oriented rectangle: a vehicle's or a pedestrian's footprint.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OrientedBox {
+    /// Centre, m.
+    pub center: Point,
+    /// Heading of the length axis, rad.
+    pub yaw: f64,
+    /// Extent along the heading, m.
+    pub length: f64,
+    /// Extent across the heading, m.
+    pub width: f64,
+}
+
+impl OrientedBox {
+    /// Radius of the circle around the centre that holds the whole box.
+    pub fn bounding_radius(&self) -> f64 {
+        0.5 * self.length.hypot(self.width)
+    }
+
+    /// The four corners, counter-clockwise from front-left.
+    pub fn corners(&self) -> [Point; 4] {
+        let f = Point::from_heading(self.yaw) * (0.5 * self.length);
+        let l = Point::from_heading(self.yaw).perp_left() * (0.5 * self.width);
+        let c = self.center;
+        [c + f + l, c - f + l, c - f - l, c + f - l]
+    }
+
+    /// Whether the two boxes overlap (touching counts). Uses parry2d's cuboid test on the pose
+    /// of `other` relative to `self`.
+    pub fn overlaps(&self, other: &OrientedBox) -> bool {
+        if self.center.distance(other.center) > self.bounding_radius() + other.bounding_radius() {
+            return false;
+        }
+        use parry2d::math::{Pose, Vector};
+        use parry2d::shape::Cuboid;
+        let d = other.center - self.center;
+        let (s, c) = self.yaw.sin_cos();
+        // `other`'s centre in the frame of `self`.
+        let local = Vector::new((c * d.x + s * d.y) as f32, (-s * d.x + c * d.y) as f32);
+        let pos12 = Pose::new(local, wrap_angle(other.yaw - self.yaw) as f32);
+        let a = Cuboid::new(Vector::new(0.5 * self.length as f32, 0.5 * self.width as f32));
+        let b = Cuboid::new(Vector::new(0.5 * other.length as f32, 0.5 * other.width as f32));
+        parry2d::query::details::intersection_test_cuboid_cuboid(&pos12, &a, &b)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wrap_angle_stays_in_range() {
+        for k in -20..20 {
+            let a = k as f64 * 0.7;
+            let w = wrap_angle(a);
+            assert!(w > -std::f64::consts::PI - 1e-12 && w <= std::f64::consts::PI + 1e-12);
+            assert!(((a - w) / std::f64::consts::TAU).round() * std::f64::consts::TAU - (a - w) < 1e-9);
+        }
+    }
+
+    #[test]
+    fn boxes_overlap_only_when_they_touch() {
+        let a = OrientedBox { center: Point::new(1000.0, -2000.0), yaw: 0.3, length: 4.0, width: 2.0 };
+        let mut b = OrientedBox { center: a.center + Point::from_heading(0.3) * 3.9, ..a };
+        assert!(a.overlaps(&b));
+        b.center = a.center + Point::from_heading(0.3) * 4.1;
+        assert!(!a.overlaps(&b));
+        // Rotated 90°: reaches 1 m (half width) + 2 m (half length) along a's heading.
+        b.yaw = 0.3 + std::f64::consts::FRAC_PI_2;
+        b.center = a.center + Point::from_heading(0.3) * 2.9;
+        assert!(a.overlaps(&b));
+        b.center = a.center + Point::from_heading(0.3) * 3.1;
+        assert!(!a.overlaps(&b));
+    }
+
+    #[test]
+    fn path_pose_and_projection_agree() {
+        let p = Path::new(vec![Point::new(0.0, 0.0), Point::new(10.0, 0.0), Point::new(10.0, 10.0)]);
+        assert!((p.length() - 20.0).abs() < 1e-12);
+        let pose = p.pose_at(15.0, 0);
+        assert!((pose.position.x - 10.0).abs() < 1e-12 && (pose.position.y - 5.0).abs() < 1e-12);
+        assert!((pose.heading - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        let (s, d) = p.project(Point::new(11.0, 5.0));
+        assert!((s - 15.0).abs() < 1e-9 && (d - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn point_in_polygon_square() {
+        let sq = [Point::new(0.0, 0.0), Point::new(2.0, 0.0), Point::new(2.0, 2.0), Point::new(0.0, 2.0)];
+        assert!(point_in_polygon(Point::new(1.0, 1.0), &sq));
+        assert!(!point_in_polygon(Point::new(3.0, 1.0), &sq));
+    }
+}

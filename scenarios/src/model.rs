@@ -1,0 +1,200 @@
+//! The scene model every source converts into: a scene of frames at a fixed step, each frame
+//! with the logged ego, the other agents and the traffic-light states, over one shared map.
+//!
+//! All quantities are SI: metres, seconds, radians, m/s. Positions are world coordinates (f64).
+
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::{OrientedBox, Point};
+use crate::map::{LaneId, Map};
+
+/// Length and width of a box, m.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Extent {
+    /// Along the heading, m.
+    pub length_m: f64,
+    /// Across the heading, m.
+    pub width_m: f64,
+}
+
+impl Extent {
+    /// The ego footprint l5kit uses for its closed-loop metrics (4.87 m × 1.85 m).
+    pub const L5KIT_EGO: Extent = Extent { length_m: 4.87, width_m: 1.85 };
+}
+
+/// What kind of road user an agent is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AgentKind {
+    /// Passenger car, van, SUV.
+    Car,
+    /// Bus.
+    Bus,
+    /// Truck or other large vehicle.
+    Truck,
+    /// Bicycle with its rider.
+    Cyclist,
+    /// Person on foot.
+    Pedestrian,
+    /// Anything else the source names (motorcycle, animal, unknown).
+    Other,
+}
+
+impl AgentKind {
+    /// Every kind, in a fixed order (for tables and stats).
+    pub const ALL: [AgentKind; 6] =
+        [AgentKind::Car, AgentKind::Bus, AgentKind::Truck, AgentKind::Cyclist, AgentKind::Pedestrian, AgentKind::Other];
+
+    /// Whether the kind drives on lanes (car, bus, truck, cyclist).
+    pub fn is_vehicle(self) -> bool {
+        matches!(self, AgentKind::Car | AgentKind::Bus | AgentKind::Truck | AgentKind::Cyclist)
+    }
+}
+
+/// One agent (not the ego) at one frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AgentState {
+    /// Track id, unique within the scene and stable across its frames.
+    pub track_id: u64,
+    /// Kind of road user.
+    pub kind: AgentKind,
+    /// Centre of the box, m.
+    pub centroid: Point,
+    /// Heading, rad.
+    pub yaw_rad: f64,
+    /// Box size.
+    pub extent: Extent,
+    /// Velocity in the world frame, m/s.
+    pub velocity_mps: Point,
+}
+
+impl AgentState {
+    /// The agent's footprint.
+    pub fn footprint(&self) -> OrientedBox {
+        OrientedBox { center: self.centroid, yaw: self.yaw_rad, length: self.extent.length_m, width: self.extent.width_m }
+    }
+    /// Speed, m/s.
+    pub fn speed_mps(&self) -> f64 {
+        self.velocity_mps.norm()
+    }
+}
+
+/// The logged ego at one frame.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EgoState {
+    /// Centre of the ego box, m.
+    pub position: Point,
+    /// Heading, rad.
+    pub yaw_rad: f64,
+    /// Signed speed along the heading, m/s.
+    pub speed_mps: f64,
+}
+
+/// The state of a traffic light.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LightState {
+    /// Stop.
+    Red,
+    /// Stop if you safely can.
+    Yellow,
+    /// Go.
+    Green,
+    /// The source does not know.
+    Unknown,
+}
+
+/// The light that controls one lane at one frame.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LaneLight {
+    /// The controlled lane (its end is where traffic stops).
+    pub lane: LaneId,
+    /// The light's state.
+    pub state: LightState,
+}
+
+/// Everything logged at one time step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Frame {
+    /// Time since the scene's first frame, s.
+    pub timestamp_s: f64,
+    /// The logged ego.
+    pub ego: EgoState,
+    /// The other agents present in this frame, in the source's order.
+    pub agents: Vec<AgentState>,
+    /// Lights of controlled lanes; lanes not listed have no known light.
+    pub traffic_lights: Vec<LaneLight>,
+}
+
+impl Frame {
+    /// The state of the light controlling `lane`, if the frame records one.
+    pub fn light_of(&self, lane: LaneId) -> Option<LightState> {
+        self.traffic_lights.iter().find(|l| l.lane == lane).map(|l| l.state)
+    }
+}
+
+/// Where a scene came from.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum SceneOrigin {
+    /// The embedded generated urban world.
+    Generated {
+        /// Generator version ([`crate::generated::GENERATOR_VERSION`] when made).
+        version: u32,
+        /// Split name (`train` or `heldout`).
+        split: String,
+        /// Index within the split.
+        index: u64,
+    },
+    /// A real log; `dataset` names it (`lyft-l5`, `waymo-motion`, `argoverse2`), `file` the file.
+    Log {
+        /// Dataset name.
+        dataset: String,
+        /// File (relative path as given by the user) the scene was read from.
+        file: String,
+    },
+}
+
+/// A scene: frames at a fixed step over one map, with the logged ego and its size.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Scene {
+    /// Identifier, unique within a scene set.
+    pub id: String,
+    /// Source of the scene.
+    pub origin: SceneOrigin,
+    /// Time between frames, s.
+    pub dt_s: f64,
+    /// Footprint of the ego.
+    pub ego_extent: Extent,
+    /// The map (shared between scenes of one log).
+    pub map: Arc<Map>,
+    /// The frames, in time order.
+    pub frames: Vec<Frame>,
+}
+
+impl Scene {
+    /// The ego's footprint at frame `i`.
+    pub fn ego_footprint(&self, i: usize) -> OrientedBox {
+        let e = &self.frames[i].ego;
+        OrientedBox { center: e.position, yaw: e.yaw_rad, length: self.ego_extent.length_m, width: self.ego_extent.width_m }
+    }
+
+    /// The logged ego path (positions of every frame).
+    pub fn ego_path(&self) -> Vec<Point> {
+        self.frames.iter().map(|f| f.ego.position).collect()
+    }
+
+    /// Agents of frame `i` whose centroid is within `radius_m` of `p`, nearest first.
+    pub fn agents_within(&self, i: usize, p: Point, radius_m: f64) -> Vec<&AgentState> {
+        let mut v: Vec<(f64, &AgentState)> = self.frames[i]
+            .agents
+            .iter()
+            .map(|a| (a.centroid.distance(p), a))
+            .filter(|(d, _)| *d <= radius_m)
+            .collect();
+        v.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.track_id.cmp(&b.1.track_id)));
+        v.into_iter().map(|(_, a)| a).collect()
+    }
+}

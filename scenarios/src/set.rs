@@ -1,0 +1,158 @@
+//! Scene sets by name: a split of the generated world or an MCAP file, streamed in order.
+//!
+//! Large sets (16,000 training scenes are several GB) are never held in memory whole: callers
+//! get them block by block. Generated blocks are made in parallel with rayon; the order of the
+//! scenes and their content never depend on the thread count. Generated training scenes can be
+//! cached on disk as MCAP blocks, so the second use reads instead of simulating.
+
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+
+use crate::generated::{self, Split, GENERATOR_VERSION};
+use crate::model::Scene;
+use crate::{store, SceneError};
+
+/// Scenes generated per block when nothing is cached.
+const GENERATE_BLOCK: usize = 50;
+/// Scenes per cache file.
+pub const CACHE_BLOCK: usize = 250;
+
+/// A named set of scenes.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SceneSet {
+    /// The first `count` scenes of a split of the generated world, cached under `cache` if set.
+    Generated {
+        /// Which split.
+        split: Split,
+        /// How many scenes, from index 0.
+        count: usize,
+        /// Folder for cached MCAP blocks.
+        cache: Option<PathBuf>,
+    },
+    /// Every scene of an MCAP scene file.
+    File(PathBuf),
+}
+
+/// The cache folder: `$BENCH_CACHE_DIR`, else `$XDG_CACHE_HOME/bench`, else `~/.cache/bench`.
+pub fn default_cache_dir() -> PathBuf {
+    if let Some(d) = std::env::var_os("BENCH_CACHE_DIR") {
+        return PathBuf::from(d);
+    }
+    if let Some(d) = std::env::var_os("XDG_CACHE_HOME") {
+        return PathBuf::from(d).join("bench");
+    }
+    std::env::var_os("HOME").map(PathBuf::from).unwrap_or_else(std::env::temp_dir).join(".cache").join("bench")
+}
+
+impl SceneSet {
+    /// A generated split with `count` scenes (the split's default when `None`), uncached.
+    pub fn generated(split: Split, count: Option<usize>) -> Self {
+        SceneSet::Generated { split, count: count.unwrap_or(split.default_count()), cache: None }
+    }
+
+    /// The same set, caching generated scenes under `dir`.
+    pub fn with_cache(self, dir: PathBuf) -> Self {
+        match self {
+            SceneSet::Generated { split, count, .. } => SceneSet::Generated { split, count, cache: Some(dir) },
+            other => other,
+        }
+    }
+
+    /// A set stored in an MCAP file.
+    pub fn file(path: impl Into<PathBuf>) -> Self {
+        SceneSet::File(path.into())
+    }
+
+    /// Short name for reports: the split name or the file path.
+    pub fn name(&self) -> String {
+        match self {
+            SceneSet::Generated { split, .. } => split.name().to_string(),
+            SceneSet::File(p) => p.display().to_string(),
+        }
+    }
+
+    /// Number of scenes.
+    pub fn len(&self) -> Result<usize, SceneError> {
+        match self {
+            SceneSet::Generated { count, .. } => Ok(*count),
+            SceneSet::File(p) => store::count_scenes(p),
+        }
+    }
+
+    /// Whether the set has no scene.
+    pub fn is_empty(&self) -> Result<bool, SceneError> {
+        Ok(self.len()? == 0)
+    }
+
+    /// Calls `f(first_index, scenes)` for consecutive blocks of the set, in order.
+    pub fn for_each_block(&self, mut f: impl FnMut(usize, Vec<Scene>) -> Result<(), SceneError>) -> Result<(), SceneError> {
+        match self {
+            SceneSet::Generated { split, count, cache } => {
+                let block = if cache.is_some() { CACHE_BLOCK } else { GENERATE_BLOCK };
+                let mut start = 0;
+                while start < *count {
+                    let end = (start + block).min(*count);
+                    let scenes = match cache {
+                        Some(dir) => cached_block(dir, *split, start, end)?,
+                        None => generate_range(*split, start, end)?,
+                    };
+                    f(start, scenes)?;
+                    start = end;
+                }
+                Ok(())
+            }
+            SceneSet::File(path) => {
+                let mut buf = Vec::new();
+                let mut first = 0;
+                store::read_scenes(path, |s| {
+                    buf.push(s);
+                    if buf.len() == GENERATE_BLOCK {
+                        let n = buf.len();
+                        f(first, std::mem::take(&mut buf))?;
+                        first += n;
+                    }
+                    Ok(())
+                })?;
+                if !buf.is_empty() {
+                    f(first, buf)?;
+                }
+                Ok(())
+            }
+        }
+    }
+
+    /// Loads the whole set into memory (for small sets such as the held-out one).
+    pub fn load_all(&self) -> Result<Vec<Scene>, SceneError> {
+        let mut out = Vec::new();
+        self.for_each_block(|_, mut b| {
+            out.append(&mut b);
+            Ok(())
+        })?;
+        Ok(out)
+    }
+}
+
+/// Generates scenes `start..end` of `split` in parallel, in index order.
+pub fn generate_range(split: Split, start: usize, end: usize) -> Result<Vec<Scene>, SceneError> {
+    (start..end).into_par_iter().map(|i| generated::generate(split, i as u64)).collect()
+}
+
+/// Path of the cache file for scenes `start..end` of `split`.
+pub fn cache_file(dir: &Path, split: Split, start: usize, end: usize) -> PathBuf {
+    dir.join("scenes").join(format!("gen{GENERATOR_VERSION}-{}-{start:06}-{end:06}.mcap", split.name()))
+}
+
+fn cached_block(dir: &Path, split: Split, start: usize, end: usize) -> Result<Vec<Scene>, SceneError> {
+    let path = cache_file(dir, split, start, end);
+    if path.exists() {
+        match store::read_all(&path) {
+            Ok(scenes) if scenes.len() == end - start => return Ok(scenes),
+            Ok(scenes) => tracing::warn!("{}: holds {} scenes, expected {}; regenerating", path.display(), scenes.len(), end - start),
+            Err(e) => tracing::warn!("{e}; regenerating the cached block"),
+        }
+    }
+    let scenes = generate_range(split, start, end)?;
+    store::write_scenes(&path, &scenes)?;
+    Ok(scenes)
+}

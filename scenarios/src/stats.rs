@@ -1,0 +1,273 @@
+//! Describing a scene set: what `bench scenes stats` prints, and the set's content hash.
+//!
+//! Every number is computed from the scenes as stored (log and map), never from what a
+//! generator meant to make, so the same code describes generated sets, MCAP files and real logs.
+//!
+//! Event detectors, per scene:
+//! - **red-light stop**: at some frame the ego is slower than 0.5 m/s on a signal-controlled lane
+//!   whose light is red, within 60 m of the lane's end;
+//! - **turn**: the ego drives through junction lanes and its heading changes by more than 45°
+//!   between entering and leaving them;
+//! - **lane change**: the ego's lane (nearest lane within 2.5 m pointing within 45° of its
+//!   heading) moves to a left or right neighbour and stays there for 1 s;
+//! - **pedestrian crossing**: a pedestrian within 30 m of the ego stands inside a crosswalk;
+//! - **close follower**: for 2 s a vehicle drives behind the ego in its lane less than 8 m
+//!   from its rear bumper, both faster than 3 m/s (a slow planner gets rear-ended here);
+//! - **log collisions**: frames where the logged ego box overlaps an agent box.
+
+use rayon::prelude::*;
+use serde::Serialize;
+use sha2::{Digest, Sha256};
+
+use crate::geometry::{wrap_angle, Point};
+use crate::map::{LaneId, Map, TrafficControl};
+use crate::model::{LightState, Scene};
+use crate::set::SceneSet;
+use crate::SceneError;
+
+/// What one scene contributes to the set's statistics.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SceneStats {
+    /// Scene id.
+    pub id: String,
+    /// Number of frames.
+    pub frames: usize,
+    /// Sum over frames of the number of agents.
+    pub agents_total: usize,
+    /// Sum over frames of the ego speed, m/s.
+    pub ego_speed_sum_mps: f64,
+    /// |Δspeed| / dt between consecutive frames, m/s².
+    pub ego_accel_abs_mps2: Vec<f64>,
+    /// See the module docs for each event.
+    pub red_light_stop: bool,
+    /// The ego turns at a junction.
+    pub turn: bool,
+    /// The ego changes lanes.
+    pub lane_change: bool,
+    /// A pedestrian crosses near the ego.
+    pub pedestrian_crossing: bool,
+    /// A vehicle follows the ego closely.
+    pub close_follower: bool,
+    /// Frames where the logged ego overlaps an agent.
+    pub log_collisions: usize,
+    /// SHA-256 of the scene's JSON serialisation.
+    pub hash: [u8; 32],
+}
+
+/// Statistics of a whole scene set, as `bench scenes stats --json` prints them.
+#[derive(Clone, Debug, Serialize)]
+pub struct SetStats {
+    /// The set's name (`heldout`, `train`, or the file).
+    pub set: String,
+    /// Number of scenes.
+    pub scenes: usize,
+    /// Fewest frames of a scene.
+    pub frames_min: usize,
+    /// Most frames of a scene.
+    pub frames_max: usize,
+    /// Mean number of agents per frame.
+    pub agents_per_frame_mean: f64,
+    /// Mean ego speed over all frames, m/s.
+    pub ego_speed_mps_mean: f64,
+    /// 99th percentile of the ego's |acceleration|, m/s².
+    pub ego_accel_abs_p99_mps2: f64,
+    /// Scenes where the ego stops at a red light.
+    pub scenes_with_red_light_stop: usize,
+    /// Scenes where the ego turns at a junction.
+    pub scenes_with_turn: usize,
+    /// Scenes where the ego changes lanes.
+    pub scenes_with_lane_change: usize,
+    /// Scenes where a pedestrian crosses near the ego.
+    pub scenes_with_pedestrian_crossing: usize,
+    /// Scenes where a vehicle follows the ego closely.
+    pub scenes_with_close_follower: usize,
+    /// Frames, over all scenes, where the logged ego overlaps an agent (0 for a sound log).
+    pub log_collisions: usize,
+    /// SHA-256 over the scene hashes in order: equal sets have equal hashes.
+    pub set_hash: String,
+}
+
+/// The lane the ego is on: the nearest lane within `radius_m` whose direction at the nearest
+/// point is within 45° of `yaw`.
+pub fn aligned_lane(map: &Map, p: Point, yaw: f64, radius_m: f64) -> Option<LaneId> {
+    map.nearest_lanes(p, radius_m, 8).into_iter().map(|(id, _)| id).find(|id| {
+        let pts = &map.lane(*id).centerline;
+        let (mut best, mut heading) = (f64::INFINITY, 0.0);
+        for w in pts.windows(2) {
+            let (d, _) = crate::geometry::point_segment_distance(p, w[0], w[1]);
+            if d < best {
+                best = d;
+                heading = (w[1] - w[0]).heading();
+            }
+        }
+        wrap_angle(heading - yaw).abs() < std::f64::consts::FRAC_PI_4
+    })
+}
+
+/// Computes one scene's statistics.
+pub fn scene_stats(scene: &Scene) -> SceneStats {
+    let map = &scene.map;
+    let n = scene.frames.len();
+    let lanes: Vec<Option<LaneId>> =
+        scene.frames.iter().map(|f| aligned_lane(map, f.ego.position, f.ego.yaw_rad, 2.5)).collect();
+    let dt = scene.dt_s;
+    let ego_accel_abs_mps2: Vec<f64> =
+        scene.frames.windows(2).map(|w| ((w[1].ego.speed_mps - w[0].ego.speed_mps) / dt).abs()).collect();
+
+    let red_light_stop = scene.frames.iter().zip(&lanes).any(|(f, l)| {
+        let Some(l) = l else { return false };
+        let lane = map.lane(*l);
+        f.ego.speed_mps.abs() < 0.5
+            && lane.traffic_control == TrafficControl::Signal
+            && f.light_of(*l) == Some(LightState::Red)
+            && lane.centerline.last().is_some_and(|end| end.distance(f.ego.position) < 60.0)
+    });
+
+    let in_junction: Vec<bool> = lanes.iter().map(|l| l.is_some_and(|l| map.lane(l).in_junction)).collect();
+    let mut turn = false;
+    let mut k = 0;
+    while k < n {
+        if in_junction[k] {
+            let start = k;
+            while k < n && in_junction[k] {
+                k += 1;
+            }
+            let (a, b) = (start.saturating_sub(1), k.min(n - 1));
+            if wrap_angle(scene.frames[b].ego.yaw_rad - scene.frames[a].ego.yaw_rad).abs() > std::f64::consts::FRAC_PI_4 {
+                turn = true;
+            }
+        }
+        k += 1;
+    }
+
+    let mut lane_change = false;
+    let mut settled: Option<LaneId> = None;
+    let mut run: (Option<LaneId>, usize) = (None, 0);
+    for l in &lanes {
+        let l = l.filter(|l| !map.lane(*l).in_junction);
+        run = if l == run.0 { (l, run.1 + 1) } else { (l, 1) };
+        if let Some(cur) = l {
+            if run.1 >= 10 && settled != Some(cur) {
+                if let Some(prev) = settled {
+                    let p = map.lane(prev);
+                    if p.left_neighbours.contains(&cur) || p.right_neighbours.contains(&cur) {
+                        lane_change = true;
+                    }
+                }
+                settled = Some(cur);
+            }
+        }
+    }
+
+    let pedestrian_crossing = scene.frames.iter().any(|f| {
+        f.agents.iter().any(|a| {
+            a.kind == crate::model::AgentKind::Pedestrian
+                && a.centroid.distance(f.ego.position) < 30.0
+                && map.crosswalk_containing(a.centroid).is_some()
+        })
+    });
+
+    let mut close_run = 0;
+    let mut close_follower = false;
+    for f in &scene.frames {
+        let fwd = Point::from_heading(f.ego.yaw_rad);
+        let close = f.ego.speed_mps > 3.0
+            && f.agents.iter().any(|a| {
+                let d = a.centroid - f.ego.position;
+                let lon = d.dot(fwd);
+                let gap = -lon - 0.5 * (scene.ego_extent.length_m + a.extent.length_m);
+                a.kind.is_vehicle()
+                    && a.speed_mps() > 3.0
+                    && lon < 0.0
+                    && fwd.cross(d).abs() < 1.5
+                    && wrap_angle(a.yaw_rad - f.ego.yaw_rad).abs() < 0.5
+                    && gap < 8.0
+            });
+        close_run = if close { close_run + 1 } else { 0 };
+        close_follower |= close_run >= 20;
+    }
+
+    let log_collisions = (0..n)
+        .filter(|&i| {
+            let ego = scene.ego_footprint(i);
+            scene.frames[i].agents.iter().any(|a| ego.overlaps(&a.footprint()))
+        })
+        .count();
+
+    SceneStats {
+        id: scene.id.clone(),
+        frames: n,
+        agents_total: scene.frames.iter().map(|f| f.agents.len()).sum(),
+        ego_speed_sum_mps: scene.frames.iter().map(|f| f.ego.speed_mps).sum(),
+        ego_accel_abs_mps2,
+        red_light_stop,
+        turn,
+        lane_change,
+        pedestrian_crossing,
+        close_follower,
+        log_collisions,
+        hash: scene_hash(scene),
+    }
+}
+
+/// SHA-256 of a scene's JSON serialisation (map included), streamed into the hasher.
+pub fn scene_hash(scene: &Scene) -> [u8; 32] {
+    struct HashWriter(Sha256);
+    impl std::io::Write for HashWriter {
+        fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+            self.0.update(buf);
+            Ok(buf.len())
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+    let mut w = std::io::BufWriter::with_capacity(1 << 16, HashWriter(Sha256::new()));
+    serde_json::to_writer(&mut w, scene).expect("scenes serialise to JSON");
+    let w = w.into_inner().unwrap_or_else(|_| unreachable!("hashing never fails"));
+    w.0.finalize().into()
+}
+
+/// Folds per-scene statistics (in set order) into the set's statistics.
+pub fn summarise(set: String, scenes: &[SceneStats]) -> SetStats {
+    let frames: usize = scenes.iter().map(|s| s.frames).sum();
+    let mut accels: Vec<f64> = scenes.iter().flat_map(|s| s.ego_accel_abs_mps2.iter().copied()).collect();
+    accels.sort_by(f64::total_cmp);
+    let p99 = if accels.is_empty() { 0.0 } else { accels[((accels.len() - 1) as f64 * 0.99).round() as usize] };
+    let mut h = Sha256::new();
+    h.update((scenes.len() as u64).to_le_bytes());
+    for s in scenes {
+        h.update(s.hash);
+    }
+    let count = |f: fn(&SceneStats) -> bool| scenes.iter().filter(|s| f(s)).count();
+    let per_frame = |x: f64| if frames == 0 { 0.0 } else { x / frames as f64 };
+    SetStats {
+        set,
+        scenes: scenes.len(),
+        frames_min: scenes.iter().map(|s| s.frames).min().unwrap_or(0),
+        frames_max: scenes.iter().map(|s| s.frames).max().unwrap_or(0),
+        agents_per_frame_mean: per_frame(scenes.iter().map(|s| s.agents_total as f64).sum()),
+        ego_speed_mps_mean: per_frame(scenes.iter().map(|s| s.ego_speed_sum_mps).sum()),
+        ego_accel_abs_p99_mps2: p99,
+        scenes_with_red_light_stop: count(|s| s.red_light_stop),
+        scenes_with_turn: count(|s| s.turn),
+        scenes_with_lane_change: count(|s| s.lane_change),
+        scenes_with_pedestrian_crossing: count(|s| s.pedestrian_crossing),
+        scenes_with_close_follower: count(|s| s.close_follower),
+        log_collisions: scenes.iter().map(|s| s.log_collisions).sum(),
+        set_hash: h.finalize().iter().map(|b| format!("{b:02x}")).collect(),
+    }
+}
+
+/// Streams a whole set through [`scene_stats`] (in parallel, in order) and summarises it.
+/// `progress` is called with the number of scenes done so far.
+pub fn set_stats(set: &SceneSet, mut progress: impl FnMut(usize)) -> Result<SetStats, SceneError> {
+    let mut all = Vec::new();
+    set.for_each_block(|_, scenes| {
+        let stats: Vec<SceneStats> = scenes.par_iter().map(scene_stats).collect();
+        all.extend(stats);
+        progress(all.len());
+        Ok(())
+    })?;
+    Ok(summarise(set.name(), &all))
+}
