@@ -26,7 +26,11 @@ impl Point {
     }
     /// Euclidean length.
     pub fn norm(self) -> f64 {
-        self.x.hypot(self.y)
+        (self.x * self.x + self.y * self.y).sqrt()
+    }
+    /// Squared length (cheaper than [`Point::norm`] for comparisons).
+    pub fn norm2(self) -> f64 {
+        self.x * self.x + self.y * self.y
     }
     /// Distance to another point.
     pub fn distance(self, other: Point) -> f64 {
@@ -129,6 +133,7 @@ pub fn point_in_polygon(p: Point, poly: &[Point]) -> bool {
 pub struct Path {
     points: Vec<Point>,
     cumulative: Vec<f64>,
+    headings: Vec<f64>,
 }
 
 /// A position and heading on a [`Path`].
@@ -153,7 +158,8 @@ impl Path {
             }
             cumulative.push(s);
         }
-        Self { points, cumulative }
+        let headings = points.windows(2).map(|w| (w[1] - w[0]).heading()).collect();
+        Self { points, cumulative, headings }
     }
     /// Total length, m.
     pub fn length(&self) -> f64 {
@@ -178,7 +184,7 @@ impl Path {
         let (a, b) = (self.points[i], self.points[i + 1]);
         let seg = self.cumulative[i + 1] - self.cumulative[i];
         let t = if seg > 0.0 { (s - self.cumulative[i]) / seg } else { 0.0 };
-        PathPose { position: a + (b - a) * t, heading: (b - a).heading(), segment: i }
+        PathPose { position: a + (b - a) * t, heading: self.headings[i], segment: i }
     }
     /// Arc length of the point of the path nearest to `p`, and the distance to it.
     pub fn project(&self, p: Point) -> (f64, f64) {
@@ -210,7 +216,7 @@ pub struct OrientedBox {
 impl OrientedBox {
     /// Radius of the circle around the centre that holds the whole box.
     pub fn bounding_radius(&self) -> f64 {
-        0.5 * self.length.hypot(self.width)
+        0.5 * (self.length * self.length + self.width * self.width).sqrt()
     }
 
     /// The four corners, counter-clockwise from front-left.

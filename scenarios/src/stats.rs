@@ -11,8 +11,8 @@
 //! - **lane change**: the ego's lane (nearest lane within 2.5 m pointing within 45° of its
 //!   heading) moves to a left or right neighbour and stays there for 1 s;
 //! - **pedestrian crossing**: a pedestrian within 30 m of the ego stands inside a crosswalk;
-//! - **close follower**: for 2 s a vehicle drives behind the ego in its lane less than 8 m
-//!   from its rear bumper, both faster than 3 m/s (a slow planner gets rear-ended here);
+//! - **close follower**: for 2 s a vehicle drives behind the ego in its lane within 1.5 s of
+//!   headway (see [`follows_closely`]); a slow planner gets rear-ended here;
 //! - **log collisions**: frames where the logged ego box overlaps an agent box.
 
 use rayon::prelude::*;
@@ -24,6 +24,23 @@ use crate::map::{LaneId, Map, TrafficControl};
 use crate::model::{LightState, Scene};
 use crate::set::SceneSet;
 use crate::SceneError;
+
+/// The events of one scene (see the module docs for each).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SceneEvents {
+    /// The ego stops at a red light.
+    pub red_light_stop: bool,
+    /// The ego turns at a junction.
+    pub turn: bool,
+    /// The ego changes lanes.
+    pub lane_change: bool,
+    /// A pedestrian crosses near the ego.
+    pub pedestrian_crossing: bool,
+    /// A vehicle follows the ego closely.
+    pub close_follower: bool,
+    /// Frames where the logged ego overlaps an agent.
+    pub log_collisions: usize,
+}
 
 /// What one scene contributes to the set's statistics.
 #[derive(Clone, Debug, PartialEq)]
@@ -38,18 +55,8 @@ pub struct SceneStats {
     pub ego_speed_sum_mps: f64,
     /// |Δspeed| / dt between consecutive frames, m/s².
     pub ego_accel_abs_mps2: Vec<f64>,
-    /// See the module docs for each event.
-    pub red_light_stop: bool,
-    /// The ego turns at a junction.
-    pub turn: bool,
-    /// The ego changes lanes.
-    pub lane_change: bool,
-    /// A pedestrian crosses near the ego.
-    pub pedestrian_crossing: bool,
-    /// A vehicle follows the ego closely.
-    pub close_follower: bool,
-    /// Frames where the logged ego overlaps an agent.
-    pub log_collisions: usize,
+    /// Events in the scene.
+    pub events: SceneEvents,
     /// SHA-256 of the scene's JSON serialisation.
     pub hash: [u8; 32],
 }
@@ -87,6 +94,33 @@ pub struct SetStats {
     pub set_hash: String,
 }
 
+/// Consecutive frames a follower must stay close for the scene to count as close following.
+pub const CLOSE_FOLLOW_FRAMES: usize = 20;
+
+fn scene_ego_box(scene: &Scene, f: &crate::model::Frame) -> crate::geometry::OrientedBox {
+    crate::geometry::OrientedBox {
+        center: f.ego.position,
+        yaw: f.ego.yaw_rad,
+        length: scene.ego_extent.length_m,
+        width: scene.ego_extent.width_m,
+    }
+}
+
+/// Whether a vehicle (`other`, at `other_speed`) drives close behind the ego in its lane: both
+/// faster than 3 m/s, the other within 30° of the ego's heading, less than 1.5 m to the side,
+/// and its front less than 1.5 s × its speed + 2 m from the ego's rear. A planner that brakes
+/// here is hit by the replayed log.
+pub fn follows_closely(ego: &crate::geometry::OrientedBox, ego_speed: f64, other: &crate::geometry::OrientedBox, other_speed: f64) -> bool {
+    if ego_speed <= 3.0 || other_speed <= 3.0 || wrap_angle(other.yaw - ego.yaw).abs() > 0.5 {
+        return false;
+    }
+    let fwd = Point::from_heading(ego.yaw);
+    let d = other.center - ego.center;
+    let lon = d.dot(fwd);
+    let gap = -lon - 0.5 * (ego.length + other.length);
+    lon < 0.0 && fwd.cross(d).abs() < 1.5 && gap < 1.5 * other_speed + 2.0
+}
+
 /// The lane the ego is on: the nearest lane within `radius_m` whose direction at the nearest
 /// point is within 45° of `yaw`.
 pub fn aligned_lane(map: &Map, p: Point, yaw: f64, radius_m: f64) -> Option<LaneId> {
@@ -106,13 +140,24 @@ pub fn aligned_lane(map: &Map, p: Point, yaw: f64, radius_m: f64) -> Option<Lane
 
 /// Computes one scene's statistics.
 pub fn scene_stats(scene: &Scene) -> SceneStats {
+    let dt = scene.dt_s;
+    SceneStats {
+        id: scene.id.clone(),
+        frames: scene.frames.len(),
+        agents_total: scene.frames.iter().map(|f| f.agents.len()).sum(),
+        ego_speed_sum_mps: scene.frames.iter().map(|f| f.ego.speed_mps).sum(),
+        ego_accel_abs_mps2: scene.frames.windows(2).map(|w| ((w[1].ego.speed_mps - w[0].ego.speed_mps) / dt).abs()).collect(),
+        events: scene_events(scene),
+        hash: scene_hash(scene),
+    }
+}
+
+/// Detects the events of one scene from its log and map.
+pub fn scene_events(scene: &Scene) -> SceneEvents {
     let map = &scene.map;
     let n = scene.frames.len();
     let lanes: Vec<Option<LaneId>> =
         scene.frames.iter().map(|f| aligned_lane(map, f.ego.position, f.ego.yaw_rad, 2.5)).collect();
-    let dt = scene.dt_s;
-    let ego_accel_abs_mps2: Vec<f64> =
-        scene.frames.windows(2).map(|w| ((w[1].ego.speed_mps - w[0].ego.speed_mps) / dt).abs()).collect();
 
     let red_light_stop = scene.frames.iter().zip(&lanes).any(|(f, l)| {
         let Some(l) = l else { return false };
@@ -170,21 +215,10 @@ pub fn scene_stats(scene: &Scene) -> SceneStats {
     let mut close_run = 0;
     let mut close_follower = false;
     for f in &scene.frames {
-        let fwd = Point::from_heading(f.ego.yaw_rad);
-        let close = f.ego.speed_mps > 3.0
-            && f.agents.iter().any(|a| {
-                let d = a.centroid - f.ego.position;
-                let lon = d.dot(fwd);
-                let gap = -lon - 0.5 * (scene.ego_extent.length_m + a.extent.length_m);
-                a.kind.is_vehicle()
-                    && a.speed_mps() > 3.0
-                    && lon < 0.0
-                    && fwd.cross(d).abs() < 1.5
-                    && wrap_angle(a.yaw_rad - f.ego.yaw_rad).abs() < 0.5
-                    && gap < 8.0
-            });
+        let ego = scene_ego_box(scene, f);
+        let close = f.agents.iter().any(|a| a.kind.is_vehicle() && follows_closely(&ego, f.ego.speed_mps, &a.footprint(), a.speed_mps()));
         close_run = if close { close_run + 1 } else { 0 };
-        close_follower |= close_run >= 20;
+        close_follower |= close_run >= CLOSE_FOLLOW_FRAMES;
     }
 
     let log_collisions = (0..n)
@@ -194,20 +228,7 @@ pub fn scene_stats(scene: &Scene) -> SceneStats {
         })
         .count();
 
-    SceneStats {
-        id: scene.id.clone(),
-        frames: n,
-        agents_total: scene.frames.iter().map(|f| f.agents.len()).sum(),
-        ego_speed_sum_mps: scene.frames.iter().map(|f| f.ego.speed_mps).sum(),
-        ego_accel_abs_mps2,
-        red_light_stop,
-        turn,
-        lane_change,
-        pedestrian_crossing,
-        close_follower,
-        log_collisions,
-        hash: scene_hash(scene),
-    }
+    SceneEvents { red_light_stop, turn, lane_change, pedestrian_crossing, close_follower, log_collisions }
 }
 
 /// SHA-256 of a scene's JSON serialisation (map included), streamed into the hasher.
@@ -249,12 +270,12 @@ pub fn summarise(set: String, scenes: &[SceneStats]) -> SetStats {
         agents_per_frame_mean: per_frame(scenes.iter().map(|s| s.agents_total as f64).sum()),
         ego_speed_mps_mean: per_frame(scenes.iter().map(|s| s.ego_speed_sum_mps).sum()),
         ego_accel_abs_p99_mps2: p99,
-        scenes_with_red_light_stop: count(|s| s.red_light_stop),
-        scenes_with_turn: count(|s| s.turn),
-        scenes_with_lane_change: count(|s| s.lane_change),
-        scenes_with_pedestrian_crossing: count(|s| s.pedestrian_crossing),
-        scenes_with_close_follower: count(|s| s.close_follower),
-        log_collisions: scenes.iter().map(|s| s.log_collisions).sum(),
+        scenes_with_red_light_stop: count(|s| s.events.red_light_stop),
+        scenes_with_turn: count(|s| s.events.turn),
+        scenes_with_lane_change: count(|s| s.events.lane_change),
+        scenes_with_pedestrian_crossing: count(|s| s.events.pedestrian_crossing),
+        scenes_with_close_follower: count(|s| s.events.close_follower),
+        log_collisions: scenes.iter().map(|s| s.events.log_collisions).sum(),
         set_hash: h.finalize().iter().map(|b| format!("{b:02x}")).collect(),
     }
 }

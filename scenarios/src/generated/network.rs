@@ -88,13 +88,17 @@ impl SignalPlan {
     }
     /// Seconds from `t` until `arm` next shows green (0 when green now).
     pub fn time_to_green(&self, arm: usize, t: f64) -> f64 {
-        let step = 0.5;
-        let mut dt = 0.0;
-        while dt < self.cycle() + step {
-            if self.light(arm, t + dt) == LightState::Green {
-                return dt;
+        if self.light(arm, t) == LightState::Green {
+            return 0.0;
+        }
+        let (p, x) = self.locate(t);
+        let mut wait = self.phase_len(p) - x;
+        for k in 1..=self.phases.len() {
+            let q = (p + k) % self.phases.len();
+            if self.phases[q].contains(&arm) {
+                return wait;
             }
-            dt += step;
+            wait += self.phase_len(q);
         }
         f64::INFINITY
     }
@@ -175,6 +179,8 @@ pub(crate) struct SimLane {
     pub left: Option<u32>,
     pub right: Option<u32>,
     pub control: TrafficControl,
+    /// Connectors: the road lane it leads into.
+    pub exit: Option<u32>,
 }
 
 /// A walkable leg between two sidewalk end points.
@@ -261,25 +267,7 @@ impl Network {
 
     /// The road lane a connector leads into.
     pub fn connector_exit(&self, c: u32) -> u32 {
-        match self.lanes[c as usize].role {
-            Role::Connector { node, to_arm, .. } => {
-                let arm = &self.nodes[node].arms[to_arm];
-                let road = &self.roads[arm.road];
-                // Leaving the node along the arm: a→b when the node is the road's start.
-                let dir = if arm.at_start { 0 } else { 1 };
-                // Which lane of the exit road: stored on the connector's path end.
-                let end = *self.lanes[c as usize].path.points().last().unwrap();
-                *road.lanes[dir]
-                    .iter()
-                    .min_by(|a, b| {
-                        let da = self.lanes[**a as usize].path.points()[0].distance(end);
-                        let db = self.lanes[**b as usize].path.points()[0].distance(end);
-                        da.total_cmp(&db)
-                    })
-                    .unwrap()
-            }
-            Role::Road => panic!("lane {c} is not a connector"),
-        }
+        self.lanes[c as usize].exit.unwrap_or_else(|| panic!("lane {c} is not a connector"))
     }
 }
 
@@ -328,8 +316,8 @@ pub(crate) fn build(rng: &mut Rng) -> Network {
     let lane_w = rng.uniform(3.3, 3.7);
     let nx = 3;
     let ny = 2 + rng.below(2);
-    let sx = rng.uniform(100.0, 135.0);
-    let sy = rng.uniform(100.0, 135.0);
+    let sx = rng.uniform(110.0, 160.0);
+    let sy = rng.uniform(110.0, 160.0);
     let grid_id = |i: usize, j: usize| j * nx + i;
     let mut nodes: Vec<Node> = Vec::new();
     for j in 0..ny {
@@ -421,7 +409,7 @@ pub(crate) fn build(rng: &mut Rng) -> Network {
             lanes_per_dir: if rng.chance(0.5) { 2 } else { 1 },
             speed_limit: rng.uniform(11.0, 15.0),
             centre: Path::new(pts),
-            parking: [rng.chance(0.55), rng.chance(0.55)],
+            parking: [rng.chance(0.7), rng.chance(0.7)],
             lanes: [vec![], vec![]],
         });
     }
@@ -463,7 +451,7 @@ pub(crate) fn build(rng: &mut Rng) -> Network {
         nodes[n].control = if want_signal {
             signals += 1;
             Control::Signal(signal_plan(&nodes[n].arms, rng))
-        } else if arms == 4 && rng.chance(0.35) {
+        } else if arms == 4 && rng.chance(0.2) {
             Control::AllWayStop
         } else {
             Control::TwoWayStop { major: through_pair(&nodes[n].arms, rng) }
@@ -497,7 +485,7 @@ fn signal_plan(arms: &[Arm], rng: &mut Rng) -> SignalPlan {
     let rest: Vec<usize> = (0..arms.len()).filter(|a| !major.contains(a)).collect();
     let phases = vec![major, rest];
     SignalPlan {
-        green_s: phases.iter().map(|_| rng.uniform(14.0, 24.0)).collect(),
+        green_s: vec![rng.uniform(20.0, 32.0), rng.uniform(12.0, 20.0)],
         phases,
         yellow_s: 4.0,
         all_red_s: 2.0,
@@ -576,6 +564,7 @@ fn build_road_lanes(net: &mut Network) {
                     left: None,
                     right: None,
                     control,
+                    exit: None,
                 });
                 ids.push(id);
             }
@@ -704,6 +693,7 @@ fn build_connectors(net: &mut Network) {
                         left: None,
                         right: None,
                         control: TrafficControl::None,
+                        exit: Some(o),
                     });
                     net.lanes[i as usize].connectors.push(id);
                     made.push(id);
@@ -840,7 +830,7 @@ fn build_parking(net: &mut Network, rng: &mut Rng) {
             if !road.parking[side] {
                 continue;
             }
-            let occupancy = rng.uniform(0.25, 0.7);
+            let occupancy = rng.uniform(0.45, 0.85);
             let off = road.lanes_per_dir as f64 * lane_w + 1.2;
             let mut s = 28.0;
             while s < len - 28.0 {
@@ -856,6 +846,29 @@ fn build_parking(net: &mut Network, rng: &mut Rng) {
                 }
                 s += 6.6;
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn signal_plan_cycles_green_yellow_red_and_predicts_green() {
+        let plan = SignalPlan { phases: vec![vec![0, 2], vec![1]], green_s: vec![20.0, 10.0], yellow_s: 4.0, all_red_s: 2.0, offset_s: 0.0 };
+        assert_eq!(plan.light(0, 5.0), LightState::Green);
+        assert_eq!(plan.light(2, 21.0), LightState::Yellow);
+        assert_eq!(plan.light(0, 25.0), LightState::Red);
+        assert_eq!(plan.light(1, 25.0), LightState::Red, "all-red clearance");
+        assert_eq!(plan.light(1, 27.0), LightState::Green);
+        assert!((plan.time_to_green(1, 5.0) - 21.0).abs() < 1e-9);
+        assert!((plan.time_to_green(0, 27.0) - 15.0).abs() < 1e-9);
+        assert_eq!(plan.time_to_green(0, 3.0), 0.0);
+        // Never green at once for conflicting phases.
+        for k in 0..420 {
+            let t = k as f64 * 0.1;
+            assert!(!(plan.light(0, t) == LightState::Green && plan.light(1, t) == LightState::Green));
         }
     }
 }

@@ -2,10 +2,11 @@
 
 use std::sync::Arc;
 
-use crate::geometry::{point_in_polygon, OrientedBox, Point};
+use crate::geometry::Point;
 use crate::map::{LaneId, Map, TrafficControl};
 use crate::model::{AgentKind, AgentState, EgoState, Extent, Frame, LaneLight, Scene, SceneOrigin};
 use crate::rng::{mix_seed, Rng};
+use crate::stats::scene_events;
 use crate::SceneError;
 
 use super::network::{self, Network};
@@ -16,6 +17,10 @@ use super::{Split, FRAMES_PER_SCENE, GENERATOR_VERSION, PERCEPTION_RADIUS_M};
 const WARMUP_S: f64 = 40.0;
 /// Hardest acceleration or braking the ego's log may contain, m/s².
 const EGO_ACCEL_LIMIT_MPS2: f64 = 4.0;
+/// Least distance the ego drives in a scene, m: an ego that waits the whole scene tests nothing.
+const EGO_MIN_TRAVEL_M: f64 = 60.0;
+/// Most candidate drivers judged as ego per traffic run.
+const MAX_EGO_TRIALS: usize = 16;
 /// Tries with fresh traffic seeds before giving up on a scene.
 const MAX_ATTEMPTS: u64 = 8;
 
@@ -42,12 +47,6 @@ struct Snap {
     pos: Point,
     yaw: f64,
     speed: f64,
-}
-
-impl Snap {
-    fn footprint(&self) -> OrientedBox {
-        OrientedBox { center: self.pos, yaw: self.yaw, length: self.extent.length_m, width: self.extent.width_m }
-    }
 }
 
 struct Candidate {
@@ -93,7 +92,7 @@ pub(crate) fn generate_scene_with_report(split: Split, index: u64) -> Result<(Sc
     Err(SceneError::Generation { split: split.name().into(), index, reason: "no driver made a valid ego log".into() })
 }
 
-fn run_and_record(net: &Network, map: &Map, rng: &mut Rng, wanted: &'static str) -> Option<(Vec<Frame>, Extent, GenerationReport)> {
+fn run_and_record(net: &Network, map: &Arc<Map>, rng: &mut Rng, wanted: &'static str) -> Option<(Vec<Frame>, Extent, GenerationReport)> {
     let mut traffic = Traffic::new(net, rng);
     let warmup_steps = (WARMUP_S / DT).round() as usize;
     for _ in 0..warmup_steps {
@@ -125,11 +124,10 @@ fn run_and_record(net: &Network, map: &Map, rng: &mut Rng, wanted: &'static str)
         if k > 0 {
             traffic.step();
         }
-        let mut snaps: Vec<Snap> = traffic
-            .vehicles
-            .iter()
-            .map(|v| Snap { id: v.id, kind: v.kind, extent: v.extent, pos: v.pos, yaw: v.yaw, speed: v.v })
-            .collect();
+        let mut snaps: Vec<Snap> = Vec::with_capacity(traffic.vehicles.len() + traffic.peds.len() + parked.len());
+        snaps.extend(
+            traffic.vehicles.iter().map(|v| Snap { id: v.id, kind: v.kind, extent: v.extent, pos: v.pos, yaw: v.yaw, speed: v.v }),
+        );
         snaps.extend(traffic.peds.iter().map(|p| Snap {
             id: p.id,
             kind: AgentKind::Pedestrian,
@@ -168,51 +166,54 @@ fn run_and_record(net: &Network, map: &Map, rng: &mut Rng, wanted: &'static str)
     let series = |id: u64| -> Vec<Snap> {
         frames.iter().map(|f| *f.iter().find(|s| s.id == id).unwrap()).collect()
     };
-    let mut fallback: Option<(u64, Extent, Vec<Snap>)> = None;
-    let mut chosen: Option<(u64, Extent, Vec<Snap>, bool)> = None;
-    for c in &candidates {
+    // Candidates whose simulated history suggests the wanted event are tried first; each is
+    // judged by the same detectors `bench scenes stats` uses, on the scene it would make.
+    let hint = |c: &Candidate| match wanted {
+        "red_light_stop" => c.red_stop,
+        "turn" => c.turned,
+        "lane_change" => c.lane_changes > 0,
+        _ => true,
+    };
+    candidates.sort_by_key(|c| !hint(c));
+    let mut fallback: Option<(Vec<Frame>, Extent, u64)> = None;
+    let mut chosen: Option<(Vec<Frame>, Extent, u64)> = None;
+    for c in candidates.iter().take(MAX_EGO_TRIALS) {
         let ego = series(c.id);
-        if !ego_is_valid(&ego, &frames, c) {
+        if !ego_motion_is_valid(&ego) {
+            continue;
+        }
+        let scene = Scene {
+            id: String::new(),
+            origin: SceneOrigin::Log { dataset: String::new(), file: String::new() },
+            dt_s: DT,
+            ego_extent: c.extent,
+            map: map.clone(),
+            frames: scene_frames(&frames, &lights, &ego, c.id),
+        };
+        let ev = scene_events(&scene);
+        if ev.log_collisions > 0 {
             continue;
         }
         let met = match wanted {
-            "red_light_stop" => c.red_stop,
-            "turn" => c.turned,
-            "lane_change" => c.lane_changes > 0,
-            "pedestrian_crossing" => sees_crossing_pedestrian(&ego, &frames, map),
-            _ => has_close_follower(&ego, &frames, c),
+            "red_light_stop" => ev.red_light_stop,
+            "turn" => ev.turn,
+            "lane_change" => ev.lane_change,
+            "pedestrian_crossing" => ev.pedestrian_crossing,
+            _ => ev.close_follower,
         };
         if met {
-            chosen = Some((c.id, c.extent, ego, true));
+            chosen = Some((scene.frames, c.extent, c.id));
             break;
         }
         if fallback.is_none() {
-            fallback = Some((c.id, c.extent, ego));
+            fallback = Some((scene.frames, c.extent, c.id));
         }
     }
-    let (ego_id, extent, ego, met) = match chosen {
-        Some(c) => c,
-        None => {
-            let (a, b, c) = fallback?;
-            (a, b, c, false)
-        }
-    };
+    let met = chosen.is_some();
+    let (out, extent, ego_id) = chosen.or(fallback)?;
     let mut overlaps = 0;
-    let mut out = Vec::with_capacity(FRAMES_PER_SCENE);
-    for (k, snaps) in frames.iter().enumerate() {
-        let e = ego[k];
-        let agents: Vec<AgentState> = snaps
-            .iter()
-            .filter(|s| s.id != ego_id && s.pos.distance(e.pos) <= PERCEPTION_RADIUS_M)
-            .map(|s| AgentState {
-                track_id: s.id,
-                kind: s.kind,
-                centroid: s.pos,
-                yaw_rad: s.yaw,
-                extent: s.extent,
-                velocity_mps: Point::new(quantise(s.speed * s.yaw.cos(), 1e-3), quantise(s.speed * s.yaw.sin(), 1e-3)),
-            })
-            .collect();
+    for f in &out {
+        let agents = &f.agents;
         for i in 0..agents.len() {
             for j in i + 1..agents.len() {
                 if agents[i].kind != AgentKind::Pedestrian || agents[j].kind != AgentKind::Pedestrian {
@@ -220,62 +221,42 @@ fn run_and_record(net: &Network, map: &Map, rng: &mut Rng, wanted: &'static str)
                 }
             }
         }
-        out.push(Frame {
-            timestamp_s: quantise(k as f64 * DT, 1e-6),
-            ego: EgoState { position: e.pos, yaw_rad: e.yaw, speed_mps: e.speed },
-            agents,
-            traffic_lights: lights[k].clone(),
-        });
     }
     Some((out, extent, GenerationReport { attempts: 0, ego_track: ego_id, wanted, wanted_met: met, agent_overlaps: overlaps }))
 }
 
-fn ego_is_valid(ego: &[Snap], frames: &[Vec<Snap>], c: &Candidate) -> bool {
-    let accel_ok = ego.windows(2).all(|w| ((w[1].speed - w[0].speed) / DT).abs() <= EGO_ACCEL_LIMIT_MPS2);
-    if !accel_ok {
-        return false;
-    }
-    for (k, snaps) in frames.iter().enumerate() {
-        let eb = ego[k].footprint();
-        for s in snaps {
-            if s.id != c.id && s.pos.distance(eb.center) < 15.0 && eb.overlaps(&s.footprint()) {
-                return false;
+/// The frames of the scene in which `ego_id` is the ego.
+fn scene_frames(frames: &[Vec<Snap>], lights: &[Vec<LaneLight>], ego: &[Snap], ego_id: u64) -> Vec<Frame> {
+    frames
+        .iter()
+        .enumerate()
+        .map(|(k, snaps)| {
+            let e = ego[k];
+            let agents: Vec<AgentState> = snaps
+                .iter()
+                .filter(|s| s.id != ego_id && (s.pos - e.pos).norm2() <= PERCEPTION_RADIUS_M * PERCEPTION_RADIUS_M)
+                .map(|s| AgentState {
+                    track_id: s.id,
+                    kind: s.kind,
+                    centroid: s.pos,
+                    yaw_rad: s.yaw,
+                    extent: s.extent,
+                    velocity_mps: Point::new(quantise(s.speed * s.yaw.cos(), 1e-3), quantise(s.speed * s.yaw.sin(), 1e-3)),
+                })
+                .collect();
+            Frame {
+                timestamp_s: quantise(k as f64 * DT, 1e-6),
+                ego: EgoState { position: e.pos, yaw_rad: e.yaw, speed_mps: e.speed },
+                agents,
+                traffic_lights: lights[k].clone(),
             }
-        }
-    }
-    true
-}
-
-fn sees_crossing_pedestrian(ego: &[Snap], frames: &[Vec<Snap>], map: &Map) -> bool {
-    frames.iter().enumerate().any(|(k, snaps)| {
-        snaps.iter().any(|s| {
-            s.kind == AgentKind::Pedestrian
-                && s.pos.distance(ego[k].pos) < 30.0
-                && map.crosswalk_containing(s.pos).is_some_and(|cw| point_in_polygon(s.pos, &map.crosswalks()[cw].polygon))
         })
-    })
+        .collect()
 }
 
-fn has_close_follower(ego: &[Snap], frames: &[Vec<Snap>], c: &Candidate) -> bool {
-    let mut run = 0;
-    for (k, snaps) in frames.iter().enumerate() {
-        let e = ego[k];
-        let fwd = Point::from_heading(e.yaw);
-        let close = e.speed > 3.0
-            && snaps.iter().any(|s| {
-                if s.id == c.id || !s.kind.is_vehicle() || s.speed < 3.0 {
-                    return false;
-                }
-                let d = s.pos - e.pos;
-                let lon = d.dot(fwd);
-                let lat = fwd.cross(d);
-                let gap = -lon - 0.5 * (c.extent.length_m + s.extent.length_m);
-                lon < 0.0 && lat.abs() < 1.5 && gap < 8.0
-            });
-        run = if close { run + 1 } else { 0 };
-        if run >= 20 {
-            return true;
-        }
-    }
-    false
+/// The ego drives far enough, and never accelerates or brakes harder than the limit.
+fn ego_motion_is_valid(ego: &[Snap]) -> bool {
+    let accel_ok = ego.windows(2).all(|w| ((w[1].speed - w[0].speed) / DT).abs() <= EGO_ACCEL_LIMIT_MPS2);
+    let travelled: f64 = ego.windows(2).map(|w| w[0].pos.distance(w[1].pos)).sum();
+    accel_ok && travelled >= EGO_MIN_TRAVEL_M
 }

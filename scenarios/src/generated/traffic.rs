@@ -63,6 +63,8 @@ pub(crate) struct Vehicle {
     stopped_at_sign: bool,
     lc: Option<LaneChange>,
     pub alive: bool,
+    /// Segment of the lane path near `s` (a hint for pose look-ups).
+    seg: usize,
     /// Pose computed at the end of the last step.
     pub pos: Point,
     pub yaw: f64,
@@ -83,6 +85,7 @@ pub(crate) struct Pedestrian {
     s: f64,
     /// Leg waited for (a crossing), with the time waited.
     waiting: Option<(usize, f64)>,
+    seg: usize,
     pub pos: Point,
     pub yaw: f64,
     pub moving: bool,
@@ -102,6 +105,8 @@ pub(crate) struct Traffic<'n> {
     source_of: Vec<u32>,
     crosswalk_busy: Vec<bool>,
     crossers_of: Vec<Vec<(u32, f64, f64)>>,
+    /// Per step: `crossing_traffic` of each crosswalk, once asked.
+    crossing_cache: Vec<Option<(bool, bool)>>,
 }
 
 impl Driver {
@@ -170,7 +175,7 @@ impl<'n> Traffic<'n> {
                 crossers_of[cw].push((i as u32, a, b));
             }
         }
-        let demand = rng.uniform(0.10, 0.24);
+        let demand = rng.uniform(0.07, 0.18);
         let entry_rate = net.entry_lanes.iter().map(|_| demand * rng.uniform(0.6, 1.4)).collect();
         let mut tr = Traffic {
             net,
@@ -184,6 +189,7 @@ impl<'n> Traffic<'n> {
             reservations: vec![0; net.lanes.len()],
             source_of,
             crosswalk_busy: vec![false; net.crosswalks.len()],
+            crossing_cache: vec![None; net.crosswalks.len()],
             crossers_of,
         };
         let spacing = rng.uniform(20.0, 40.0);
@@ -199,7 +205,7 @@ impl<'n> Traffic<'n> {
             }
         }
         let walk_len: f64 = net.legs.iter().filter(|l| l.crossing.is_none()).map(|l| l.path.length()).sum();
-        let n_peds = (walk_len / rng.uniform(13.0, 22.0)) as usize;
+        let n_peds = (walk_len / rng.uniform(5.0, 10.0)) as usize;
         let sidewalks: Vec<usize> = (0..net.legs.len()).filter(|&i| net.legs[i].crossing.is_none() && net.legs[i].path.length() > 10.0).collect();
         for _ in 0..n_peds {
             let leg = sidewalks[tr.rng.below(sidewalks.len())];
@@ -216,6 +222,7 @@ impl<'n> Traffic<'n> {
                 forward,
                 s,
                 waiting: None,
+                seg: 0,
                 pos: Point::default(),
                 yaw: 0.0,
                 moving: true,
@@ -251,6 +258,7 @@ impl<'n> Traffic<'n> {
             stopped_at_sign: false,
             lc: None,
             alive: true,
+            seg: 0,
             pos: Point::default(),
             yaw: 0.0,
             red_stop: false,
@@ -613,6 +621,7 @@ impl<'n> Traffic<'n> {
                 offset0: if left { -self.net.lane_w } else { self.net.lane_w },
             });
             veh.lane = target;
+            veh.seg = 0;
             veh.s = st;
             veh.next = next;
             veh.lane_changes += 1;
@@ -688,9 +697,11 @@ impl<'n> Traffic<'n> {
                         v.turned = true;
                     }
                     v.lane = c;
+                    v.seg = 0;
                 }
                 Role::Connector { .. } => {
                     v.lane = self.net.connector_exit(v.lane);
+                    v.seg = 0;
                     v.stopped_at_sign = false;
                     self.plan_movement(&mut v);
                 }
@@ -711,6 +722,9 @@ impl<'n> Traffic<'n> {
         for b in &mut self.crosswalk_busy {
             *b = false;
         }
+        for c in &mut self.crossing_cache {
+            *c = None;
+        }
         for p in &self.peds {
             if p.waiting.is_none() {
                 if let Some((cw, _, _)) = self.net.legs[p.leg].crossing {
@@ -721,7 +735,7 @@ impl<'n> Traffic<'n> {
     }
 
     /// Whether a pedestrian may start across crosswalk `cw` (at junction `n`, arm `arm`) now.
-    fn may_cross(&self, cw: usize, n: usize, arm: usize, crossing_s: f64, waited_s: f64) -> bool {
+    fn may_cross(&mut self, cw: usize, n: usize, arm: usize, crossing_s: f64, waited_s: f64) -> bool {
         let signalised = if let Control::Signal(plan) = &self.net.nodes[n].control {
             if plan.light(arm, self.t) != LightState::Red || plan.time_to_green(arm, self.t) < crossing_s + 2.0 {
                 return false;
@@ -730,26 +744,31 @@ impl<'n> Traffic<'n> {
         } else {
             false
         };
+        let (drivers_waiting, vehicles_clear) = match self.crossing_cache[cw] {
+            Some(c) => c,
+            None => {
+                let c = self.crossing_traffic(cw);
+                self.crossing_cache[cw] = Some(c);
+                c
+            }
+        };
         // Without a light, people let a waiting driver go first unless they have waited long
         // or others are already crossing.
-        if !signalised && !self.crosswalk_busy[cw] && waited_s < PED_PATIENCE_S {
-            for &(c, _, _) in &self.crossers_of[cw] {
-                let src = self.source_of[c as usize];
-                let len = self.lane_len(src);
-                let waiting = self.occ[src as usize].iter().any(|&(s, j)| {
-                    let o = &self.vehicles[j as usize];
-                    o.next == Some(c) && o.v < 0.5 && len - s - 0.5 * o.extent.length_m < 6.0
-                });
-                if waiting {
-                    return false;
-                }
-            }
+        if !signalised && !self.crosswalk_busy[cw] && waited_s < PED_PATIENCE_S && drivers_waiting {
+            return false;
         }
+        vehicles_clear
+    }
+
+    /// For crosswalk `cw`: whether a driver waits at a stop line to drive across it, and
+    /// whether every vehicle that will cross it soon could still stop before it.
+    fn crossing_traffic(&self, cw: usize) -> (bool, bool) {
+        let mut waiting = false;
         for &(c, s_in, s_out) in &self.crossers_of[cw] {
             for &(s, j) in &self.occ[c as usize] {
                 let o = &self.vehicles[j as usize];
                 if s - 0.5 * o.extent.length_m < s_out + 1.0 {
-                    return false;
+                    return (waiting, false);
                 }
             }
             let src = self.source_of[c as usize];
@@ -759,14 +778,15 @@ impl<'n> Traffic<'n> {
                 if o.next != Some(c) {
                     continue;
                 }
-                let d = len - s - 0.5 * o.extent.length_m + s_in;
+                let d_line = len - s - 0.5 * o.extent.length_m;
+                waiting |= o.v < 0.5 && d_line < 6.0;
                 let committed = o.reserved == Some(c) || o.v > 0.5;
-                if committed && d < o.v * o.v / (2.0 * 2.0) + 2.0 * o.v + 5.0 {
-                    return false;
+                if committed && d_line + s_in < o.v * o.v / (2.0 * 2.0) + 2.0 * o.v + 5.0 {
+                    return (waiting, false);
                 }
             }
         }
-        true
+        (waiting, true)
     }
 
     fn step_pedestrians(&mut self) {
@@ -779,6 +799,7 @@ impl<'n> Traffic<'n> {
                     let at = self.end_point_of(&p);
                     p.forward = self.net.legs[leg].ends[0] == at;
                     p.leg = leg;
+                    p.seg = 0;
                     p.s = if p.forward { 0.0 } else { self.net.legs[leg].path.length() };
                     p.waiting = None;
                     self.crosswalk_busy[cw] = true;
@@ -826,6 +847,7 @@ impl<'n> Traffic<'n> {
             p.forward = !p.forward;
         }
         p.leg = leg;
+        p.seg = 0;
         p.s = if p.forward { 0.0 } else { self.net.legs[leg].path.length() };
     }
 
@@ -857,7 +879,8 @@ impl<'n> Traffic<'n> {
     pub fn update_poses(&mut self) {
         for v in &mut self.vehicles {
             let path = &self.net.lanes[v.lane as usize].path;
-            let pose = path.pose_at(v.s, 0);
+            let pose = path.pose_at(v.s, v.seg);
+            v.seg = pose.segment;
             let left = Point::from_heading(pose.heading).perp_left();
             let (lat, slope) = match &v.lc {
                 Some(lc) => {
@@ -871,7 +894,8 @@ impl<'n> Traffic<'n> {
         }
         for p in &mut self.peds {
             let path = &self.net.legs[p.leg].path;
-            let pose = path.pose_at(p.s, 0);
+            let pose = path.pose_at(p.s, p.seg);
+            p.seg = pose.segment;
             p.pos = pose.position;
             p.moving = p.waiting.is_none();
             if p.moving {
