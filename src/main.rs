@@ -155,7 +155,9 @@ fn scenes(cmd: ScenesCommand, cache: PathBuf) -> Result<()> {
             })?;
             bar.finish_and_clear();
             let place = match &set {
-                SceneSet::Generated { cache: Some(dir), .. } => format!(", cached under {}", dir.join("scenes").display()),
+                SceneSet::Generated { cache: Some(dir), .. } => {
+                    format!(", cached under {}", dir.join("scenes").display())
+                }
                 _ => String::new(),
             };
             println!("{}: {scenes} scenes, {frames} frames{place}", set.name());
@@ -208,7 +210,8 @@ fn scenes(cmd: ScenesCommand, cache: PathBuf) -> Result<()> {
                     .with_context(|| format!("scene index {} is outside {}", a.index, set.name()))?,
             };
             let opts = reports::SvgOptions { frame: a.frame, half_view_m: a.half_view_m, ..Default::default() };
-            std::fs::write(&a.out, reports::scene_svg(&scene, &opts)).with_context(|| format!("writing {}", a.out.display()))?;
+            std::fs::write(&a.out, reports::scene_svg(&scene, &opts))
+                .with_context(|| format!("writing {}", a.out.display()))?;
             println!("wrote {} (scene {}, frame {})", a.out.display(), scene.id, a.frame);
         }
     }

@@ -39,7 +39,15 @@ pub fn scene_svg(scene: &Scene, opts: &SvgOptions) -> String {
     let h = opts.half_view_m;
     let k = opts.size_px as f64 / (2.0 * h);
     let tx = |p: Point| ((p.x - c.x + h) * k, (h - (p.y - c.y)) * k);
-    let poly = |pts: &[Point]| pts.iter().map(|p| { let (x, y) = tx(*p); format!("{x:.1},{y:.1}") }).collect::<Vec<_>>().join(" ");
+    let poly = |pts: &[Point]| {
+        pts.iter()
+            .map(|p| {
+                let (x, y) = tx(*p);
+                format!("{x:.1},{y:.1}")
+            })
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -83,21 +91,44 @@ pub fn scene_svg(scene: &Scene, opts: &SvgOptions) -> String {
     }
     for cw in scene.map.crosswalks() {
         if near(&cw.polygon) {
-            let _ = writeln!(s, r##"<polygon points="{}" fill="#ffffff" fill-opacity="0.7" stroke="#777" stroke-width="0.5"/>"##, poly(&cw.polygon));
+            let _ = writeln!(
+                s,
+                r##"<polygon points="{}" fill="#ffffff" fill-opacity="0.7" stroke="#777" stroke-width="0.5"/>"##,
+                poly(&cw.polygon)
+            );
         }
     }
     for sl in scene.map.stop_lines() {
         if near(&sl.line) {
-            let _ = writeln!(s, r##"<polyline points="{}" stroke="#222" stroke-width="2" fill="none"/>"##, poly(&sl.line));
+            let _ =
+                writeln!(s, r##"<polyline points="{}" stroke="#222" stroke-width="2" fill="none"/>"##, poly(&sl.line));
         }
     }
     let path = scene.ego_path();
-    let _ = writeln!(s, r##"<polyline points="{}" fill="none" stroke="#111" stroke-width="2" stroke-opacity="0.6"/>"##, poly(&path));
+    let _ = writeln!(
+        s,
+        r##"<polyline points="{}" fill="none" stroke="#111" stroke-width="2" stroke-opacity="0.6"/>"##,
+        poly(&path)
+    );
     for a in &frame.agents {
-        let _ = writeln!(s, r##"<polygon class="agent" points="{}" fill="{}" stroke="#222" stroke-width="0.5"/>"##, poly(&a.footprint().corners()), kind_colour(a.kind));
+        let _ = writeln!(
+            s,
+            r##"<polygon class="agent" points="{}" fill="{}" stroke="#222" stroke-width="0.5"/>"##,
+            poly(&a.footprint().corners()),
+            kind_colour(a.kind)
+        );
     }
-    let ego = OrientedBox { center: c, yaw: frame.ego.yaw_rad, length: scene.ego_extent.length_m, width: scene.ego_extent.width_m };
-    let _ = writeln!(s, r##"<polygon points="{}" fill="#ffd400" stroke="#000" stroke-width="1.2"/>"##, poly(&ego.corners()));
+    let ego = OrientedBox {
+        center: c,
+        yaw: frame.ego.yaw_rad,
+        length: scene.ego_extent.length_m,
+        width: scene.ego_extent.width_m,
+    };
+    let _ = writeln!(
+        s,
+        r##"<polygon points="{}" fill="#ffd400" stroke="#000" stroke-width="1.2"/>"##,
+        poly(&ego.corners())
+    );
     let _ = writeln!(
         s,
         r##"<text x="10" y="22" font-family="sans-serif" font-size="16" fill="#222">{} · frame {} · t = {:.1} s · {} agents · ego {:.1} m/s</text>"##,
@@ -107,10 +138,22 @@ pub fn scene_svg(scene: &Scene, opts: &SvgOptions) -> String {
         frame.agents.len(),
         frame.ego.speed_mps
     );
-    let legend = [("ego", "#ffd400"), ("car", "#4c78a8"), ("bus", "#f58518"), ("truck", "#b279a2"), ("cyclist", "#54a24b"), ("pedestrian", "#e45756")];
+    let legend = [
+        ("ego", "#ffd400"),
+        ("car", "#4c78a8"),
+        ("bus", "#f58518"),
+        ("truck", "#b279a2"),
+        ("cyclist", "#54a24b"),
+        ("pedestrian", "#e45756"),
+    ];
     for (i, (name, col)) in legend.iter().enumerate() {
         let y = 44 + 20 * i;
-        let _ = writeln!(s, r##"<rect x="10" y="{}" width="14" height="14" fill="{col}" stroke="#222"/><text x="30" y="{}" font-family="sans-serif" font-size="14">{name}</text>"##, y - 12, y);
+        let _ = writeln!(
+            s,
+            r##"<rect x="10" y="{}" width="14" height="14" fill="{col}" stroke="#222"/><text x="30" y="{}" font-family="sans-serif" font-size="14">{name}</text>"##,
+            y - 12,
+            y
+        );
     }
     s.push_str("</svg>\n");
     s

@@ -103,10 +103,7 @@ pub fn point_polyline_distance(p: Point, points: &[Point]) -> f64 {
     match points {
         [] => f64::INFINITY,
         [only] => only.distance(p),
-        _ => points
-            .windows(2)
-            .map(|w| point_segment_distance(p, w[0], w[1]).0)
-            .fold(f64::INFINITY, f64::min),
+        _ => points.windows(2).map(|w| point_segment_distance(p, w[0], w[1]).0).fold(f64::INFINITY, f64::min),
     }
 }
 
@@ -141,7 +138,7 @@ pub struct Path {
 pub struct PathPose {
     /// Position, m.
     pub position: Point,
-    /// Heading of the segment, rad.
+    /// Heading, rad: interpolated between the vertex headings of the segment.
     pub heading: f64,
     /// Index of the segment that holds the pose (a hint for the next, nearby lookup).
     pub segment: usize,
@@ -158,7 +155,21 @@ impl Path {
             }
             cumulative.push(s);
         }
-        let headings = points.windows(2).map(|w| (w[1] - w[0]).heading()).collect();
+        // Heading at each vertex: the mean direction of the segments that meet there, so that
+        // headings interpolated along the path turn smoothly instead of jumping at vertices.
+        let n = points.len();
+        let unit = |i: usize| {
+            let d = points[i + 1] - points[i];
+            d * (1.0 / d.norm().max(1e-12))
+        };
+        let headings = (0..n)
+            .map(|i| match (i, n) {
+                (_, 0..=1) => 0.0,
+                (0, _) => unit(0).heading(),
+                (i, n) if i == n - 1 => unit(n - 2).heading(),
+                (i, _) => (unit(i - 1) + unit(i)).heading(),
+            })
+            .collect();
         Self { points, cumulative, headings }
     }
     /// Total length, m.
@@ -184,7 +195,8 @@ impl Path {
         let (a, b) = (self.points[i], self.points[i + 1]);
         let seg = self.cumulative[i + 1] - self.cumulative[i];
         let t = if seg > 0.0 { (s - self.cumulative[i]) / seg } else { 0.0 };
-        PathPose { position: a + (b - a) * t, heading: self.headings[i], segment: i }
+        let (h0, h1) = (self.headings[i], self.headings[i + 1]);
+        PathPose { position: a + (b - a) * t, heading: wrap_angle(h0 + wrap_angle(h1 - h0) * t), segment: i }
     }
     /// Arc length of the point of the path nearest to `p`, and the distance to it.
     pub fn project(&self, p: Point) -> (f64, f64) {
@@ -281,7 +293,10 @@ mod tests {
         assert!((p.length() - 20.0).abs() < 1e-12);
         let pose = p.pose_at(15.0, 0);
         assert!((pose.position.x - 10.0).abs() < 1e-12 && (pose.position.y - 5.0).abs() < 1e-12);
-        assert!((pose.heading - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        // Halfway between the corner (45°) and the end (90°).
+        assert!((pose.heading - 3.0 * std::f64::consts::FRAC_PI_8).abs() < 1e-12);
+        assert!((p.pose_at(10.0, 1).heading - std::f64::consts::FRAC_PI_4).abs() < 1e-12);
+        assert!(p.pose_at(2.0, 0).heading.abs() < std::f64::consts::FRAC_PI_4);
         let (s, d) = p.project(Point::new(11.0, 5.0));
         assert!((s - 15.0).abs() < 1e-9 && (d - 1.0).abs() < 1e-9);
     }

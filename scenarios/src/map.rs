@@ -308,7 +308,12 @@ mod tests {
             id: "m".into(),
             lanes: vec![lane(0, vec![Point::new(0.0, 0.0), Point::new(50.0, 0.0)])],
             crosswalks: vec![Crosswalk {
-                polygon: vec![Point::new(10.0, -5.0), Point::new(13.0, -5.0), Point::new(13.0, 5.0), Point::new(10.0, 5.0)],
+                polygon: vec![
+                    Point::new(10.0, -5.0),
+                    Point::new(13.0, -5.0),
+                    Point::new(13.0, 5.0),
+                    Point::new(10.0, 5.0),
+                ],
             }],
             stop_lines: vec![],
         });

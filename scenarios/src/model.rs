@@ -73,7 +73,12 @@ pub struct AgentState {
 impl AgentState {
     /// The agent's footprint.
     pub fn footprint(&self) -> OrientedBox {
-        OrientedBox { center: self.centroid, yaw: self.yaw_rad, length: self.extent.length_m, width: self.extent.width_m }
+        OrientedBox {
+            center: self.centroid,
+            yaw: self.yaw_rad,
+            length: self.extent.length_m,
+            width: self.extent.width_m,
+        }
     }
     /// Speed, m/s.
     pub fn speed_mps(&self) -> f64 {
@@ -178,7 +183,12 @@ impl Scene {
     /// The ego's footprint at frame `i`.
     pub fn ego_footprint(&self, i: usize) -> OrientedBox {
         let e = &self.frames[i].ego;
-        OrientedBox { center: e.position, yaw: e.yaw_rad, length: self.ego_extent.length_m, width: self.ego_extent.width_m }
+        OrientedBox {
+            center: e.position,
+            yaw: e.yaw_rad,
+            length: self.ego_extent.length_m,
+            width: self.ego_extent.width_m,
+        }
     }
 
     /// The logged ego path (positions of every frame).
@@ -188,12 +198,8 @@ impl Scene {
 
     /// Agents of frame `i` whose centroid is within `radius_m` of `p`, nearest first.
     pub fn agents_within(&self, i: usize, p: Point, radius_m: f64) -> Vec<&AgentState> {
-        let mut v: Vec<(f64, &AgentState)> = self.frames[i]
-            .agents
-            .iter()
-            .map(|a| (a.centroid.distance(p), a))
-            .filter(|(d, _)| *d <= radius_m)
-            .collect();
+        let mut v: Vec<(f64, &AgentState)> =
+            self.frames[i].agents.iter().map(|a| (a.centroid.distance(p), a)).filter(|(d, _)| *d <= radius_m).collect();
         v.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.track_id.cmp(&b.1.track_id)));
         v.into_iter().map(|(_, a)| a).collect()
     }

@@ -15,7 +15,7 @@ pub fn splitmix64(state: &mut u64) -> u64 {
 
 /// Mixes a tuple of integers into one seed.
 pub fn mix_seed(parts: &[u64]) -> u64 {
-    let mut s = 0x5EED_0F_BE4C_u64;
+    let mut s = 0x005E_ED0F_BE4C_u64;
     let mut out = 0;
     for &p in parts {
         s ^= p;
@@ -68,7 +68,7 @@ impl Rng {
 
     /// Uniform integer in [0, n); `n` must be > 0.
     pub fn below(&mut self, n: usize) -> usize {
-        ((self.next_u64() >> 32) * n as u64 >> 32) as usize
+        (((self.next_u64() >> 32) * n as u64) >> 32) as usize
     }
 
     /// Standard normal sample (Box–Muller, one of the pair).

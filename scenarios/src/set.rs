@@ -86,7 +86,10 @@ impl SceneSet {
     }
 
     /// Calls `f(first_index, scenes)` for consecutive blocks of the set, in order.
-    pub fn for_each_block(&self, mut f: impl FnMut(usize, Vec<Scene>) -> Result<(), SceneError>) -> Result<(), SceneError> {
+    pub fn for_each_block(
+        &self,
+        mut f: impl FnMut(usize, Vec<Scene>) -> Result<(), SceneError>,
+    ) -> Result<(), SceneError> {
         match self {
             SceneSet::Generated { split, count, cache } => {
                 let block = if cache.is_some() { CACHE_BLOCK } else { GENERATE_BLOCK };
@@ -148,7 +151,12 @@ fn cached_block(dir: &Path, split: Split, start: usize, end: usize) -> Result<Ve
     if path.exists() {
         match store::read_all(&path) {
             Ok(scenes) if scenes.len() == end - start => return Ok(scenes),
-            Ok(scenes) => tracing::warn!("{}: holds {} scenes, expected {}; regenerating", path.display(), scenes.len(), end - start),
+            Ok(scenes) => tracing::warn!(
+                "{}: holds {} scenes, expected {}; regenerating",
+                path.display(),
+                scenes.len(),
+                end - start
+            ),
             Err(e) => tracing::warn!("{e}; regenerating the cached block"),
         }
     }

@@ -110,7 +110,12 @@ fn scene_ego_box(scene: &Scene, f: &crate::model::Frame) -> crate::geometry::Ori
 /// faster than 3 m/s, the other within 30° of the ego's heading, less than 1.5 m to the side,
 /// and its front less than 1.5 s × its speed + 2 m from the ego's rear. A planner that brakes
 /// here is hit by the replayed log.
-pub fn follows_closely(ego: &crate::geometry::OrientedBox, ego_speed: f64, other: &crate::geometry::OrientedBox, other_speed: f64) -> bool {
+pub fn follows_closely(
+    ego: &crate::geometry::OrientedBox,
+    ego_speed: f64,
+    other: &crate::geometry::OrientedBox,
+    other_speed: f64,
+) -> bool {
     if ego_speed <= 3.0 || other_speed <= 3.0 || wrap_angle(other.yaw - ego.yaw).abs() > 0.5 {
         return false;
     }
@@ -146,7 +151,11 @@ pub fn scene_stats(scene: &Scene) -> SceneStats {
         frames: scene.frames.len(),
         agents_total: scene.frames.iter().map(|f| f.agents.len()).sum(),
         ego_speed_sum_mps: scene.frames.iter().map(|f| f.ego.speed_mps).sum(),
-        ego_accel_abs_mps2: scene.frames.windows(2).map(|w| ((w[1].ego.speed_mps - w[0].ego.speed_mps) / dt).abs()).collect(),
+        ego_accel_abs_mps2: scene
+            .frames
+            .windows(2)
+            .map(|w| ((w[1].ego.speed_mps - w[0].ego.speed_mps) / dt).abs())
+            .collect(),
         events: scene_events(scene),
         hash: scene_hash(scene),
     }
@@ -178,7 +187,8 @@ pub fn scene_events(scene: &Scene) -> SceneEvents {
                 k += 1;
             }
             let (a, b) = (start.saturating_sub(1), k.min(n - 1));
-            if wrap_angle(scene.frames[b].ego.yaw_rad - scene.frames[a].ego.yaw_rad).abs() > std::f64::consts::FRAC_PI_4 {
+            if wrap_angle(scene.frames[b].ego.yaw_rad - scene.frames[a].ego.yaw_rad).abs() > std::f64::consts::FRAC_PI_4
+            {
                 turn = true;
             }
         }
@@ -216,7 +226,10 @@ pub fn scene_events(scene: &Scene) -> SceneEvents {
     let mut close_follower = false;
     for f in &scene.frames {
         let ego = scene_ego_box(scene, f);
-        let close = f.agents.iter().any(|a| a.kind.is_vehicle() && follows_closely(&ego, f.ego.speed_mps, &a.footprint(), a.speed_mps()));
+        let close = f
+            .agents
+            .iter()
+            .any(|a| a.kind.is_vehicle() && follows_closely(&ego, f.ego.speed_mps, &a.footprint(), a.speed_mps()));
         close_run = if close { close_run + 1 } else { 0 };
         close_follower |= close_run >= CLOSE_FOLLOW_FRAMES;
     }
@@ -291,4 +304,106 @@ pub fn set_stats(set: &SceneSet, mut progress: impl FnMut(usize)) -> Result<SetS
         Ok(())
     })?;
     Ok(summarise(set.name(), &all))
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use super::*;
+    use crate::map::{Lane, MapData};
+    use crate::model::{AgentKind, AgentState, EgoState, Extent, Frame, LaneLight, SceneOrigin};
+
+    fn lane(id: u32, pts: Vec<Point>, control: TrafficControl, in_junction: bool) -> Lane {
+        Lane {
+            id: LaneId(id),
+            source_id: String::new(),
+            left_boundary: pts.clone(),
+            right_boundary: pts.clone(),
+            centerline: pts,
+            successors: vec![],
+            predecessors: vec![],
+            left_neighbours: vec![],
+            right_neighbours: vec![],
+            traffic_control: control,
+            in_junction,
+            speed_limit_mps: None,
+        }
+    }
+
+    /// A straight signalised approach (lane 0) along x; the ego drives it at `speeds`.
+    fn scene(speeds: &[f64], light: LightState, follower_gap: Option<f64>) -> Scene {
+        let map = Map::new(MapData {
+            id: "t".into(),
+            lanes: vec![lane(0, vec![Point::new(0.0, 0.0), Point::new(100.0, 0.0)], TrafficControl::Signal, false)],
+            crosswalks: vec![],
+            stop_lines: vec![],
+        });
+        let mut x = 60.0;
+        let frames = speeds
+            .iter()
+            .enumerate()
+            .map(|(k, &v)| {
+                x += v * 0.1;
+                let agents = follower_gap
+                    .map(|g| AgentState {
+                        track_id: 7,
+                        kind: AgentKind::Car,
+                        centroid: Point::new(x - 4.87 - g, 0.2),
+                        yaw_rad: 0.0,
+                        extent: Extent { length_m: 4.87, width_m: 1.85 },
+                        velocity_mps: Point::new(v, 0.0),
+                    })
+                    .into_iter()
+                    .collect();
+                Frame {
+                    timestamp_s: k as f64 * 0.1,
+                    ego: EgoState { position: Point::new(x, 0.0), yaw_rad: 0.0, speed_mps: v },
+                    agents,
+                    traffic_lights: vec![LaneLight { lane: LaneId(0), state: light }],
+                }
+            })
+            .collect();
+        Scene {
+            id: "t".into(),
+            origin: SceneOrigin::Log { dataset: "test".into(), file: String::new() },
+            dt_s: 0.1,
+            ego_extent: Extent::L5KIT_EGO,
+            map: Arc::new(map),
+            frames,
+        }
+    }
+
+    #[test]
+    fn red_light_stop_needs_a_red_light_and_a_stop() {
+        let stop: Vec<f64> = (0..40).map(|k| if k < 20 { 5.0 - 0.25 * k as f64 } else { 0.0 }).collect();
+        assert!(scene_events(&scene(&stop, LightState::Red, None)).red_light_stop);
+        assert!(!scene_events(&scene(&stop, LightState::Green, None)).red_light_stop);
+        assert!(!scene_events(&scene(&[6.0; 40], LightState::Red, None)).red_light_stop);
+    }
+
+    #[test]
+    fn close_following_and_collisions_are_detected() {
+        let ev = scene_events(&scene(&[8.0; 30], LightState::Green, Some(4.0)));
+        assert!(ev.close_follower && ev.log_collisions == 0);
+        let ev = scene_events(&scene(&[8.0; 30], LightState::Green, Some(30.0)));
+        assert!(!ev.close_follower);
+        let ev = scene_events(&scene(&[8.0; 15], LightState::Green, Some(4.0)));
+        assert!(!ev.close_follower, "too short to count");
+        let ev = scene_events(&scene(&[8.0; 30], LightState::Green, Some(-1.0)));
+        assert_eq!(ev.log_collisions, 30);
+    }
+
+    #[test]
+    fn p99_and_hash_summarise_in_order() {
+        let a = scene_stats(&scene(&[8.0; 30], LightState::Green, None));
+        let mut b = scene_stats(&scene(&[4.0; 30], LightState::Red, None));
+        b.ego_accel_abs_mps2[3] = 10.0;
+        let ab = summarise("x".into(), &[a.clone(), b.clone()]);
+        let ba = summarise("x".into(), &[b, a]);
+        assert_ne!(ab.set_hash, ba.set_hash, "order is part of the set");
+        assert_eq!(ab.scenes, 2);
+        assert!((ab.ego_speed_mps_mean - 6.0).abs() < 1e-9);
+        assert!(ab.ego_accel_abs_p99_mps2 < 10.0, "one outlier in 58 is above the 99th percentile");
+    }
 }

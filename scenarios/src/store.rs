@@ -138,9 +138,7 @@ impl SceneWriter {
             log_time: time_ns,
             publish_time: time_ns,
         };
-        self.writer
-            .write_to_known_channel(&header, data)
-            .map_err(|e| corrupt(&self.tmp, format!("writing MCAP: {e}")))
+        self.writer.write_to_known_channel(&header, data).map_err(|e| corrupt(&self.tmp, format!("writing MCAP: {e}")))
     }
 
     /// Appends one scene (and its map, the first time that map is seen).
@@ -174,7 +172,9 @@ impl SceneWriter {
         meta.insert("format_version".to_string(), STORE_FORMAT_VERSION.to_string());
         meta.insert("scenes".to_string(), self.scenes.to_string());
         let err = |e: mcap::McapError| corrupt(&self.tmp, format!("writing MCAP: {e}"));
-        self.writer.write_metadata(&mcap::records::Metadata { name: "bench.scene_set".into(), metadata: meta }).map_err(err)?;
+        self.writer
+            .write_metadata(&mcap::records::Metadata { name: "bench.scene_set".into(), metadata: meta })
+            .map_err(err)?;
         self.writer.finish().map_err(err)?;
         let inner = self.writer.into_inner();
         let file = inner.into_inner().map_err(|e| SceneError::Io { path: self.tmp.clone(), source: e.into_error() })?;
@@ -231,24 +231,34 @@ pub fn read_scenes(path: &Path, mut visit: impl FnMut(Scene) -> Result<(), Scene
     let mut maps: HashMap<String, Arc<Map>> = HashMap::new();
     let mut current: Option<(SceneHeader, Vec<Frame>)> = None;
     let mut done = 0usize;
-    let mut finish = |cur: Option<(SceneHeader, Vec<Frame>)>, maps: &HashMap<String, Arc<Map>>, done: &mut usize| -> Result<(), SceneError> {
+    let mut finish = |cur: Option<(SceneHeader, Vec<Frame>)>,
+                      maps: &HashMap<String, Arc<Map>>,
+                      done: &mut usize|
+     -> Result<(), SceneError> {
         let Some((h, frames)) = cur else { return Ok(()) };
         if frames.len() != h.frames {
-            return Err(corrupt(path, format!("scene `{}` has {} of its {} frames; the file may be truncated", h.id, frames.len(), h.frames)));
+            return Err(corrupt(
+                path,
+                format!("scene `{}` has {} of its {} frames; the file may be truncated", h.id, frames.len(), h.frames),
+            ));
         }
-        let map = maps
-            .get(&h.map_id)
-            .cloned()
-            .ok_or_else(|| corrupt(path, format!("scene `{}` uses map `{}`, which the file does not hold", h.id, h.map_id)))?;
+        let map = maps.get(&h.map_id).cloned().ok_or_else(|| {
+            corrupt(path, format!("scene `{}` uses map `{}`, which the file does not hold", h.id, h.map_id))
+        })?;
         *done += 1;
         visit(Scene { id: h.id, origin: h.origin, dt_s: h.dt_s, ego_extent: h.ego_extent, map, frames })
     };
     for (n, msg) in stream.enumerate() {
         let msg = msg.map_err(|e| {
-            let at = current.as_ref().map(|(h, f)| format!(" in scene `{}` after frame {}", h.id, f.len())).unwrap_or_default();
+            let at = current
+                .as_ref()
+                .map(|(h, f)| format!(" in scene `{}` after frame {}", h.id, f.len()))
+                .unwrap_or_default();
             corrupt(path, format!("MCAP message {n}{at}: {e}; the file may be truncated or damaged"))
         })?;
-        let what = |e: serde_json::Error, rec: &str| corrupt(path, format!("message {n} on {}: bad {rec} record: {e}", msg.channel.topic));
+        let what = |e: serde_json::Error, rec: &str| {
+            corrupt(path, format!("message {n} on {}: bad {rec} record: {e}", msg.channel.topic))
+        };
         match msg.channel.topic.as_str() {
             TOPIC_MAP => {
                 let map: Map = serde_json::from_slice(&msg.data).map_err(|e| what(e, "map"))?;
@@ -263,12 +273,21 @@ pub fn read_scenes(path: &Path, mut visit: impl FnMut(Scene) -> Result<(), Scene
             TOPIC_FRAME => {
                 let rec: FrameRecord = serde_json::from_slice(&msg.data).map_err(|e| what(e, "frame"))?;
                 let Some((h, frames)) = current.as_mut() else {
-                    return Err(corrupt(path, format!("message {n}: frame of scene `{}` before any scene header", rec.scene)));
+                    return Err(corrupt(
+                        path,
+                        format!("message {n}: frame of scene `{}` before any scene header", rec.scene),
+                    ));
                 };
                 if rec.scene != h.id || rec.index != frames.len() {
                     return Err(corrupt(
                         path,
-                        format!("message {n}: expected frame {} of scene `{}`, found frame {} of `{}`", frames.len(), h.id, rec.index, rec.scene),
+                        format!(
+                            "message {n}: expected frame {} of scene `{}`, found frame {} of `{}`",
+                            frames.len(),
+                            h.id,
+                            rec.index,
+                            rec.scene
+                        ),
                     ));
                 }
                 frames.push(rec.frame);

@@ -101,16 +101,3 @@ pub use record::GenerationReport;
 pub fn generate_with_report(split: Split, index: u64) -> Result<(Scene, GenerationReport), SceneError> {
     record::generate_scene_with_report(split, index)
 }
-
-/// Runs the traffic of scene `index` for `seconds` and says why stopped vehicles are stopped.
-#[doc(hidden)]
-pub fn diagnose_traffic(split: Split, index: u64, seconds: f64) -> String {
-    let mut map_rng = crate::rng::Rng::new(crate::rng::mix_seed(&[GENERATOR_VERSION as u64, 1, split.map_seed(index)]));
-    let net = network::build(&mut map_rng);
-    let mut rng = crate::rng::Rng::new(1);
-    let mut t = traffic::Traffic::new(&net, &mut rng);
-    for _ in 0..(seconds / traffic::DT) as usize {
-        t.step();
-    }
-    format!("vehicles {} peds {}\n{}", t.vehicles.len(), t.peds.len(), t.diagnose())
-}

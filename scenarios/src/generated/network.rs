@@ -4,6 +4,8 @@
 //! connector lanes with their conflicts and priorities; crosswalks, stop lines, sidewalks and
 //! parking spots.
 
+#![allow(clippy::needless_range_loop)] // index loops over parallel tables read clearer here
+
 use crate::geometry::{point_in_polygon, wrap_angle, Path, Point};
 use crate::map::{Crosswalk, Lane, LaneId, MapData, StopLine, TrafficControl};
 use crate::model::LightState;
@@ -154,7 +156,7 @@ impl Road {
 #[derive(Clone, Debug)]
 pub(crate) enum Role {
     Road,
-    Connector { node: usize, from_arm: usize, to_arm: usize, movement: Movement },
+    Connector { from_arm: usize, movement: Movement },
 }
 
 /// A lane with what the traffic model needs beyond the map.
@@ -533,7 +535,7 @@ fn build_road_lanes(net: &mut Network) {
                     pts.reverse();
                 }
                 let (start, end) = if forward { (road.a, road.b) } else { (road.b, road.a) };
-                let end_arm = net.nodes[end].arms.iter().position(|a| a.road == r && a.at_start == !forward);
+                let end_arm = net.nodes[end].arms.iter().position(|a| a.road == r && a.at_start != forward);
                 let exits_map = matches!(net.nodes[end].control, Control::Terminal);
                 let control = match &net.nodes[end].control {
                     Control::Terminal => TrafficControl::None,
@@ -589,7 +591,11 @@ fn build_crosswalks(net: &mut Network) {
             let road = &net.roads[arm.road];
             let len = road.centre.length();
             let sb = net.nodes[n].setback;
-            let centre_s = if arm.at_start { sb - 1.0 - 0.5 * CROSSWALK_WIDTH_M } else { len - (sb - 1.0 - 0.5 * CROSSWALK_WIDTH_M) };
+            let centre_s = if arm.at_start {
+                sb - 1.0 - 0.5 * CROSSWALK_WIDTH_M
+            } else {
+                len - (sb - 1.0 - 0.5 * CROSSWALK_WIDTH_M)
+            };
             let (c, left) = road.offset_point(centre_s);
             let along = left.perp_left() * -1.0; // a→b direction
             let (kl, kr) = (road.kerb(false, lane_w) + 0.5, road.kerb(true, lane_w) + 0.5);
@@ -682,7 +688,7 @@ fn build_connectors(net: &mut Network) {
                     let id = net.lanes.len() as u32;
                     net.lanes.push(SimLane {
                         path,
-                        role: Role::Connector { node: n, from_arm: from, to_arm: to, movement },
+                        role: Role::Connector { from_arm: from, movement },
                         speed_limit: limit,
                         end_node: None,
                         exits_map: false,
@@ -708,9 +714,8 @@ fn build_connectors(net: &mut Network) {
                 resample(p, 0.0, p.length(), 1.0).into_iter().map(|(_, q, _)| q).collect()
             })
             .collect();
-        let source = |net: &Network, c: u32| -> u32 {
-            net.lanes.iter().position(|l| l.connectors.contains(&c)).unwrap() as u32
-        };
+        let source =
+            |net: &Network, c: u32| -> u32 { net.lanes.iter().position(|l| l.connectors.contains(&c)).unwrap() as u32 };
         let sources: Vec<u32> = made.iter().map(|c| source(net, *c)).collect();
         for x in 0..made.len() {
             for y in x + 1..made.len() {
@@ -772,17 +777,23 @@ fn build_sidewalks(net: &mut Network) {
     for r in 0..net.roads.len() {
         let road = net.roads[r].clone();
         let len = road.centre.length();
-        let cw_centre = |node: &Node| if node.setback > 0.0 { node.setback - 1.0 - 0.5 * CROSSWALK_WIDTH_M } else { 0.0 };
+        let cw_centre =
+            |node: &Node| if node.setback > 0.0 { node.setback - 1.0 - 0.5 * CROSSWALK_WIDTH_M } else { 0.0 };
         let (sa, sb) = (cw_centre(&net.nodes[road.a]), len - cw_centre(&net.nodes[road.b]));
         for side in 0..2 {
             let off = road.kerb(side == 1, lane_w) + SIDEWALK_OFFSET_M;
             let sign = if side == 0 { 1.0 } else { -1.0 };
-            let pts: Vec<Point> = resample(&road.centre, sa, sb, 4.0).into_iter().map(|(_, p, l)| p + l * (sign * off)).collect();
+            let pts: Vec<Point> =
+                resample(&road.centre, sa, sb, 4.0).into_iter().map(|(_, p, l)| p + l * (sign * off)).collect();
             for end in 0..2 {
                 end_id[r][side][end] = end_points.len();
                 end_points.push(if end == 0 { pts[0] } else { *pts.last().unwrap() });
             }
-            net.legs.push(PedLeg { ends: [end_id[r][side][0], end_id[r][side][1]], path: Path::new(pts), crossing: None });
+            net.legs.push(PedLeg {
+                ends: [end_id[r][side][0], end_id[r][side][1]],
+                path: Path::new(pts),
+                crossing: None,
+            });
         }
     }
     for n in 0..net.nodes.len() {
@@ -856,7 +867,13 @@ mod tests {
 
     #[test]
     fn signal_plan_cycles_green_yellow_red_and_predicts_green() {
-        let plan = SignalPlan { phases: vec![vec![0, 2], vec![1]], green_s: vec![20.0, 10.0], yellow_s: 4.0, all_red_s: 2.0, offset_s: 0.0 };
+        let plan = SignalPlan {
+            phases: vec![vec![0, 2], vec![1]],
+            green_s: vec![20.0, 10.0],
+            yellow_s: 4.0,
+            all_red_s: 2.0,
+            offset_s: 0.0,
+        };
         assert_eq!(plan.light(0, 5.0), LightState::Green);
         assert_eq!(plan.light(2, 21.0), LightState::Yellow);
         assert_eq!(plan.light(0, 25.0), LightState::Red);

@@ -92,7 +92,12 @@ pub(crate) fn generate_scene_with_report(split: Split, index: u64) -> Result<(Sc
     Err(SceneError::Generation { split: split.name().into(), index, reason: "no driver made a valid ego log".into() })
 }
 
-fn run_and_record(net: &Network, map: &Arc<Map>, rng: &mut Rng, wanted: &'static str) -> Option<(Vec<Frame>, Extent, GenerationReport)> {
+fn run_and_record(
+    net: &Network,
+    map: &Arc<Map>,
+    rng: &mut Rng,
+    wanted: &'static str,
+) -> Option<(Vec<Frame>, Extent, GenerationReport)> {
     let mut traffic = Traffic::new(net, rng);
     let warmup_steps = (WARMUP_S / DT).round() as usize;
     for _ in 0..warmup_steps {
@@ -108,7 +113,13 @@ fn run_and_record(net: &Network, map: &Arc<Map>, rng: &mut Rng, wanted: &'static
         .iter()
         .map(|p| {
             let (kind, extent) = if rng.chance(0.9) {
-                (AgentKind::Car, Extent { length_m: rng.normal_clamped(4.6, 0.3, 3.9, 5.3), width_m: rng.normal_clamped(1.85, 0.08, 1.65, 2.0) })
+                (
+                    AgentKind::Car,
+                    Extent {
+                        length_m: rng.normal_clamped(4.6, 0.3, 3.9, 5.3),
+                        width_m: rng.normal_clamped(1.85, 0.08, 1.65, 2.0),
+                    },
+                )
             } else {
                 (AgentKind::Truck, Extent { length_m: rng.uniform(5.8, 6.4), width_m: 2.1 })
             };
@@ -125,9 +136,14 @@ fn run_and_record(net: &Network, map: &Arc<Map>, rng: &mut Rng, wanted: &'static
             traffic.step();
         }
         let mut snaps: Vec<Snap> = Vec::with_capacity(traffic.vehicles.len() + traffic.peds.len() + parked.len());
-        snaps.extend(
-            traffic.vehicles.iter().map(|v| Snap { id: v.id, kind: v.kind, extent: v.extent, pos: v.pos, yaw: v.yaw, speed: v.v }),
-        );
+        snaps.extend(traffic.vehicles.iter().map(|v| Snap {
+            id: v.id,
+            kind: v.kind,
+            extent: v.extent,
+            pos: v.pos,
+            yaw: v.yaw,
+            speed: v.v,
+        }));
         snaps.extend(traffic.peds.iter().map(|p| Snap {
             id: p.id,
             kind: AgentKind::Pedestrian,
@@ -156,16 +172,20 @@ fn run_and_record(net: &Network, map: &Arc<Map>, rng: &mut Rng, wanted: &'static
         .vehicles
         .iter()
         .filter(|v| at_start.contains(&v.id) && last.contains(&v.id))
-        .map(|v| Candidate { id: v.id, extent: v.extent, red_stop: v.red_stop, turned: v.turned, lane_changes: v.lane_changes })
+        .map(|v| Candidate {
+            id: v.id,
+            extent: v.extent,
+            red_stop: v.red_stop,
+            turned: v.turned,
+            lane_changes: v.lane_changes,
+        })
         .collect();
     // A deterministic shuffle, so the ego is not always the oldest car.
     for i in (1..candidates.len()).rev() {
         let j = rng.below(i + 1);
         candidates.swap(i, j);
     }
-    let series = |id: u64| -> Vec<Snap> {
-        frames.iter().map(|f| *f.iter().find(|s| s.id == id).unwrap()).collect()
-    };
+    let series = |id: u64| -> Vec<Snap> { frames.iter().map(|f| *f.iter().find(|s| s.id == id).unwrap()).collect() };
     // Candidates whose simulated history suggests the wanted event are tried first; each is
     // judged by the same detectors `bench scenes stats` uses, on the scene it would make.
     let hint = |c: &Candidate| match wanted {
@@ -222,7 +242,11 @@ fn run_and_record(net: &Network, map: &Arc<Map>, rng: &mut Rng, wanted: &'static
             }
         }
     }
-    Some((out, extent, GenerationReport { attempts: 0, ego_track: ego_id, wanted, wanted_met: met, agent_overlaps: overlaps }))
+    Some((
+        out,
+        extent,
+        GenerationReport { attempts: 0, ego_track: ego_id, wanted, wanted_met: met, agent_overlaps: overlaps },
+    ))
 }
 
 /// The frames of the scene in which `ego_id` is the ego.
@@ -241,7 +265,10 @@ fn scene_frames(frames: &[Vec<Snap>], lights: &[Vec<LaneLight>], ego: &[Snap], e
                     centroid: s.pos,
                     yaw_rad: s.yaw,
                     extent: s.extent,
-                    velocity_mps: Point::new(quantise(s.speed * s.yaw.cos(), 1e-3), quantise(s.speed * s.yaw.sin(), 1e-3)),
+                    velocity_mps: Point::new(
+                        quantise(s.speed * s.yaw.cos(), 1e-3),
+                        quantise(s.speed * s.yaw.sin(), 1e-3),
+                    ),
                 })
                 .collect();
             Frame {

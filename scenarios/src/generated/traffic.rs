@@ -206,7 +206,9 @@ impl<'n> Traffic<'n> {
         }
         let walk_len: f64 = net.legs.iter().filter(|l| l.crossing.is_none()).map(|l| l.path.length()).sum();
         let n_peds = (walk_len / rng.uniform(5.0, 10.0)) as usize;
-        let sidewalks: Vec<usize> = (0..net.legs.len()).filter(|&i| net.legs[i].crossing.is_none() && net.legs[i].path.length() > 10.0).collect();
+        let sidewalks: Vec<usize> = (0..net.legs.len())
+            .filter(|&i| net.legs[i].crossing.is_none() && net.legs[i].path.length() > 10.0)
+            .collect();
         for _ in 0..n_peds {
             let leg = sidewalks[tr.rng.below(sidewalks.len())];
             let s = tr.rng.uniform(0.0, net.legs[leg].path.length());
@@ -493,13 +495,11 @@ impl<'n> Traffic<'n> {
                     Some(LightState::Yellow) => must_stop = d_end > v.v * v.v / (2.0 * B_YELLOW),
                     _ => {}
                 },
-                TrafficControl::Stop => {
-                    if !v.stopped_at_sign {
-                        must_stop = d_end > -0.5;
-                        if v.v < 0.3 && d_end < 3.0 {
-                            self.vehicles[i].stopped_at_sign = true;
-                            must_stop = false;
-                        }
+                TrafficControl::Stop if !v.stopped_at_sign => {
+                    must_stop = d_end > -0.5;
+                    if v.v < 0.3 && d_end < 3.0 {
+                        self.vehicles[i].stopped_at_sign = true;
+                        must_stop = false;
                     }
                 }
                 _ => {}
@@ -583,7 +583,7 @@ impl<'n> Traffic<'n> {
             return;
         }
         let slow_leader = leader.is_some_and(|(gap, vl)| gap < 50.0 && vl < v0 - 2.0);
-        if !mandatory && !(slow_leader && self.rng.chance(0.15)) {
+        if !(mandatory || slow_leader && self.rng.chance(0.15)) {
             return;
         }
         for target in [lane.left, lane.right].into_iter().flatten() {
@@ -591,7 +591,7 @@ impl<'n> Traffic<'n> {
             if v.movement.is_some() && next.is_none() {
                 continue;
             }
-            let st = v.s * self.lane_len(target) / len;
+            let (st, lateral) = self.net.lanes[target as usize].path.project(v.pos);
             let ahead_t = [next, next.map(|c| self.net.connector_exit(c))];
             let lead_t = self.leader_from(i as u32, target, st, ahead_t);
             let need_front = v.driver.s0 + 0.6 * v.v;
@@ -618,7 +618,7 @@ impl<'n> Traffic<'n> {
                 from: veh.lane,
                 s_start: st,
                 dist: lc_dist,
-                offset0: if left { -self.net.lane_w } else { self.net.lane_w },
+                offset0: if left { -lateral } else { lateral },
             });
             veh.lane = target;
             veh.seg = 0;
@@ -693,7 +693,10 @@ impl<'n> Traffic<'n> {
                         self.reservations[c as usize] += 1;
                         v.reserved = Some(c);
                     }
-                    if matches!(self.net.lanes[c as usize].role, Role::Connector { movement: Movement::Left | Movement::Right, .. }) {
+                    if matches!(
+                        self.net.lanes[c as usize].role,
+                        Role::Connector { movement: Movement::Left | Movement::Right, .. }
+                    ) {
                         v.turned = true;
                     }
                     v.lane = c;
@@ -902,56 +905,5 @@ impl<'n> Traffic<'n> {
                 p.yaw = if p.forward { pose.heading } else { wrap_angle(pose.heading + std::f64::consts::PI) };
             }
         }
-    }
-}
-
-impl Traffic<'_> {
-    /// Why stopped vehicles are stopped (development aid).
-    #[doc(hidden)]
-    pub fn diagnose(&mut self) -> String {
-        self.rebuild_occupancy();
-        self.update_crosswalks();
-        let mut c = std::collections::BTreeMap::<String, usize>::new();
-        for i in 0..self.vehicles.len() {
-            let v = &self.vehicles[i];
-            if v.v > 0.2 {
-                *c.entry("moving".into()).or_default() += 1;
-                continue;
-            }
-            let lane = &self.net.lanes[v.lane as usize];
-            let ahead = self.ahead(v);
-            let leader = self.leader_from(i as u32, v.lane, v.s, ahead);
-            if leader.is_some_and(|(g, _)| g < 6.0) {
-                *c.entry("queued".into()).or_default() += 1;
-                continue;
-            }
-            let key = match lane.role {
-                Role::Connector { .. } => "on_connector".to_string(),
-                Role::Road => {
-                    let d_end = self.lane_len(v.lane) - v.s - 0.5 * v.extent.length_m;
-                    match v.next {
-                        None => format!("no_next(movement {:?}, d_end {:.0})", v.movement, d_end),
-                        Some(cn) => {
-                            let l = &self.net.lanes[cn as usize];
-                            let conflict = l.conflicts.iter().any(|q| self.reservations[*q as usize] > 0);
-                            let cw = l.crossings.iter().any(|(cw, _, _)| self.crosswalk_busy[*cw]);
-                            let ok = self.can_reserve(i as u32, cn);
-                            format!("at_line(ctl {:?}, light {:?}, res {}, conflict {conflict}, cw {cw}, can {ok}, d {:.0})", lane.control, self.net.light(v.lane, self.t), v.reserved.is_some(), d_end)
-                        }
-                    }
-                }
-            };
-            *c.entry(key).or_default() += 1;
-        }
-        let mut holders = std::collections::BTreeMap::<String, usize>::new();
-        for v in &self.vehicles {
-            if let Some(r) = v.reserved {
-                let where_ = if v.lane == r { "on_conn" } else if v.lane == self.source_of[r as usize] { "before" } else { "after" };
-                let d = if v.lane == r { v.s } else { self.lane_len(v.lane) - v.s };
-                *holders.entry(format!("{where_} v={:.1} d={:.0}", v.v, d)).or_default() += 1;
-            }
-        }
-        let total: u32 = self.reservations.iter().map(|x| *x as u32).sum();
-        format!("{c:#?}\nreservations {total}\n{holders:#?}")
     }
 }
