@@ -30,6 +30,51 @@ enum Command {
     /// Make, describe, store and look at scene sets.
     #[command(subcommand)]
     Scenes(ScenesCommand),
+    /// Run planners in closed loop over a scene set and seeds; write per-unit results and summary.json.
+    Run(RunArgs),
+    /// Score a given ego trajectory on one scene with the metrics of a run.
+    Score(ScoreArgs),
+}
+
+#[derive(Args, Debug)]
+struct RunArgs {
+    /// Planners: names separated by commas, `baselines`, or `all` (the six learned planners).
+    #[arg(long)]
+    planners: String,
+    /// Number of seeds (0, 1, …, N−1).
+    #[arg(long, default_value_t = 3)]
+    seeds: u64,
+    /// Scene set: `heldout`, `train`, or an MCAP scene file.
+    #[arg(long, default_value = "heldout")]
+    scenes: String,
+    /// Use only the first N scenes of the set.
+    #[arg(long)]
+    count: Option<usize>,
+    /// Run directory (created; a rerun resumes it).
+    #[arg(long)]
+    out: PathBuf,
+    /// Kinematic limits: `default` (45°/s, 6 m/s²) or `l5kit` (its per-step bounds, 60 m/s²).
+    #[arg(long, default_value = "default")]
+    kinematics: String,
+    /// Longest a planner may take for one lockstep call, s.
+    #[arg(long, default_value_t = 10.0)]
+    step_budget_s: f64,
+}
+
+#[derive(Args, Debug)]
+struct ScoreArgs {
+    /// Scene set: `heldout`, `train`, or an MCAP scene file.
+    #[arg(long, default_value = "heldout")]
+    scenes: String,
+    /// Scene index within the set.
+    #[arg(long)]
+    scene: usize,
+    /// JSON file `{"x": [...], "y": [...], "yaw": [...]}`: world poses, one per frame from frame 0.
+    #[arg(long)]
+    trajectory: PathBuf,
+    /// Print JSON (the only output format for now).
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -115,7 +160,185 @@ fn main() -> Result<()> {
     let cache = cli.cache_dir.clone().unwrap_or_else(set::default_cache_dir);
     match cli.command {
         Command::Scenes(cmd) => scenes(cmd, cache),
+        Command::Run(args) => run(args, cache),
+        Command::Score(args) => score(args, cache),
     }
+}
+
+/// A scene set named on the command line of `run` and `score`.
+fn named_set(name: &str, count: Option<usize>, cache: PathBuf) -> Result<SceneSet> {
+    Ok(match name {
+        "heldout" | "train" => {
+            let split: Split = name.parse().map_err(anyhow::Error::msg)?;
+            let s = SceneSet::generated(split, count);
+            if split == Split::Train {
+                s.with_cache(cache)
+            } else {
+                s
+            }
+        }
+        path => {
+            if count.is_some() {
+                bail!("--count applies to generated sets only");
+            }
+            SceneSet::file(path)
+        }
+    })
+}
+
+fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
+    let names = planners::expand(&a.planners)?;
+    if names.is_empty() {
+        bail!("--planners names no planner");
+    }
+    let limits = match a.kinematics.as_str() {
+        "default" => harness::kinematics::KinematicLimits::DEFAULT,
+        "l5kit" => harness::kinematics::KinematicLimits::L5KIT_PARITY,
+        other => bail!("unknown --kinematics `{other}` (expected `default` or `l5kit`)"),
+    };
+    let set = named_set(&a.scenes, a.count, cache)?;
+    let scenes = set.load_all()?;
+    if scenes.is_empty() {
+        bail!("the scene set {} is empty", set.name());
+    }
+    let seeds: Vec<u64> = (0..a.seeds).collect();
+    let spec = harness::experiment::RunSpec {
+        dir: &a.out,
+        set_name: set.name(),
+        set_hash: stats::set_hash(&scenes),
+        scenes: &scenes,
+        planners: &names,
+        seeds: &seeds,
+        config: harness::runner::SimConfig { limits, step_budget: std::time::Duration::from_secs_f64(a.step_budget_s) },
+        command: std::env::args().collect(),
+    };
+    let frames_per_unit: usize = scenes.iter().map(|s| s.frames.len().saturating_sub(1)).sum();
+    let total = frames_per_unit * names.len() * seeds.len();
+    let bar = ProgressBar::new(total as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{msg:28} [{bar:30}] {percent}% of scene-frames, {elapsed} elapsed, ETA {eta}")
+            .expect("valid progress template")
+            .progress_chars("=> "),
+    );
+    // Units started so far; both callbacks read it, so it lives in a Cell.
+    let units_done = std::cell::Cell::new(0usize);
+    let summary = harness::experiment::run(
+        &spec,
+        &|n| planners::create(n),
+        |name, seed, status| {
+            bar.set_position((units_done.get() * frames_per_unit) as u64);
+            units_done.set(units_done.get() + 1);
+            let verb = if *status == harness::experiment::UnitStatus::Resumed { "resumed" } else { "running" };
+            bar.set_message(format!("{verb} {name} seed {seed}"));
+        },
+        |n| bar.set_position((units_done.get().saturating_sub(1) * frames_per_unit + n) as u64),
+    )?;
+    bar.finish_and_clear();
+    print_summary(&summary, &names);
+    let failures = summary["planner_failures"].as_array().map(Vec::len).unwrap_or(0);
+    if failures > 0 {
+        println!("{failures} scene(s) failed in the planner; see planner_failures in summary.json");
+    }
+    println!("wrote {}", a.out.join("summary.json").display());
+    Ok(())
+}
+
+fn print_summary(summary: &serde_json::Value, names: &[String]) {
+    let cols = [
+        ("ade_m", "ADE m"),
+        ("d2r_mean_m", "D2R m"),
+        ("d2r_fail", "D2R≥4"),
+        ("cl_frames", "μCL"),
+        ("cl_fail", "CL≥1"),
+        ("acc_abs_mean_mps2", "ACC"),
+        ("acc_over_2_pct", "ACC≥2 %"),
+        ("failure", "Failure"),
+        ("failed_scenes_unique", "failed scenes"),
+    ];
+    print!("{:20}", "planner");
+    for (_, h) in cols {
+        print!(" {h:>16}");
+    }
+    println!();
+    for n in names {
+        print!("{n:20}");
+        for (k, _) in cols {
+            let v = &summary["planners"][n][k];
+            let mean = v["mean"].as_f64().unwrap_or(f64::NAN);
+            match v["std"].as_f64() {
+                Some(sd) => print!(" {:>16}", format!("{mean:.2} ± {sd:.2}")),
+                None => print!(" {mean:>16.2}"),
+            }
+        }
+        println!();
+    }
+}
+
+#[derive(serde::Deserialize)]
+struct TrajectoryFile {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    yaw: Vec<f64>,
+}
+
+fn score(a: ScoreArgs, cache: PathBuf) -> Result<()> {
+    let set = named_set(&a.scenes, None, cache)?;
+    let scene = match &set {
+        SceneSet::Generated { split, count, .. } if a.scene < *count => {
+            scenarios::generated::generate(*split, a.scene as u64)?
+        }
+        SceneSet::Generated { count, .. } => bail!("scene index {} is outside the set ({count} scenes)", a.scene),
+        SceneSet::File(_) => set
+            .load_all()?
+            .into_iter()
+            .nth(a.scene)
+            .with_context(|| format!("scene index {} is outside {}", a.scene, set.name()))?,
+    };
+    let text = std::fs::read_to_string(&a.trajectory).with_context(|| format!("reading {}", a.trajectory.display()))?;
+    let t: TrajectoryFile = serde_json::from_str(&text).with_context(|| {
+        format!("{}: expected {{\"x\": [...], \"y\": [...], \"yaw\": [...]}}", a.trajectory.display())
+    })?;
+    let n = scene.frames.len();
+    if t.x.len() != n || t.y.len() != n || t.yaw.len() != n {
+        bail!(
+            "{}: scene {} has {n} frames, the trajectory has x {}, y {}, yaw {} values",
+            a.trajectory.display(),
+            scene.id,
+            t.x.len(),
+            t.y.len(),
+            t.yaw.len()
+        );
+    }
+    if let Some(i) = (0..n).find(|&i| !(t.x[i].is_finite() && t.y[i].is_finite() && t.yaw[i].is_finite())) {
+        bail!("{}: pose {i} is not finite", a.trajectory.display());
+    }
+    let poses: Vec<harness::kinematics::EgoPose> = (0..n)
+        .map(|i| harness::kinematics::EgoPose {
+            position: scenarios::Point::new(t.x[i], t.y[i]),
+            yaw_rad: t.yaw[i],
+            speed_mps: 0.0,
+        })
+        .collect();
+    let (frames, m) = harness::metrics::score(&scene, &poses);
+    let frames: Vec<serde_json::Value> = frames
+        .iter()
+        .map(|f| {
+            serde_json::json!({
+                "collision": f.collision.map(|c| c.name()).unwrap_or("none"),
+                "collision_track_id": f.collision_track_id,
+                "displacement_m": f.displacement_m,
+                "d2r_m": f.d2r_m,
+                "speed_mps": f.speed_mps,
+                "accel_mps2": f.accel_mps2,
+            })
+        })
+        .collect();
+    let mut summary = serde_json::to_value(&m)?;
+    summary["failure"] = m.failure().into();
+    summary["scene_id"] = scene.id.clone().into();
+    let _ = a.json;
+    println!("{}", serde_json::json!({ "frames": frames, "summary": summary }));
+    Ok(())
 }
 
 fn resolve(args: &SetArgs, cache: PathBuf) -> Result<SceneSet> {

@@ -116,3 +116,134 @@ fn render_writes_a_top_view() {
         bench(&["scenes", "render", "--set", "heldout", "--index", "100", "--out", svg.to_str().unwrap()], dir.path());
     assert!(!out.status.success());
 }
+
+#[test]
+fn baselines_on_the_heldout_set() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let text = ok(
+        &[
+            "run",
+            "--planners",
+            "log-replay,constant-velocity,idm",
+            "--seeds",
+            "1",
+            "--scenes",
+            "heldout",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        dir.path(),
+    );
+    assert!(text.contains("log-replay") && text.contains("summary.json"), "{text}");
+    let summary: Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let get =
+        |p: &str, k: &str| summary["planners"][p][k]["mean"].as_f64().unwrap_or_else(|| panic!("{p}.{k} in {summary}"));
+    for k in
+        ["ade_m", "d2r_mean_m", "d2r_fail", "cl_frames", "cl_fail", "failure", "failed_scenes_unique", "planner_errors"]
+    {
+        assert_eq!(get("log-replay", k), 0.0, "log-replay {k}");
+    }
+    assert!(get("constant-velocity", "failure") > 0.0);
+    assert!(get("idm", "failure") > 0.0);
+    assert_ne!(summary["planners"]["idm"], summary["planners"]["constant-velocity"]);
+    assert_eq!(summary["manifest"]["scenes"]["count"], 100);
+    for unit in ["log-replay-seed0", "constant-velocity-seed0", "idm-seed0"] {
+        assert!(out.join("units").join(format!("{unit}.scenes.parquet")).exists());
+        assert!(out.join("units").join(format!("{unit}.frames.parquet")).exists());
+    }
+}
+
+#[test]
+fn a_killed_run_resumes_to_the_same_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let args = |out: &Path| -> Vec<String> {
+        [
+            "run",
+            "--planners",
+            "constant-velocity,idm",
+            "--seeds",
+            "2",
+            "--scenes",
+            "heldout",
+            "--count",
+            "12",
+            "--out",
+            out.to_str().unwrap(),
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
+    };
+    let mut child =
+        Command::new(env!("CARGO_BIN_EXE_bench")).args(args(&a)).env("BENCH_CACHE_DIR", dir.path()).spawn().unwrap();
+    let first = a.join("units").join("constant-velocity-seed0.scenes.parquet");
+    let started = std::time::Instant::now();
+    while !first.exists() && started.elapsed() < std::time::Duration::from_secs(120) {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(first.exists(), "the first unit never finished");
+    let resumed_args: Vec<String> = args(&a);
+    let argv: Vec<&str> = resumed_args.iter().map(String::as_str).collect();
+    ok(&argv, dir.path());
+    let fresh_args: Vec<String> = args(&b);
+    let argv: Vec<&str> = fresh_args.iter().map(String::as_str).collect();
+    ok(&argv, dir.path());
+    let read = |d: &Path| -> Value {
+        serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap()
+    };
+    assert_eq!(read(&a)["planners"], read(&b)["planners"]);
+    for unit in ["constant-velocity-seed0", "constant-velocity-seed1", "idm-seed0", "idm-seed1"] {
+        let f = format!("units/{unit}.scenes.parquet");
+        assert_eq!(std::fs::read(a.join(&f)).unwrap(), std::fs::read(b.join(&f)).unwrap(), "{unit} differs");
+    }
+}
+
+#[test]
+fn score_a_given_trajectory() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scenarios::generated::generate(scenarios::generated::Split::Heldout, 3).unwrap();
+    let write = |name: &str, shift: f64| {
+        let f = dir.path().join(name);
+        let (mut x, mut y, mut yaw) = (vec![], vec![], vec![]);
+        for fr in &scene.frames {
+            let left = scenarios::Point::from_heading(fr.ego.yaw_rad).perp_left();
+            x.push(fr.ego.position.x + left.x * shift);
+            y.push(fr.ego.position.y + left.y * shift);
+            yaw.push(fr.ego.yaw_rad);
+        }
+        std::fs::write(&f, serde_json::json!({"x": x, "y": y, "yaw": yaw}).to_string()).unwrap();
+        f
+    };
+    let run = |f: &Path| -> Value {
+        serde_json::from_str(&ok(
+            &["score", "--scenes", "heldout", "--scene", "3", "--trajectory", f.to_str().unwrap(), "--json"],
+            dir.path(),
+        ))
+        .unwrap()
+    };
+    let log = run(&write("log.json", 0.0));
+    let frames = log["frames"].as_array().unwrap();
+    assert_eq!(frames.len(), 248);
+    assert!(frames.iter().all(|f| f["collision"] == "none" && f["displacement_m"] == 0.0));
+    assert_eq!(frames[197]["d2r_m"], 0.0);
+    assert!(frames[198]["d2r_m"].is_null(), "only the first 80% (198 frames) are scored");
+    assert_eq!(log["summary"]["failure"], 0);
+    let shifted = run(&write("left.json", 1.0));
+    for f in shifted["frames"].as_array().unwrap() {
+        assert!((f["displacement_m"].as_f64().unwrap() - 1.0).abs() < 1e-6);
+        if let Some(d) = f["d2r_m"].as_f64() {
+            assert!(d <= 1.0 + 1e-6 && d > 0.0, "d2r {d}");
+        }
+    }
+    let bad = write("short.json", 0.0);
+    let text = std::fs::read_to_string(&bad).unwrap().replacen("[", "[1.0,", 1);
+    std::fs::write(&bad, text).unwrap();
+    let out =
+        bench(&["score", "--scenes", "heldout", "--scene", "3", "--trajectory", bad.to_str().unwrap()], dir.path());
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("248 frames"));
+}

@@ -262,17 +262,30 @@ pub fn scene_hash(scene: &Scene) -> [u8; 32] {
     w.0.finalize().into()
 }
 
+/// The set hash of scenes with these scene hashes, in order: SHA-256 over the count and the
+/// scene hashes, as hex.
+pub fn fold_hashes(hashes: &[[u8; 32]]) -> String {
+    let mut h = Sha256::new();
+    h.update((hashes.len() as u64).to_le_bytes());
+    for x in hashes {
+        h.update(x);
+    }
+    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// The set hash of `scenes` (equal to `set_hash` of [`set_stats`] on the same scenes).
+pub fn set_hash(scenes: &[Scene]) -> String {
+    let hashes: Vec<[u8; 32]> = scenes.par_iter().map(scene_hash).collect();
+    fold_hashes(&hashes)
+}
+
 /// Folds per-scene statistics (in set order) into the set's statistics.
 pub fn summarise(set: String, scenes: &[SceneStats]) -> SetStats {
     let frames: usize = scenes.iter().map(|s| s.frames).sum();
     let mut accels: Vec<f64> = scenes.iter().flat_map(|s| s.ego_accel_abs_mps2.iter().copied()).collect();
     accels.sort_by(f64::total_cmp);
     let p99 = if accels.is_empty() { 0.0 } else { accels[((accels.len() - 1) as f64 * 0.99).round() as usize] };
-    let mut h = Sha256::new();
-    h.update((scenes.len() as u64).to_le_bytes());
-    for s in scenes {
-        h.update(s.hash);
-    }
+    let hashes: Vec<[u8; 32]> = scenes.iter().map(|s| s.hash).collect();
     let count = |f: fn(&SceneStats) -> bool| scenes.iter().filter(|s| f(s)).count();
     let per_frame = |x: f64| if frames == 0 { 0.0 } else { x / frames as f64 };
     SetStats {
@@ -289,7 +302,7 @@ pub fn summarise(set: String, scenes: &[SceneStats]) -> SetStats {
         scenes_with_pedestrian_crossing: count(|s| s.events.pedestrian_crossing),
         scenes_with_close_follower: count(|s| s.events.close_follower),
         log_collisions: scenes.iter().map(|s| s.events.log_collisions).sum(),
-        set_hash: h.finalize().iter().map(|b| format!("{b:02x}")).collect(),
+        set_hash: fold_hashes(&hashes),
     }
 }
 

@@ -1,0 +1,168 @@
+//! Collisions between the ego and the agents of a frame, typed front / rear / side exactly as
+//! l5kit types them (reference §2.4):
+//!
+//! - agents are visited in the order of the source's rows; only the first agent whose box meets
+//!   the ego box (touching counts) is typed, and the others of that frame are not looked at;
+//! - a range prefilter skips agents whose centres are at least the sum of the two half-diagonals
+//!   apart (strict `<` keeps an agent);
+//! - the type is the ego side (front, rear, left, right, in that order) with the longest stretch
+//!   inside the agent box; ties go to the earlier side, so an agent wholly inside the ego box (all
+//!   stretches zero) counts as front; left and right are both side.
+
+use scenarios::{AgentState, OrientedBox, Point};
+use serde::{Deserialize, Serialize};
+
+/// Which part of the ego hit an agent.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CollisionType {
+    /// The ego's front edge.
+    Front,
+    /// The ego's rear edge.
+    Rear,
+    /// The ego's left or right edge.
+    Side,
+}
+
+impl CollisionType {
+    /// Lower-case name, as in tables and JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            CollisionType::Front => "front",
+            CollisionType::Rear => "rear",
+            CollisionType::Side => "side",
+        }
+    }
+}
+
+/// Length of the part of segment `a`–`b` inside box `bx` (boundary included), or `None` when the
+/// segment misses the box.
+fn clipped_length(a: Point, b: Point, bx: &OrientedBox) -> Option<f64> {
+    let (s, c) = bx.yaw.sin_cos();
+    let local = |p: Point| {
+        let d = p - bx.center;
+        Point::new(c * d.x + s * d.y, -s * d.x + c * d.y)
+    };
+    let (p, q) = (local(a), local(b));
+    let d = q - p;
+    // A nanometre of slack, so boxes that touch exactly are not lost to rounding.
+    let (hx, hy) = (0.5 * bx.length + 1e-9, 0.5 * bx.width + 1e-9);
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    // Liang–Barsky against |x| ≤ hx, |y| ≤ hy.
+    for (den, num) in [(-d.x, p.x + hx), (d.x, hx - p.x), (-d.y, p.y + hy), (d.y, hy - p.y)] {
+        if den == 0.0 {
+            if num < 0.0 {
+                return None;
+            }
+        } else {
+            let t = num / den;
+            if den < 0.0 {
+                t0 = t0.max(t);
+            } else {
+                t1 = t1.min(t);
+            }
+        }
+    }
+    (t0 <= t1 + 1e-12).then(|| (t1 - t0).max(0.0) * d.norm())
+}
+
+/// The type of the contact between the ego box and one agent box, if they meet.
+pub fn classify(ego: &OrientedBox, agent: &OrientedBox) -> Option<CollisionType> {
+    let [fl, rl, rr, fr] = ego.corners();
+    // Sides in l5kit's order: front, rear, left, right.
+    let sides = [(fl, fr), (rr, rl), (fl, rl), (fr, rr)];
+    let lengths: Vec<Option<f64>> = sides.iter().map(|(a, b)| clipped_length(*a, *b, agent)).collect();
+    let touches = lengths.iter().any(Option::is_some);
+    if !touches && !ego.overlaps(agent) {
+        return None;
+    }
+    let mut best = 0;
+    for k in 1..4 {
+        if lengths[k].unwrap_or(0.0) > lengths[best].unwrap_or(0.0) {
+            best = k;
+        }
+    }
+    Some(match best {
+        0 => CollisionType::Front,
+        1 => CollisionType::Rear,
+        _ => CollisionType::Side,
+    })
+}
+
+/// The first agent, in row order, that the ego box meets, with the type of the contact.
+pub fn first_collision(ego: &OrientedBox, agents: &[AgentState]) -> Option<(CollisionType, u64)> {
+    let ego_half_diag = ego.bounding_radius();
+    agents.iter().find_map(|a| {
+        let b = a.footprint();
+        if ego.center.distance(b.center) >= ego_half_diag + b.bounding_radius() {
+            return None;
+        }
+        classify(ego, &b).map(|t| (t, a.track_id))
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ego() -> OrientedBox {
+        OrientedBox { center: Point::new(100.0, 50.0), yaw: 0.0, length: 4.87, width: 1.85 }
+    }
+    fn car(x: f64, y: f64, yaw: f64) -> OrientedBox {
+        OrientedBox { center: Point::new(x, y), yaw, length: 4.5, width: 1.8 }
+    }
+
+    #[test]
+    fn head_on_rear_end_and_side_contacts() {
+        let e = ego();
+        // Head-on: an oncoming car overlapping the front by 0.3 m.
+        assert_eq!(
+            classify(&e, &car(100.0 + 2.435 + 2.25 - 0.3, 50.0, std::f64::consts::PI)),
+            Some(CollisionType::Front)
+        );
+        // Rear-ended: a follower 0.2 m into the rear.
+        assert_eq!(classify(&e, &car(100.0 - 2.435 - 2.25 + 0.2, 50.0, 0.0)), Some(CollisionType::Rear));
+        // Side swipe: a car alongside, 0.1 m into the left edge.
+        assert_eq!(classify(&e, &car(100.5, 50.0 + 0.925 + 0.9 - 0.1, 0.0)), Some(CollisionType::Side));
+        // T-bone from the right, a crossing car's nose 0.4 m into the right edge.
+        assert_eq!(
+            classify(&e, &car(100.0, 50.0 - 0.925 - 2.25 + 0.4, std::f64::consts::FRAC_PI_2)),
+            Some(CollisionType::Side)
+        );
+    }
+
+    #[test]
+    fn touching_counts_and_just_apart_does_not() {
+        let e = ego();
+        let gap = 2.435 + 2.25;
+        assert_eq!(classify(&e, &car(100.0 + gap, 50.0, 0.0)), Some(CollisionType::Front), "edges touching");
+        assert_eq!(classify(&e, &car(100.0 + gap + 0.01, 50.0, 0.0)), None);
+        assert_eq!(classify(&e, &car(100.0, 50.0 + 0.925 + 0.9 + 0.01, 0.0)), None);
+    }
+
+    #[test]
+    fn a_box_inside_the_ego_counts_as_front() {
+        let e = ego();
+        let small = OrientedBox { center: Point::new(100.3, 50.1), yaw: 0.4, length: 0.6, width: 0.6 };
+        assert_eq!(classify(&e, &small), Some(CollisionType::Front));
+    }
+
+    #[test]
+    fn only_the_first_colliding_row_is_typed() {
+        let e = ego();
+        let mk = |id: u64, b: OrientedBox| AgentState {
+            track_id: id,
+            kind: scenarios::AgentKind::Car,
+            centroid: b.center,
+            yaw_rad: b.yaw,
+            extent: scenarios::Extent { length_m: b.length, width_m: b.width },
+            velocity_mps: Point::default(),
+        };
+        let far = mk(1, car(150.0, 50.0, 0.0));
+        let behind = mk(2, car(100.0 - 4.5, 50.0, 0.0));
+        let ahead = mk(3, car(100.0 + 4.5, 50.0, 0.0));
+        assert_eq!(first_collision(&e, &[far.clone(), behind.clone(), ahead.clone()]), Some((CollisionType::Rear, 2)));
+        assert_eq!(first_collision(&e, &[far.clone(), ahead, behind]), Some((CollisionType::Front, 3)));
+        assert_eq!(first_collision(&e, &[far]), None);
+    }
+}

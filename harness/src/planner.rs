@@ -1,0 +1,138 @@
+//! The boundary between planners and the simulator.
+//!
+//! A planner sees each scene only through an [`EgoView`]: the simulated ego and its own
+//! simulated history, the other agents as logged up to now, the current traffic lights and the
+//! map — never the future of the log, and never the logged ego. It answers with a [`Plan`] per
+//! scene. Scenes of a batch are stepped in lockstep, so a learned planner makes one forward pass
+//! per frame for all of them.
+
+use std::sync::Arc;
+
+use scenarios::{AgentState, Extent, LaneLight, Map, Scene};
+
+use crate::kinematics::{Action, EgoPose, LocalPose};
+
+/// What a planner is told about a scene before the batch starts.
+#[derive(Clone, Debug)]
+pub struct SceneInfo {
+    /// Scene id.
+    pub id: String,
+    /// Time step, s.
+    pub dt_s: f64,
+    /// Ego footprint.
+    pub ego_extent: Extent,
+    /// The scene's map.
+    pub map: Arc<Map>,
+}
+
+impl SceneInfo {
+    /// The information of `scene`.
+    pub fn of(scene: &Scene) -> Self {
+        SceneInfo { id: scene.id.clone(), dt_s: scene.dt_s, ego_extent: scene.ego_extent, map: scene.map.clone() }
+    }
+}
+
+/// A planner's answer for one scene at one frame.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Plan {
+    /// Execute this control for one step.
+    Action(Action),
+    /// Future poses in the current ego frame, one per step; the first is turned into an action by
+    /// the inverse dynamics ([`crate::kinematics::inverse_dynamics`]).
+    Trajectory(Vec<LocalPose>),
+    /// Put the ego where the log has it next frame. Only the `log-replay` calibration planner
+    /// uses it: it is l5kit's `use_ego_gt`, the row that shows what a perfect imitation scores.
+    FollowLog,
+}
+
+/// Why a planner could not plan.
+#[derive(Debug, thiserror::Error)]
+pub enum PlannerError {
+    /// The planner does not exist or cannot be built.
+    #[error("planner `{name}`: {reason}")]
+    Unavailable {
+        /// Planner name.
+        name: String,
+        /// Why.
+        reason: String,
+    },
+    /// The planner failed while planning.
+    #[error("planner `{name}` failed: {reason}")]
+    Failed {
+        /// Planner name.
+        name: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// A planner: anything that turns views of scenes into plans.
+pub trait Planner: Send {
+    /// Name, as in the registry and in result tables.
+    fn name(&self) -> &str;
+    /// Called before a batch of scenes starts; the seed drives any sampling.
+    fn reset(&mut self, scenes: &[SceneInfo], seed: u64) -> Result<(), PlannerError>;
+    /// One plan per view, all at the same frame index (lockstep batch), in the order of `views`.
+    fn plan(&mut self, views: &[EgoView<'_>]) -> Result<Vec<Plan>, PlannerError>;
+}
+
+/// What a planner may see of one scene at the current frame.
+pub struct EgoView<'a> {
+    scene: &'a Scene,
+    slot: usize,
+    frame: usize,
+    history: &'a [EgoPose],
+}
+
+impl<'a> EgoView<'a> {
+    /// A view of `scene` (batch slot `slot`) at frame `frame`, with the simulated ego history
+    /// `history` (frames 0…`frame`).
+    pub fn new(scene: &'a Scene, slot: usize, frame: usize, history: &'a [EgoPose]) -> Self {
+        debug_assert_eq!(history.len(), frame + 1);
+        EgoView { scene, slot, frame, history }
+    }
+    /// Position of the scene in the batch given to [`Planner::reset`].
+    pub fn slot(&self) -> usize {
+        self.slot
+    }
+    /// Scene id.
+    pub fn scene_id(&self) -> &str {
+        &self.scene.id
+    }
+    /// Current frame index.
+    pub fn frame_index(&self) -> usize {
+        self.frame
+    }
+    /// Time step, s.
+    pub fn dt_s(&self) -> f64 {
+        self.scene.dt_s
+    }
+    /// The simulated ego now.
+    pub fn ego(&self) -> &EgoPose {
+        &self.history[self.frame]
+    }
+    /// The simulated ego at frames 0…now.
+    pub fn ego_history(&self) -> &[EgoPose] {
+        self.history
+    }
+    /// Ego footprint.
+    pub fn ego_extent(&self) -> Extent {
+        self.scene.ego_extent
+    }
+    /// Other agents now, as logged.
+    pub fn agents(&self) -> &[AgentState] {
+        &self.scene.frames[self.frame].agents
+    }
+    /// Other agents at an earlier frame `k` (`None` for the future).
+    pub fn agents_at(&self, k: usize) -> Option<&[AgentState]> {
+        (k <= self.frame).then(|| self.scene.frames[k].agents.as_slice())
+    }
+    /// Traffic lights now.
+    pub fn traffic_lights(&self) -> &[LaneLight] {
+        &self.scene.frames[self.frame].traffic_lights
+    }
+    /// The map.
+    pub fn map(&self) -> &Map {
+        &self.scene.map
+    }
+}

@@ -1,0 +1,242 @@
+//! The results schema: one parquet file of scene rows and one of frame rows per
+//! (planner, seed) unit, written atomically, read back for resuming and reporting.
+//!
+//! `DIR/units/{planner}-seed{seed}.scenes.parquet` — one row per scene, every scene metric
+//! (columns named as the fields of [`SceneMetrics`], plus `scene_index`, `scene_id`, `error`).
+//! `DIR/units/{planner}-seed{seed}.frames.parquet` — one row per simulated frame: `scene_index`,
+//! `frame`, the simulated pose (`x_m`, `y_m`, `yaw_rad`) and every frame metric.
+//! The frames file is written first and the scenes file last, each to a `.tmp` name then renamed,
+//! so a scenes file exists only for a complete unit.
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+
+use polars::prelude::*;
+
+use crate::metrics::SceneMetrics;
+use crate::runner::SceneRun;
+
+/// Errors reading or writing result files.
+#[derive(Debug, thiserror::Error)]
+pub enum ResultsError {
+    /// File system error.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The file is not a valid result file.
+    #[error("{path}: {what}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        what: String,
+    },
+}
+
+/// One scene row of a unit file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SceneRow {
+    /// Index of the scene in its set.
+    pub scene_index: usize,
+    /// Scene id.
+    pub scene_id: String,
+    /// Why the scene failed to simulate to its end, if it did.
+    pub error: Option<String>,
+    /// Scene metrics.
+    pub metrics: SceneMetrics,
+}
+
+/// File names of a unit.
+pub fn unit_files(dir: &Path, planner: &str, seed: u64) -> (PathBuf, PathBuf) {
+    let safe: String =
+        planner.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect();
+    let base = dir.join("units");
+    (base.join(format!("{safe}-seed{seed}.scenes.parquet")), base.join(format!("{safe}-seed{seed}.frames.parquet")))
+}
+
+fn write_atomic(path: &Path, df: &mut DataFrame) -> Result<(), ResultsError> {
+    let io = |source| ResultsError::Io { path: path.to_path_buf(), source };
+    if let Some(d) = path.parent() {
+        std::fs::create_dir_all(d).map_err(io)?;
+    }
+    let tmp = path.with_extension("parquet.tmp");
+    let mut f = File::create(&tmp).map_err(|source| ResultsError::Io { path: tmp.clone(), source })?;
+    ParquetWriter::new(&mut f)
+        .finish(df)
+        .map_err(|e| ResultsError::Invalid { path: tmp.clone(), what: format!("writing parquet: {e}") })?;
+    f.sync_all().map_err(|source| ResultsError::Io { path: tmp.clone(), source })?;
+    std::fs::rename(&tmp, path).map_err(io)
+}
+
+macro_rules! col {
+    ($name:expr, $rows:expr, $f:expr) => {
+        Column::new($name.into(), $rows.iter().map($f).collect::<Vec<_>>())
+    };
+}
+
+/// Writes a finished unit: frames first, then scenes (whose presence marks the unit complete).
+pub fn write_unit(dir: &Path, planner: &str, seed: u64, runs: &[SceneRun]) -> Result<(), ResultsError> {
+    let (scenes_path, frames_path) = unit_files(dir, planner, seed);
+    let mut rows: Vec<(usize, &crate::metrics::FrameMetrics, &crate::kinematics::EgoPose)> = Vec::new();
+    for r in runs {
+        for (f, p) in r.frames.iter().zip(&r.poses) {
+            rows.push((r.scene_index, f, p));
+        }
+    }
+    let mut frames = DataFrame::new(
+        rows.len(),
+        vec![
+            col!("scene_index", rows, |r| r.0 as u64),
+            col!("frame", rows, |r| r.1.frame as u64),
+            col!("x_m", rows, |r| r.2.position.x),
+            col!("y_m", rows, |r| r.2.position.y),
+            col!("yaw_rad", rows, |r| r.2.yaw_rad),
+            col!("displacement_m", rows, |r| r.1.displacement_m),
+            col!("d2r_m", rows, |r| r.1.d2r_m),
+            col!("collision", rows, |r| r.1.collision.map(|c| c.name())),
+            col!("collision_track_id", rows, |r| r.1.collision_track_id),
+            col!("speed_mps", rows, |r| r.1.speed_mps),
+            col!("accel_mps2", rows, |r| r.1.accel_mps2),
+            col!("jerk_mps3", rows, |r| r.1.jerk_mps3),
+            col!("yaw_rate_radps", rows, |r| r.1.yaw_rate_radps),
+            col!("lat_accel_mps2", rows, |r| r.1.lat_accel_mps2),
+            col!("progress_m", rows, |r| r.1.progress_m),
+        ],
+    )
+    .map_err(|e| ResultsError::Invalid { path: frames_path.clone(), what: e.to_string() })?;
+    write_atomic(&frames_path, &mut frames)?;
+    let m = |r: &SceneRun| r.metrics.clone();
+    let mut scenes = DataFrame::new(
+        runs.len(),
+        vec![
+            col!("scene_index", runs, |r| r.scene_index as u64),
+            col!("scene_id", runs, |r| r.scene_id.clone()),
+            col!("error", runs, |r| r.error.clone()),
+            col!("frames", runs, |r| m(r).frames as u64),
+            col!("ade_m", runs, |r| m(r).ade_m),
+            col!("fde_m", runs, |r| m(r).fde_m),
+            col!("d2r_mean_m", runs, |r| m(r).d2r_mean_m),
+            col!("d2r_max_m", runs, |r| m(r).d2r_max_m),
+            col!("d2r_fail", runs, |r| m(r).d2r_fail),
+            col!("cf_frames", runs, |r| m(r).cf_frames as u64),
+            col!("cr_frames", runs, |r| m(r).cr_frames as u64),
+            col!("cs_frames", runs, |r| m(r).cs_frames as u64),
+            col!("acc_abs_mean_mps2", runs, |r| m(r).acc_abs_mean_mps2),
+            col!("acc_over_2_frames", runs, |r| m(r).acc_over_2_frames as u64),
+            col!("acc_frames", runs, |r| m(r).acc_frames as u64),
+            col!("passive", runs, |r| m(r).passive),
+            col!("aggressive", runs, |r| m(r).aggressive),
+            col!("comfortable", runs, |r| m(r).comfortable),
+            col!("jerk_abs_max_mps3", runs, |r| m(r).jerk_abs_max_mps3),
+            col!("yaw_rate_abs_max_radps", runs, |r| m(r).yaw_rate_abs_max_radps),
+            col!("lat_accel_abs_max_mps2", runs, |r| m(r).lat_accel_abs_max_mps2),
+            col!("progress_m", runs, |r| m(r).progress_m),
+            col!("progress_ratio", runs, |r| m(r).progress_ratio),
+        ],
+    )
+    .map_err(|e| ResultsError::Invalid { path: scenes_path.clone(), what: e.to_string() })?;
+    write_atomic(&scenes_path, &mut scenes)
+}
+
+/// Reads the scene rows of a unit file.
+pub fn read_scenes(path: &Path) -> Result<Vec<SceneRow>, ResultsError> {
+    let invalid = |what: String| ResultsError::Invalid { path: path.to_path_buf(), what };
+    let f = File::open(path).map_err(|source| ResultsError::Io { path: path.to_path_buf(), source })?;
+    let df = ParquetReader::new(f).finish().map_err(|e| invalid(format!("not a readable parquet file: {e}")))?;
+    let err = |e: PolarsError| invalid(e.to_string());
+    let f64s = |name: &str| -> Result<Vec<f64>, ResultsError> {
+        Ok(df.column(name).map_err(err)?.f64().map_err(err).map(|ca| {
+            (0..ca.len())
+                .map(|i| {
+                    let v = ca.get(i);
+                    v.unwrap_or(f64::NAN)
+                })
+                .collect()
+        })?)
+    };
+    let u64s = |name: &str| -> Result<Vec<usize>, ResultsError> {
+        Ok(df.column(name).map_err(err)?.u64().map_err(err).map(|ca| {
+            (0..ca.len())
+                .map(|i| {
+                    let v = ca.get(i);
+                    v.unwrap_or(0) as usize
+                })
+                .collect()
+        })?)
+    };
+    let bools = |name: &str| -> Result<Vec<bool>, ResultsError> {
+        Ok(df.column(name).map_err(err)?.bool().map_err(err).map(|ca| {
+            (0..ca.len())
+                .map(|i| {
+                    let v = ca.get(i);
+                    v.unwrap_or(false)
+                })
+                .collect()
+        })?)
+    };
+    let strs = |name: &str| -> Result<Vec<Option<String>>, ResultsError> {
+        Ok(df.column(name).map_err(err)?.str().map_err(err).map(|ca| {
+            (0..ca.len())
+                .map(|i| {
+                    let v = ca.get(i);
+                    v.map(str::to_string)
+                })
+                .collect()
+        })?)
+    };
+    let (index, ids, errors) = (u64s("scene_index")?, strs("scene_id")?, strs("error")?);
+    let (frames, ade, fde, d2r_mean, d2r_max, d2r_fail) =
+        (u64s("frames")?, f64s("ade_m")?, f64s("fde_m")?, f64s("d2r_mean_m")?, f64s("d2r_max_m")?, bools("d2r_fail")?);
+    let (cf, cr, cs) = (u64s("cf_frames")?, u64s("cr_frames")?, u64s("cs_frames")?);
+    let (acc_mean, acc_over, acc_frames) =
+        (f64s("acc_abs_mean_mps2")?, u64s("acc_over_2_frames")?, u64s("acc_frames")?);
+    let (passive, aggressive, comfortable) = (bools("passive")?, bools("aggressive")?, bools("comfortable")?);
+    let (jerk, yaw, lat) =
+        (f64s("jerk_abs_max_mps3")?, f64s("yaw_rate_abs_max_radps")?, f64s("lat_accel_abs_max_mps2")?);
+    let (progress, ratio) = (f64s("progress_m")?, f64s("progress_ratio")?);
+    Ok((0..df.height())
+        .map(|i| SceneRow {
+            scene_index: index[i],
+            scene_id: ids[i].clone().unwrap_or_default(),
+            error: errors[i].clone(),
+            metrics: SceneMetrics {
+                frames: frames[i],
+                ade_m: ade[i],
+                fde_m: fde[i],
+                d2r_mean_m: d2r_mean[i],
+                d2r_max_m: d2r_max[i],
+                d2r_fail: d2r_fail[i],
+                cf_frames: cf[i],
+                cr_frames: cr[i],
+                cs_frames: cs[i],
+                acc_abs_mean_mps2: acc_mean[i],
+                acc_over_2_frames: acc_over[i],
+                acc_frames: acc_frames[i],
+                passive: passive[i],
+                aggressive: aggressive[i],
+                comfortable: comfortable[i],
+                jerk_abs_max_mps3: jerk[i],
+                yaw_rate_abs_max_radps: yaw[i],
+                lat_accel_abs_max_mps2: lat[i],
+                progress_m: progress[i],
+                progress_ratio: ratio[i],
+            },
+        })
+        .collect())
+}
+
+/// Scene rows of runs just simulated (the same rows [`read_scenes`] gives back from the file).
+pub fn rows_of(runs: &[SceneRun]) -> Vec<SceneRow> {
+    runs.iter()
+        .map(|r| SceneRow {
+            scene_index: r.scene_index,
+            scene_id: r.scene_id.clone(),
+            error: r.error.clone(),
+            metrics: r.metrics.clone(),
+        })
+        .collect()
+}

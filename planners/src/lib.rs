@@ -1,0 +1,63 @@
+//! # planners — the planners bench compares
+//!
+//! Every planner implements [`harness::Planner`]; [`create`] builds one by its registry name.
+//! Today: the rule baselines — `log-replay` (the calibration row: the log itself),
+//! `constant-velocity`, and `idm` (lane following with a leader, stopping for red lights). The
+//! learned planners of the SoftCTRL paper (`all` = `bc-perturb`, `bptt`, `ppo`, `sac`,
+//! `sac-exkl`, `sac-imkl`) are registered by name and land with their own issues.
+//!
+//! ```
+//! let mut p = planners::create("constant-velocity").unwrap();
+//! assert_eq!(p.name(), "constant-velocity");
+//! ```
+
+mod baselines;
+mod idm;
+
+pub use baselines::{ConstantVelocity, LogReplay};
+pub use idm::{IdmParams, IdmPlanner};
+
+use harness::{Planner, PlannerError};
+
+/// The rule baselines, in table order.
+pub const BASELINES: [&str; 3] = ["log-replay", "constant-velocity", "idm"];
+/// The learned planners of the paper, in table order; `all` names these.
+pub const LEARNED: [&str; 6] = ["bc-perturb", "bptt", "ppo", "sac", "sac-exkl", "sac-imkl"];
+
+/// Expands a `--planners` value (`all`, or names separated by commas) into registry names.
+pub fn expand(spec: &str) -> Result<Vec<String>, PlannerError> {
+    let mut out = Vec::new();
+    for name in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        match name {
+            "all" => out.extend(LEARNED.iter().map(|s| s.to_string())),
+            "baselines" => out.extend(BASELINES.iter().map(|s| s.to_string())),
+            n if BASELINES.contains(&n) || LEARNED.contains(&n) => out.push(n.to_string()),
+            n => {
+                return Err(PlannerError::Unavailable {
+                    name: n.to_string(),
+                    reason: format!(
+                        "unknown planner; known: {}, {} (or `all`, `baselines`)",
+                        BASELINES.join(", "),
+                        LEARNED.join(", ")
+                    ),
+                })
+            }
+        }
+    }
+    out.dedup();
+    Ok(out)
+}
+
+/// Builds the planner registered as `name`.
+pub fn create(name: &str) -> Result<Box<dyn Planner>, PlannerError> {
+    match name {
+        "log-replay" => Ok(Box::new(LogReplay)),
+        "constant-velocity" => Ok(Box::new(ConstantVelocity)),
+        "idm" => Ok(Box::new(IdmPlanner::new(IdmParams::default()))),
+        n if LEARNED.contains(&n) => Err(PlannerError::Unavailable {
+            name: n.to_string(),
+            reason: "learned planners are not in this build yet (they come with `bench train`)".into(),
+        }),
+        n => Err(PlannerError::Unavailable { name: n.to_string(), reason: "unknown planner".into() }),
+    }
+}
