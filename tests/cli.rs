@@ -247,3 +247,38 @@ fn score_a_given_trajectory() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("248 frames"));
 }
+
+#[test]
+fn runs_are_identical_at_one_and_two_threads() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |threads: &str, out: &str| {
+        let out = dir.path().join(out);
+        ok(
+            &[
+                "--threads",
+                threads,
+                "run",
+                "--planners",
+                "idm",
+                "--seeds",
+                "1",
+                "--scenes",
+                "heldout",
+                "--count",
+                "6",
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            dir.path(),
+        );
+        out
+    };
+    let (one, two) = (run("1", "one"), run("2", "two"));
+    for f in ["units/idm-seed0.scenes.parquet", "units/idm-seed0.frames.parquet"] {
+        assert_eq!(
+            std::fs::read(one.join(f)).unwrap(),
+            std::fs::read(two.join(f)).unwrap(),
+            "{f} depends on the thread count"
+        );
+    }
+}

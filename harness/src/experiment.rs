@@ -56,6 +56,9 @@ pub struct RunSpec<'a> {
     pub command: Vec<String>,
 }
 
+/// Builds a planner by its registry name.
+pub type PlannerFactory<'a> = &'a dyn Fn(&str) -> Result<Box<dyn Planner>, PlannerError>;
+
 /// How a unit went.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum UnitStatus {
@@ -136,7 +139,7 @@ fn load_unit(spec: &RunSpec<'_>, planner: &str, seed: u64) -> Option<Vec<SceneRo
 /// about each unit as it starts (planner, seed, status) and `progress` about scene-frames done.
 pub fn run(
     spec: &RunSpec<'_>,
-    make: &dyn Fn(&str) -> Result<Box<dyn Planner>, PlannerError>,
+    make: PlannerFactory<'_>,
     mut on_unit: impl FnMut(&str, u64, &UnitStatus),
     mut progress: impl FnMut(usize),
 ) -> Result<Value, RunError> {

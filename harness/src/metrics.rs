@@ -263,7 +263,11 @@ mod tests {
                 let p = if k < 50 { Point::new(k as f64, 0.0) } else { Point::new(49.0, (k - 49) as f64) };
                 Frame {
                     timestamp_s: k as f64 * 0.1,
-                    ego: EgoState { position: p, yaw_rad: if k < 50 { 0.0 } else { 1.5707963 }, speed_mps: 10.0 },
+                    ego: EgoState {
+                        position: p,
+                        yaw_rad: if k < 50 { 0.0 } else { std::f64::consts::FRAC_PI_2 },
+                        speed_mps: 10.0,
+                    },
                     agents: vec![],
                     traffic_lights: vec![],
                 }

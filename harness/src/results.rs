@@ -148,45 +148,31 @@ pub fn read_scenes(path: &Path) -> Result<Vec<SceneRow>, ResultsError> {
     let f = File::open(path).map_err(|source| ResultsError::Io { path: path.to_path_buf(), source })?;
     let df = ParquetReader::new(f).finish().map_err(|e| invalid(format!("not a readable parquet file: {e}")))?;
     let err = |e: PolarsError| invalid(e.to_string());
+    // Every column but `error` must be complete: a unit with holes is not a finished unit.
+    fn complete<T>(name: &str, values: Vec<Option<T>>) -> Result<Vec<T>, String> {
+        let n = values.len();
+        let out: Vec<T> = values.into_iter().flatten().collect();
+        if out.len() == n {
+            Ok(out)
+        } else {
+            Err(format!("column `{name}` has {} missing values", n - out.len()))
+        }
+    }
     let f64s = |name: &str| -> Result<Vec<f64>, ResultsError> {
-        Ok(df.column(name).map_err(err)?.f64().map_err(err).map(|ca| {
-            (0..ca.len())
-                .map(|i| {
-                    let v = ca.get(i);
-                    v.unwrap_or(f64::NAN)
-                })
-                .collect()
-        })?)
+        let ca = df.column(name).map_err(err)?.f64().map_err(err)?;
+        complete(name, (0..ca.len()).map(|i| ca.get(i)).collect()).map_err(invalid)
     };
     let u64s = |name: &str| -> Result<Vec<usize>, ResultsError> {
-        Ok(df.column(name).map_err(err)?.u64().map_err(err).map(|ca| {
-            (0..ca.len())
-                .map(|i| {
-                    let v = ca.get(i);
-                    v.unwrap_or(0) as usize
-                })
-                .collect()
-        })?)
+        let ca = df.column(name).map_err(err)?.u64().map_err(err)?;
+        complete(name, (0..ca.len()).map(|i| ca.get(i).map(|v| v as usize)).collect()).map_err(invalid)
     };
     let bools = |name: &str| -> Result<Vec<bool>, ResultsError> {
-        Ok(df.column(name).map_err(err)?.bool().map_err(err).map(|ca| {
-            (0..ca.len())
-                .map(|i| {
-                    let v = ca.get(i);
-                    v.unwrap_or(false)
-                })
-                .collect()
-        })?)
+        let ca = df.column(name).map_err(err)?.bool().map_err(err)?;
+        complete(name, (0..ca.len()).map(|i| ca.get(i)).collect()).map_err(invalid)
     };
     let strs = |name: &str| -> Result<Vec<Option<String>>, ResultsError> {
-        Ok(df.column(name).map_err(err)?.str().map_err(err).map(|ca| {
-            (0..ca.len())
-                .map(|i| {
-                    let v = ca.get(i);
-                    v.map(str::to_string)
-                })
-                .collect()
-        })?)
+        let ca = df.column(name).map_err(err)?.str().map_err(err)?;
+        Ok((0..ca.len()).map(|i| ca.get(i).map(str::to_string)).collect())
     };
     let (index, ids, errors) = (u64s("scene_index")?, strs("scene_id")?, strs("error")?);
     let (frames, ade, fde, d2r_mean, d2r_max, d2r_fail) =

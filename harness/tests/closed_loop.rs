@@ -146,6 +146,13 @@ fn unit_files_round_trip_and_runs_resume() {
     let again = run(&spec, &make, |_, _, st| assert_eq!(*st, UnitStatus::Resumed), |_| {}).unwrap();
     assert_eq!(summary["planners"], again["planners"]);
     assert_eq!(summary["planners"]["coast"]["ade_m"]["per_seed"].as_array().unwrap().len(), 2);
+    // A damaged unit file is not trusted: that unit runs again.
+    let (seed6, _) = unit_files(dir.path(), "coast", 6);
+    std::fs::write(&seed6, b"not parquet").unwrap();
+    let mut statuses = Vec::new();
+    let third = run(&spec, &make, |_, seed, st| statuses.push((seed, st.clone())), |_| {}).unwrap();
+    assert_eq!(statuses, vec![(6, UnitStatus::Ran), (7, UnitStatus::Resumed)]);
+    assert_eq!(third["planners"], summary["planners"]);
     // Another scene set in the same directory is refused.
     let other = RunSpec { set_hash: "other".into(), ..spec };
     assert!(run(&other, &make, |_, _, _| {}, |_| {}).unwrap_err().to_string().contains("another --out"));
