@@ -6,7 +6,6 @@ use harness::kinematics::{to_local, Action};
 use harness::{EgoView, Plan, Planner, PlannerError, SceneInfo};
 use rayon::prelude::*;
 use scenarios::geometry::{wrap_angle, Path, Point};
-use scenarios::stats::aligned_lane;
 use scenarios::{LaneId, LightState, Map, TrafficControl};
 
 /// Parameters of the IDM baseline.
@@ -66,7 +65,7 @@ impl IdmPlanner {
         let ego = *view.ego();
         let map = view.map();
         let v = ego.speed_mps.max(0.0);
-        let Some(lane) = aligned_lane(map, ego.position, ego.yaw_rad, 3.5) else {
+        let Some(lane) = map.aligned_lane(ego.position, ego.yaw_rad, 3.5) else {
             // Off the map: brake gently to a stop, keeping the heading.
             return Plan::Action(Action {
                 yaw_rate_radps: 0.0,

@@ -5,7 +5,7 @@ use std::collections::HashMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::geometry::{point_in_polygon, point_polyline_distance, Point};
+use crate::geometry::{point_in_polygon, point_polyline_distance, point_segment_distance, wrap_angle, Point};
 
 /// Index of a lane in [`Map::lanes`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -184,6 +184,23 @@ impl Map {
         found.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
         found.truncate(k);
         found
+    }
+
+    /// The lane a vehicle at `p` heading `yaw_rad` is on: the nearest lane within `radius_m`
+    /// whose direction at its nearest point is within 45° of the heading.
+    pub fn aligned_lane(&self, p: Point, yaw_rad: f64, radius_m: f64) -> Option<LaneId> {
+        self.nearest_lanes(p, radius_m, 8).into_iter().map(|(id, _)| id).find(|id| {
+            let pts = &self.lane(*id).centerline;
+            let (mut best, mut heading) = (f64::INFINITY, 0.0);
+            for w in pts.windows(2) {
+                let (d, _) = point_segment_distance(p, w[0], w[1]);
+                if d < best {
+                    best = d;
+                    heading = (w[1] - w[0]).heading();
+                }
+            }
+            wrap_angle(heading - yaw_rad).abs() < std::f64::consts::FRAC_PI_4
+        })
     }
 
     /// The crosswalk that contains `p`, if any.

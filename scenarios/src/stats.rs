@@ -20,7 +20,7 @@ use serde::Serialize;
 use sha2::{Digest, Sha256};
 
 use crate::geometry::{wrap_angle, Point};
-use crate::map::{LaneId, Map, TrafficControl};
+use crate::map::{LaneId, TrafficControl};
 use crate::model::{LightState, Scene};
 use crate::set::SceneSet;
 use crate::SceneError;
@@ -126,23 +126,6 @@ pub fn follows_closely(
     lon < 0.0 && fwd.cross(d).abs() < 1.5 && gap < 1.5 * other_speed + 2.0
 }
 
-/// The lane the ego is on: the nearest lane within `radius_m` whose direction at the nearest
-/// point is within 45° of `yaw`.
-pub fn aligned_lane(map: &Map, p: Point, yaw: f64, radius_m: f64) -> Option<LaneId> {
-    map.nearest_lanes(p, radius_m, 8).into_iter().map(|(id, _)| id).find(|id| {
-        let pts = &map.lane(*id).centerline;
-        let (mut best, mut heading) = (f64::INFINITY, 0.0);
-        for w in pts.windows(2) {
-            let (d, _) = crate::geometry::point_segment_distance(p, w[0], w[1]);
-            if d < best {
-                best = d;
-                heading = (w[1] - w[0]).heading();
-            }
-        }
-        wrap_angle(heading - yaw).abs() < std::f64::consts::FRAC_PI_4
-    })
-}
-
 /// Computes one scene's statistics.
 pub fn scene_stats(scene: &Scene) -> SceneStats {
     let dt = scene.dt_s;
@@ -166,7 +149,7 @@ pub fn scene_events(scene: &Scene) -> SceneEvents {
     let map = &scene.map;
     let n = scene.frames.len();
     let lanes: Vec<Option<LaneId>> =
-        scene.frames.iter().map(|f| aligned_lane(map, f.ego.position, f.ego.yaw_rad, 2.5)).collect();
+        scene.frames.iter().map(|f| map.aligned_lane(f.ego.position, f.ego.yaw_rad, 2.5)).collect();
 
     let red_light_stop = scene.frames.iter().zip(&lanes).any(|(f, l)| {
         let Some(l) = l else { return false };
@@ -324,7 +307,7 @@ mod tests {
     use std::sync::Arc;
 
     use super::*;
-    use crate::map::{Lane, MapData};
+    use crate::map::{Lane, Map, MapData};
     use crate::model::{AgentKind, AgentState, EgoState, Extent, Frame, LaneLight, SceneOrigin};
 
     fn lane(id: u32, pts: Vec<Point>, control: TrafficControl, in_junction: bool) -> Lane {

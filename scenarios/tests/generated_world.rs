@@ -178,11 +178,7 @@ fn agents_rarely_overlap_each_other() {
 #[test]
 fn map_queries_find_the_ego_lane() {
     let s = generate(Split::Heldout, 5).unwrap();
-    let on_lane = s
-        .frames
-        .iter()
-        .filter(|f| scenarios::stats::aligned_lane(&s.map, f.ego.position, f.ego.yaw_rad, 2.5).is_some())
-        .count();
+    let on_lane = s.frames.iter().filter(|f| s.map.aligned_lane(f.ego.position, f.ego.yaw_rad, 2.5).is_some()).count();
     assert!(on_lane as f64 > 0.9 * s.frames.len() as f64, "ego on a lane in {on_lane} frames");
     let ego = s.frames[0].ego.position;
     let lanes = s.map.nearest_lanes(ego, 35.0, 30);
