@@ -44,7 +44,7 @@ struct RunArgs {
     /// Number of seeds (0, 1, …, N−1).
     #[arg(long, default_value_t = 3)]
     seeds: u64,
-    /// Scene set: `heldout`, `train`, or an MCAP scene file.
+    /// Scene set: `heldout`, `train`, an MCAP scene file, or a real log as `lyft:PATH.zarr`.
     #[arg(long, default_value = "heldout")]
     scenes: String,
     /// Use only the first N scenes of the set.
@@ -63,7 +63,7 @@ struct RunArgs {
 
 #[derive(Args, Debug)]
 struct ScoreArgs {
-    /// Scene set: `heldout`, `train`, or an MCAP scene file.
+    /// Scene set: `heldout`, `train`, an MCAP scene file, or a real log as `lyft:PATH.zarr`.
     #[arg(long, default_value = "heldout")]
     scenes: String,
     /// Scene index within the set.
@@ -98,7 +98,8 @@ struct SetArgs {
     /// Number of scenes of the split, from index 0 (default: the split's size).
     #[arg(long, requires = "set")]
     count: Option<usize>,
-    /// An MCAP scene file written by `bench scenes export`.
+    /// A stored set: an MCAP scene file written by `bench scenes export`, or a real log as
+    /// `FORMAT:PATH` (`lyft:path/to/scenes.zarr`).
     #[arg(long)]
     input: Option<PathBuf>,
     /// Generate train scenes afresh instead of reading or filling the cache.
@@ -177,11 +178,11 @@ fn named_set(name: &str, count: Option<usize>, cache: PathBuf) -> Result<SceneSe
                 s
             }
         }
-        path => {
+        source => {
             if count.is_some() {
                 bail!("--count applies to generated sets only");
             }
-            SceneSet::file(path)
+            SceneSet::from_source(source)
         }
     })
 }
@@ -288,7 +289,7 @@ fn score(a: ScoreArgs, cache: PathBuf) -> Result<()> {
             scenarios::generated::generate(*split, a.scene as u64)?
         }
         SceneSet::Generated { count, .. } => bail!("scene index {} is outside the set ({count} scenes)", a.scene),
-        SceneSet::File(_) => set
+        SceneSet::File(_) | SceneSet::Lyft(_) => set
             .load_all()?
             .into_iter()
             .nth(a.scene)
@@ -348,7 +349,7 @@ fn resolve(args: &SetArgs, cache: PathBuf) -> Result<SceneSet> {
             // Train scenes are worth keeping; the held-out set is made in a few seconds.
             Ok(if *split == Split::Train && !args.no_cache { s.with_cache(cache) } else { s })
         }
-        (None, Some(path)) => Ok(SceneSet::file(path)),
+        (None, Some(path)) => Ok(SceneSet::from_source(&path.to_string_lossy())),
         _ => bail!("name a scene set: --set heldout|train, or --input FILE.mcap"),
     }
 }
@@ -426,7 +427,7 @@ fn scenes(cmd: ScenesCommand, cache: PathBuf) -> Result<()> {
                     }
                     scenarios::generated::generate(*split, a.index as u64)?
                 }
-                SceneSet::File(_) => set
+                SceneSet::File(_) | SceneSet::Lyft(_) => set
                     .load_all()?
                     .into_iter()
                     .nth(a.index)

@@ -282,3 +282,29 @@ fn runs_are_identical_at_one_and_two_threads() {
         );
     }
 }
+
+#[test]
+fn baselines_on_the_real_lyft_sample() {
+    let sample = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/l5kit-sample/single_scene.zarr");
+    if !sample.exists() {
+        eprintln!("skipping: {} is absent (the shared test data is not part of a clone)", sample.display());
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("lyft");
+    let source = format!("lyft:{}", sample.display());
+    ok(
+        &["run", "--planners", "baselines", "--seeds", "1", "--scenes", &source, "--out", out.to_str().unwrap()],
+        dir.path(),
+    );
+    let summary: Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let get = |p: &str, k: &str| summary["planners"][p][k]["mean"].as_f64().unwrap();
+    assert_eq!(get("log-replay", "failure"), 0.0);
+    assert_eq!(get("log-replay", "ade_m"), 0.0);
+    assert!(get("constant-velocity", "ade_m") > 1.0);
+    assert!(get("idm", "ade_m") > 1.0);
+    let stats = stats_json(&["scenes", "stats", "--input", &source, "--json"], dir.path());
+    assert_eq!(stats["scenes"], 1);
+    assert_eq!(stats["frames_max"], 248);
+    assert_eq!(stats["log_collisions"], 0);
+}

@@ -1,8 +1,8 @@
 //! # scenarios — the scene model of bench and where scenes come from
 //!
 //! Every source of driving scenes converts into one model ([`Scene`], [`Frame`], [`Map`]):
-//! the embedded generated urban world ([`generated`]), and scene sets stored as MCAP
-//! ([`store`]). [`SceneSet`] names a set on the command line (`heldout`, `train`, or a file)
+//! the embedded generated urban world ([`generated`]), Lyft Level 5 zarr datasets ([`lyft`]),
+//! and scene sets stored as MCAP ([`store`]). [`SceneSet`] names a set on the command line (`heldout`, `train`, or a file)
 //! and streams its scenes in order; [`stats`] describes a set (the numbers `bench scenes stats`
 //! prints) and computes its content hash.
 //!
@@ -20,6 +20,7 @@
 
 pub mod generated;
 pub mod geometry;
+pub mod lyft;
 pub mod map;
 pub mod model;
 pub mod rng;

@@ -32,6 +32,8 @@ pub enum SceneSet {
     },
     /// Every scene of an MCAP scene file.
     File(PathBuf),
+    /// Every scene of a Lyft Level 5 (l5kit) zarr dataset.
+    Lyft(PathBuf),
 }
 
 /// The cache folder: `$BENCH_CACHE_DIR`, else `$XDG_CACHE_HOME/bench`, else `~/.cache/bench`.
@@ -64,11 +66,21 @@ impl SceneSet {
         SceneSet::File(path.into())
     }
 
+    /// A set named by a source spec: `FORMAT:PATH` for real logs (`lyft:DIR.zarr`), else an
+    /// MCAP scene file.
+    pub fn from_source(spec: &str) -> Self {
+        match spec.split_once(':') {
+            Some(("lyft", path)) => SceneSet::Lyft(PathBuf::from(path)),
+            _ => SceneSet::File(PathBuf::from(spec)),
+        }
+    }
+
     /// Short name for reports: the split name or the file path.
     pub fn name(&self) -> String {
         match self {
             SceneSet::Generated { split, .. } => split.name().to_string(),
             SceneSet::File(p) => p.display().to_string(),
+            SceneSet::Lyft(p) => format!("lyft:{}", p.display()),
         }
     }
 
@@ -77,6 +89,7 @@ impl SceneSet {
         match self {
             SceneSet::Generated { count, .. } => Ok(*count),
             SceneSet::File(p) => store::count_scenes(p),
+            SceneSet::Lyft(p) => crate::lyft::count_scenes(p),
         }
     }
 
@@ -105,23 +118,8 @@ impl SceneSet {
                 }
                 Ok(())
             }
-            SceneSet::File(path) => {
-                let mut buf = Vec::new();
-                let mut first = 0;
-                store::read_scenes(path, |s| {
-                    buf.push(s);
-                    if buf.len() == GENERATE_BLOCK {
-                        let n = buf.len();
-                        f(first, std::mem::take(&mut buf))?;
-                        first += n;
-                    }
-                    Ok(())
-                })?;
-                if !buf.is_empty() {
-                    f(first, buf)?;
-                }
-                Ok(())
-            }
+            SceneSet::File(path) => stream_blocks(|v| store::read_scenes(path, v), f),
+            SceneSet::Lyft(path) => stream_blocks(|v| crate::lyft::read_scenes(path, v), f),
         }
     }
 
@@ -134,6 +132,30 @@ impl SceneSet {
         })?;
         Ok(out)
     }
+}
+
+type Visit<'a> = &'a mut dyn FnMut(Scene) -> Result<(), SceneError>;
+
+/// Groups the scenes a reader hands out one by one into blocks for `f`.
+fn stream_blocks(
+    read: impl FnOnce(Visit<'_>) -> Result<usize, SceneError>,
+    mut f: impl FnMut(usize, Vec<Scene>) -> Result<(), SceneError>,
+) -> Result<(), SceneError> {
+    let mut buf = Vec::new();
+    let mut first = 0;
+    read(&mut |s| {
+        buf.push(s);
+        if buf.len() == GENERATE_BLOCK {
+            let n = buf.len();
+            f(first, std::mem::take(&mut buf))?;
+            first += n;
+        }
+        Ok(())
+    })?;
+    if !buf.is_empty() {
+        f(first, buf)?;
+    }
+    Ok(())
 }
 
 /// Generates scenes `start..end` of `split` in parallel, in index order.

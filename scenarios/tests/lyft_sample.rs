@@ -1,0 +1,81 @@
+//! The Lyft Level 5 loader on the real sample log in `../shared/data/l5kit-sample` (skipped with a
+//! message where that folder is absent: a fresh clone alone does not have it).
+
+use std::path::PathBuf;
+
+use scenarios::lyft::{count_scenes, read_scenes};
+use scenarios::{AgentKind, SceneError};
+
+fn sample() -> Option<PathBuf> {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/l5kit-sample/single_scene.zarr");
+    if p.exists() {
+        Some(p)
+    } else {
+        eprintln!("skipping: {} is absent (the shared test data is not part of a clone)", p.display());
+        None
+    }
+}
+
+#[test]
+fn the_sample_scene_reads_as_documented() {
+    let Some(dir) = sample() else { return };
+    assert_eq!(count_scenes(&dir).unwrap(), 1);
+    let mut scenes = Vec::new();
+    read_scenes(&dir, |s| {
+        scenes.push(s);
+        Ok(())
+    })
+    .unwrap();
+    let s = &scenes[0];
+    assert!(s.id.contains("host-a101"), "{}", s.id);
+    assert_eq!(s.frames.len(), 248);
+    assert!((s.dt_s - 0.1).abs() < 0.005, "dt {}", s.dt_s);
+    let rows: usize = s.frames.iter().map(|f| f.agents.len()).sum();
+    assert_eq!(rows, 20802, "every agent row is kept");
+    let per_frame = rows as f64 / 248.0;
+    assert!((80.0..90.0).contains(&per_frame), "{per_frame} agents per frame");
+    let driven: f64 = s.frames.windows(2).map(|w| w[0].ego.position.distance(w[1].ego.position)).sum();
+    assert!((driven - 268.0).abs() < 5.0, "ego drove {driven:.1} m");
+    let speeds: Vec<f64> = s.frames.iter().map(|f| f.ego.speed_mps).collect();
+    assert!(speeds.iter().all(|v| (5.0..14.0).contains(v)), "ego speeds {:?}", &speeds[..5]);
+    // The heading agrees with the direction of travel.
+    for w in s.frames.windows(2).step_by(20) {
+        let dir = (w[1].ego.position - w[0].ego.position).heading();
+        assert!(scenarios::geometry::wrap_angle(dir - w[0].ego.yaw_rad).abs() < 0.2);
+    }
+    let kinds = |k: AgentKind| s.frames.iter().flat_map(|f| &f.agents).filter(|a| a.kind == k).count();
+    assert!(kinds(AgentKind::Car) > 5000, "cars {}", kinds(AgentKind::Car));
+    assert!(s.frames.iter().flat_map(|f| &f.agents).all(|a| a.extent.length_m >= 0.0 && a.centroid.x.is_finite()));
+}
+
+#[test]
+fn damaged_datasets_are_refused_with_the_file_named() {
+    let Some(dir) = sample() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let copy = tmp.path().join("broken.zarr");
+    copy_dir(&dir, &copy);
+    let chunk = copy.join("agents/0");
+    let bytes = std::fs::read(&chunk).unwrap();
+    std::fs::write(&chunk, &bytes[..bytes.len() / 2]).unwrap();
+    let err = read_scenes(&copy, |_| Ok(())).unwrap_err();
+    let msg = err.to_string();
+    assert!(matches!(err, SceneError::Corrupt { .. }), "{msg}");
+    assert!(msg.contains("agents/0") && msg.contains("truncated"), "{msg}");
+}
+
+fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let target = to.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &target);
+        } else {
+            std::fs::copy(e.path(), &target).unwrap();
+            let mut perm = std::fs::metadata(&target).unwrap().permissions();
+            #[allow(clippy::permissions_set_readonly_false)]
+            perm.set_readonly(false);
+            std::fs::set_permissions(&target, perm).unwrap();
+        }
+    }
+}
