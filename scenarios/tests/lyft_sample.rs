@@ -43,6 +43,9 @@ fn the_sample_scene_reads_as_documented() {
         let dir = (w[1].ego.position - w[0].ego.position).heading();
         assert!(scenarios::geometry::wrap_angle(dir - w[0].ego.yaw_rad).abs() < 0.2);
     }
+    // The sample's semantic map is a 40-byte mock holding one lane with no id and no geo frame.
+    assert_eq!(s.map.lanes().len(), 1);
+    assert!(s.map.lanes()[0].centerline.iter().all(|p| p.x.is_finite() && p.y.is_finite()));
     let kinds = |k: AgentKind| s.frames.iter().flat_map(|f| &f.agents).filter(|a| a.kind == k).count();
     assert!(kinds(AgentKind::Car) > 5000, "cars {}", kinds(AgentKind::Car));
     assert!(s.frames.iter().flat_map(|f| &f.agents).all(|a| a.extent.length_m >= 0.0 && a.centroid.x.is_finite()));

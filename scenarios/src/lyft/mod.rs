@@ -16,9 +16,10 @@
 //! - traffic-light faces need the semantic map to know which lanes they control; this loader
 //!   does not link them yet, so frames carry no lights.
 //!
-//! The semantic map (`semantic_map.pb`) is not decoded yet: scenes get an empty map named after
-//! the dataset.
+//! The map is the dataset's `semantic_map.pb` with `meta.json` ([`semantic_map`]), looked up
+//! beside the zarr or in the dataset root; without them scenes get an empty map.
 
+pub mod semantic_map;
 mod zarr;
 
 use std::path::{Path, PathBuf};
@@ -87,6 +88,21 @@ fn from_zarr((path, what): (PathBuf, String)) -> SceneError {
     SceneError::Corrupt { path, what }
 }
 
+/// The semantic map and `meta.json` of a dataset: beside the zarr (as in l5kit's test
+/// artefacts) or in the dataset root one level up (`scenes/x.zarr`, `semantic_map/semantic_map.pb`).
+fn find_map(zarr_dir: &Path) -> Option<(PathBuf, PathBuf)> {
+    let parent = zarr_dir.parent()?;
+    for root in [Some(parent), parent.parent()].into_iter().flatten() {
+        let meta = root.join("meta.json");
+        for pb in [root.join("semantic_map.pb"), root.join("semantic_map").join("semantic_map.pb")] {
+            if pb.exists() && meta.exists() {
+                return Some((pb, meta));
+            }
+        }
+    }
+    None
+}
+
 /// Number of scenes in an l5kit zarr dataset.
 pub fn count_scenes(zarr_dir: &Path) -> Result<usize, SceneError> {
     Ok(RecordArray::open(&zarr_dir.join("scenes")).map_err(from_zarr)?.len)
@@ -122,11 +138,20 @@ pub fn read_scenes(
     let ag_vel = agents.field("velocity", "<f4").map_err(from_zarr)?;
     let ag_track = agents.field("track_id", "<u8").map_err(from_zarr)?;
     let ag_labels = agents.field("label_probabilities", "<f4").map_err(from_zarr)?;
-    let map = Arc::new(Map::new(MapData {
-        id: format!("{DATASET}:{}", zarr_dir.display()),
-        lanes: vec![],
-        crosswalks: vec![],
-        stop_lines: vec![],
+    let map = Arc::new(Map::new(match find_map(zarr_dir) {
+        Some((pb, meta)) => semantic_map::read(&pb, &meta)?,
+        None => {
+            tracing::warn!(
+                "{}: no semantic_map.pb and meta.json beside it; scenes get an empty map",
+                zarr_dir.display()
+            );
+            MapData {
+                id: format!("{DATASET}:{}", zarr_dir.display()),
+                lanes: vec![],
+                crosswalks: vec![],
+                stop_lines: vec![],
+            }
+        }
     }));
     let file = zarr_dir.display().to_string();
     for s in 0..scenes.len {
