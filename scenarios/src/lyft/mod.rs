@@ -13,8 +13,10 @@
 //!   `velocity` and `track_id`. The kind is the most likely of the 13 road-user labels (CAR … ANIMAL)
 //!   when their probabilities sum to more than [`ROAD_USER_THRESHOLD`] (l5kit's
 //!   `filter_agents_threshold`), else `other`;
-//! - traffic-light faces need the semantic map to know which lanes they control; this loader
-//!   does not link them yet, so frames carry no lights.
+//! - traffic lights: each lane listing a traffic light among its controls gets, per frame, the
+//!   colour of that light's active face (`traffic_light_face_status[ACTIVE]` > 0.5; red before
+//!   yellow before green when several are active), or `unknown` when no face is active; lights the
+//!   map does not know are dropped;
 //!
 //! The map is the dataset's `semantic_map.pb` with `meta.json` ([`semantic_map`]), looked up
 //! beside the zarr or in the dataset root; without them scenes get an empty map.
@@ -138,21 +140,28 @@ pub fn read_scenes(
     let ag_vel = agents.field("velocity", "<f4").map_err(from_zarr)?;
     let ag_track = agents.field("track_id", "<u8").map_err(from_zarr)?;
     let ag_labels = agents.field("label_probabilities", "<f4").map_err(from_zarr)?;
-    let map = Arc::new(Map::new(match find_map(zarr_dir) {
+    let (map_data, links) = match find_map(zarr_dir) {
         Some((pb, meta)) => semantic_map::read(&pb, &meta)?,
         None => {
             tracing::warn!(
                 "{}: no semantic_map.pb and meta.json beside it; scenes get an empty map",
                 zarr_dir.display()
             );
-            MapData {
+            let empty = MapData {
                 id: format!("{DATASET}:{}", zarr_dir.display()),
                 lanes: vec![],
                 crosswalks: vec![],
                 stop_lines: vec![],
-            }
+            };
+            (empty, semantic_map::LightLinks::default())
         }
-    }));
+    };
+    let map = Arc::new(Map::new(map_data));
+    let mut faces = RecordArray::open(&zarr_dir.join("traffic_light_faces")).map_err(from_zarr)?;
+    let tl_face = faces.field("face_id", "<U16").map_err(from_zarr)?;
+    let tl_light = faces.field("traffic_light_id", "<U16").map_err(from_zarr)?;
+    let tl_status = faces.field("traffic_light_face_status", "<f4").map_err(from_zarr)?;
+    let fr_faces = frames.field("traffic_light_faces_index_interval", "<i8").map_err(from_zarr)?;
     let file = zarr_dir.display().to_string();
     for s in 0..scenes.len {
         let rec = scenes.record(s).map_err(from_zarr)?;
@@ -204,11 +213,32 @@ pub fn read_scenes(
                     velocity_mps: Point::new(f32_at(&ag, ag_vel) as f64, f32_at(&ag, ag_vel + 4) as f64),
                 });
             }
+            let (t0, t1) = (i64_at(&fr, fr_faces), i64_at(&fr, fr_faces + 8));
+            if t0 < 0 || t1 < t0 || t1 as usize > faces.len {
+                return Err(corrupt(
+                    &zarr_dir.join("frames"),
+                    format!(
+                        "frame {f}: traffic_light_faces_index_interval [{t0}, {t1}) outside the {} faces",
+                        faces.len
+                    ),
+                ));
+            }
+            let mut frame_faces = Vec::with_capacity((t1 - t0) as usize);
+            if !links.lanes_of_light.is_empty() {
+                for k in t0 as usize..t1 as usize {
+                    let r = faces.record(k).map_err(from_zarr)?;
+                    frame_faces.push((
+                        utf32_at(&r, tl_face, 16),
+                        utf32_at(&r, tl_light, 16),
+                        f32_at(&r, tl_status) > 0.5,
+                    ));
+                }
+            }
             out_frames.push(Frame {
                 timestamp_s: (ts - stamps[0]) as f64 * 1e-9,
                 ego: EgoState { position, yaw_rad: r10.atan2(r00), speed_mps: 0.0 },
                 agents: frame_agents,
-                traffic_lights: vec![],
+                traffic_lights: links.lane_lights(&frame_faces),
             });
         }
         let n = out_frames.len();

@@ -19,6 +19,7 @@ use prost::Message;
 
 use crate::geometry::{Path as Polyline, Point};
 use crate::map::{Crosswalk, Lane, LaneId, MapData, StopLine, TrafficControl};
+use crate::model::{LaneLight, LightState};
 use crate::SceneError;
 
 /// `MapFragment`.
@@ -156,7 +157,10 @@ pub struct TrafficControlElement {
     #[prost(sint32, repeated, tag = "4")]
     pub points_y_deltas_cm: Vec<i32>,
     /// Which kind of control.
-    #[prost(oneof = "ControlKind", tags = "7, 8, 16, 29, 47")]
+    #[prost(
+        oneof = "ControlKind",
+        tags = "7, 8, 9, 10, 11, 12, 13, 16, 29, 30, 31, 32, 33, 36, 37, 38, 39, 40, 41, 42, 43, 44, 45, 46, 47"
+    )]
     pub kind: Option<ControlKind>,
 }
 
@@ -169,6 +173,67 @@ pub enum ControlKind {
     /// Yield sign.
     #[prost(message, tag = "8")]
     YieldSign(Marker),
+    /// A face of a traffic light, by field number: 9 flashing yellow, 10 flashing red, 11 red,
+    /// 12 yellow, 13 green, 30–46 the arrow faces (left, right, upper-left, upper-right, u-turn).
+    #[prost(message, tag = "9")]
+    FlashingYellow(Marker),
+    /// Flashing red face.
+    #[prost(message, tag = "10")]
+    FlashingRed(Marker),
+    /// Red face.
+    #[prost(message, tag = "11")]
+    RedFace(Marker),
+    /// Yellow face.
+    #[prost(message, tag = "12")]
+    YellowFace(Marker),
+    /// Green face.
+    #[prost(message, tag = "13")]
+    GreenFace(Marker),
+    /// Left arrow, red.
+    #[prost(message, tag = "30")]
+    LeftRed(Marker),
+    /// Left arrow, green.
+    #[prost(message, tag = "31")]
+    LeftGreen(Marker),
+    /// Right arrow, red.
+    #[prost(message, tag = "32")]
+    RightRed(Marker),
+    /// Right arrow, green.
+    #[prost(message, tag = "33")]
+    RightGreen(Marker),
+    /// Left arrow, yellow.
+    #[prost(message, tag = "36")]
+    LeftYellow(Marker),
+    /// Right arrow, yellow.
+    #[prost(message, tag = "37")]
+    RightYellow(Marker),
+    /// Upper-left arrow, red.
+    #[prost(message, tag = "38")]
+    UpperLeftRed(Marker),
+    /// Upper-left arrow, yellow.
+    #[prost(message, tag = "39")]
+    UpperLeftYellow(Marker),
+    /// Upper-left arrow, green.
+    #[prost(message, tag = "40")]
+    UpperLeftGreen(Marker),
+    /// Upper-right arrow, red.
+    #[prost(message, tag = "41")]
+    UpperRightRed(Marker),
+    /// Upper-right arrow, yellow.
+    #[prost(message, tag = "42")]
+    UpperRightYellow(Marker),
+    /// Upper-right arrow, green.
+    #[prost(message, tag = "43")]
+    UpperRightGreen(Marker),
+    /// U-turn arrow, red.
+    #[prost(message, tag = "44")]
+    UTurnRed(Marker),
+    /// U-turn arrow, yellow.
+    #[prost(message, tag = "45")]
+    UTurnYellow(Marker),
+    /// U-turn arrow, green.
+    #[prost(message, tag = "46")]
+    UTurnGreen(Marker),
     /// Pedestrian crosswalk.
     #[prost(message, tag = "16")]
     PedestrianCrosswalk(Marker),
@@ -186,6 +251,65 @@ pub struct Junction {
     /// Lanes of the junction.
     #[prost(message, repeated, tag = "3")]
     pub lanes: Vec<GlobalId>,
+}
+
+impl ControlKind {
+    /// The colour a face of this kind shows when active (`None` for kinds that are not faces).
+    pub fn face_colour(&self) -> Option<LightState> {
+        use ControlKind::*;
+        match self {
+            RedFace(_) | FlashingRed(_) | LeftRed(_) | RightRed(_) | UpperLeftRed(_) | UpperRightRed(_)
+            | UTurnRed(_) => Some(LightState::Red),
+            YellowFace(_) | FlashingYellow(_) | LeftYellow(_) | RightYellow(_) | UpperLeftYellow(_)
+            | UpperRightYellow(_) | UTurnYellow(_) => Some(LightState::Yellow),
+            GreenFace(_) | LeftGreen(_) | RightGreen(_) | UpperLeftGreen(_) | UpperRightGreen(_) | UTurnGreen(_) => {
+                Some(LightState::Green)
+            }
+            _ => None,
+        }
+    }
+}
+
+/// How traffic-light faces of the log reach lanes of the map.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LightLinks {
+    /// Lanes controlled by each traffic light (by element id).
+    pub lanes_of_light: HashMap<String, Vec<LaneId>>,
+    /// Colour of each face element (by element id).
+    pub face_colour: HashMap<String, LightState>,
+}
+
+impl LightLinks {
+    /// The lane lights of one frame from its faces `(face_id, traffic_light_id, active)`: every
+    /// lane of a light gets the colour of its active face (red before yellow before green when
+    /// several are active), or `unknown` when none is. Lanes in id order.
+    pub fn lane_lights(&self, faces: &[(String, String, bool)]) -> Vec<LaneLight> {
+        let rank = |s: LightState| match s {
+            LightState::Red => 3,
+            LightState::Yellow => 2,
+            LightState::Green => 1,
+            LightState::Unknown => 0,
+        };
+        let mut state: HashMap<&str, LightState> = HashMap::new();
+        for (face, light, active) in faces {
+            if !self.lanes_of_light.contains_key(light) {
+                continue;
+            }
+            let e = state.entry(light.as_str()).or_insert(LightState::Unknown);
+            if let (true, Some(c)) = (*active, self.face_colour.get(face)) {
+                if rank(*c) > rank(*e) {
+                    *e = *c;
+                }
+            }
+        }
+        let mut out: Vec<LaneLight> = state
+            .iter()
+            .flat_map(|(light, s)| self.lanes_of_light[*light].iter().map(move |l| LaneLight { lane: *l, state: *s }))
+            .collect();
+        out.sort_by_key(|l| (l.lane, rank(l.state)));
+        out.dedup_by_key(|l| l.lane);
+        out
+    }
 }
 
 /// WGS84 ellipsoid.
@@ -257,10 +381,15 @@ fn resample(pts: &[Point], n: usize) -> Vec<Point> {
 }
 
 /// Converts a decoded map fragment into map data, with `world_to_ecef` from `meta.json`.
-pub fn convert(fragment: &MapFragment, world_to_ecef: &[[f64; 4]; 4], id: String) -> Result<MapData, String> {
+pub fn convert(
+    fragment: &MapFragment,
+    world_to_ecef: &[[f64; 4]; 4],
+    id: String,
+) -> Result<(MapData, LightLinks), String> {
     let to_world = ecef_to_world(world_to_ecef)?;
     let mut lane_index: HashMap<String, u32> = HashMap::new();
     let mut controls: HashMap<String, TrafficControl> = HashMap::new();
+    let mut links = LightLinks::default();
     let mut junctions: Vec<String> = Vec::new();
     let (mut crosswalks, mut stop_lines) = (Vec::new(), Vec::new());
     for el in &fragment.elements {
@@ -272,6 +401,9 @@ pub fn convert(fragment: &MapFragment, world_to_ecef: &[[f64; 4]; 4], id: String
             Some(ElementKind::Junction(_)) => junctions.push(key(&el.id)),
             Some(ElementKind::TrafficControlElement(t)) => {
                 let pts = decode(&t.points_x_deltas_cm, &t.points_y_deltas_cm, &t.geo_frame, &to_world);
+                if let Some(c) = t.kind.as_ref().and_then(ControlKind::face_colour) {
+                    links.face_colour.insert(key(&el.id), c);
+                }
                 match t.kind {
                     Some(ControlKind::TrafficLight(_)) => {
                         controls.insert(key(&el.id), TrafficControl::Signal);
@@ -322,6 +454,12 @@ pub fn convert(fragment: &MapFragment, world_to_ecef: &[[f64; 4]; 4], id: String
             .copied()
             .next()
             .unwrap_or(TrafficControl::None);
+        for g in &l.traffic_controls {
+            let k = key(&Some(g.clone()));
+            if controls.get(&k) == Some(&TrafficControl::Signal) {
+                links.lanes_of_light.entry(k).or_default().push(LaneId(lanes.len() as u32));
+            }
+        }
         lanes.push(Lane {
             id: LaneId(lanes.len() as u32),
             source_id: key(&el.id),
@@ -342,11 +480,11 @@ pub fn convert(fragment: &MapFragment, world_to_ecef: &[[f64; 4]; 4], id: String
             lanes[s.0 as usize].predecessors.push(LaneId(i as u32));
         }
     }
-    Ok(MapData { id, lanes, crosswalks, stop_lines })
+    Ok((MapData { id, lanes, crosswalks, stop_lines }, links))
 }
 
 /// Reads `semantic_map.pb` and `meta.json` into map data.
-pub fn read(pb: &Path, meta_json: &Path) -> Result<MapData, SceneError> {
+pub fn read(pb: &Path, meta_json: &Path) -> Result<(MapData, LightLinks), SceneError> {
     let corrupt = |p: &Path, what: String| SceneError::Corrupt { path: p.to_path_buf(), what };
     let bytes = std::fs::read(pb).map_err(|source| SceneError::Io { path: pb.to_path_buf(), source })?;
     let fragment =
@@ -457,7 +595,8 @@ mod tests {
         // ECEF at (lat 0, lon 0) has x = a + up, y = east, z = north: make world = (east, north).
         let world_to_ecef =
             [[0.0, 0.0, 1.0, WGS84_A], [1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]];
-        let map = convert(&back, &world_to_ecef, "t".into()).unwrap();
+        let (map, links) = convert(&back, &world_to_ecef, "t".into()).unwrap();
+        assert_eq!(links.lanes_of_light["light"], vec![LaneId(0)]);
         assert_eq!(map.lanes.len(), 2);
         let a = &map.lanes[0];
         assert_eq!(a.source_id, "a");
@@ -473,5 +612,30 @@ mod tests {
         let c = &map.crosswalks[0].polygon;
         assert!((c[2].x - 3.0).abs() < 1e-6 && (c[2].y - 4.0).abs() < 1e-6);
         let _ = IDENTITY;
+    }
+
+    #[test]
+    fn active_faces_colour_their_lanes() {
+        let mut links = LightLinks::default();
+        links.lanes_of_light.insert("tl1".into(), vec![LaneId(2), LaneId(5)]);
+        links.lanes_of_light.insert("tl2".into(), vec![LaneId(3)]);
+        links.face_colour.insert("red1".into(), LightState::Red);
+        links.face_colour.insert("green1".into(), LightState::Green);
+        links.face_colour.insert("green2".into(), LightState::Green);
+        let f = |a: &str, b: &str, on: bool| (a.to_string(), b.to_string(), on);
+        let lights = links.lane_lights(&[
+            f("red1", "tl1", false),
+            f("green1", "tl1", true),
+            f("green2", "tl2", false),
+            f("x", "other", true),
+        ]);
+        let want = vec![
+            LaneLight { lane: LaneId(2), state: LightState::Green },
+            LaneLight { lane: LaneId(3), state: LightState::Unknown },
+            LaneLight { lane: LaneId(5), state: LightState::Green },
+        ];
+        assert_eq!(lights, want);
+        let lights = links.lane_lights(&[f("red1", "tl1", true), f("green1", "tl1", true)]);
+        assert_eq!(lights[0].state, LightState::Red, "red wins over green");
     }
 }
