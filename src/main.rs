@@ -44,7 +44,7 @@ struct RunArgs {
     /// Number of seeds (0, 1, …, N−1).
     #[arg(long, default_value_t = 3)]
     seeds: u64,
-    /// Scene set: `heldout`, `train`, an MCAP scene file, or a real log as `lyft:PATH.zarr`.
+    /// Scene set: `heldout`, `train`, an MCAP scene file, or a real log as `l5kit:DIR`.
     #[arg(long, default_value = "heldout")]
     scenes: String,
     /// Use only the first N scenes of the set.
@@ -63,7 +63,7 @@ struct RunArgs {
 
 #[derive(Args, Debug)]
 struct ScoreArgs {
-    /// Scene set: `heldout`, `train`, an MCAP scene file, or a real log as `lyft:PATH.zarr`.
+    /// Scene set: `heldout`, `train`, an MCAP scene file, or a real log as `l5kit:DIR`.
     #[arg(long, default_value = "heldout")]
     scenes: String,
     /// Scene index within the set.
@@ -85,6 +85,8 @@ enum ScenesCommand {
     Stats(StatsArgs),
     /// Write a scene set to an MCAP file.
     Export(ExportArgs),
+    /// Convert a real log (`--format l5kit --input DIR`) into an MCAP scene file.
+    Import(ExportArgs),
     /// Draw one scene from above as SVG: lanes, crosswalks, agents, the logged ego path.
     Render(RenderArgs),
 }
@@ -99,9 +101,12 @@ struct SetArgs {
     #[arg(long, requires = "set")]
     count: Option<usize>,
     /// A stored set: an MCAP scene file written by `bench scenes export`, or a real log as
-    /// `FORMAT:PATH` (`lyft:path/to/scenes.zarr`).
+    /// `FORMAT:PATH` (`l5kit:DIR`).
     #[arg(long)]
     input: Option<PathBuf>,
+    /// Format of `--input` when it is a real log: `l5kit` (same as `--input l5kit:PATH`).
+    #[arg(long, requires = "input")]
+    format: Option<String>,
     /// Generate train scenes afresh instead of reading or filling the cache.
     #[arg(long)]
     no_cache: bool,
@@ -349,7 +354,11 @@ fn resolve(args: &SetArgs, cache: PathBuf) -> Result<SceneSet> {
             // Train scenes are worth keeping; the held-out set is made in a few seconds.
             Ok(if *split == Split::Train && !args.no_cache { s.with_cache(cache) } else { s })
         }
-        (None, Some(path)) => Ok(SceneSet::from_source(&path.to_string_lossy())),
+        (None, Some(path)) => Ok(match args.format.as_deref() {
+            None => SceneSet::from_source(&path.to_string_lossy()),
+            Some(f @ ("l5kit" | "lyft")) => SceneSet::from_source(&format!("{f}:{}", path.display())),
+            Some(other) => bail!("unknown --format `{other}` (supported: l5kit; waymo and av2 are not written yet)"),
+        }),
         _ => bail!("name a scene set: --set heldout|train, or --input FILE.mcap"),
     }
 }
@@ -401,7 +410,7 @@ fn scenes(cmd: ScenesCommand, cache: PathBuf) -> Result<()> {
                 }
             }
         }
-        ScenesCommand::Export(a) => {
+        ScenesCommand::Export(a) | ScenesCommand::Import(a) => {
             let set = resolve(&a.set, cache)?;
             let bar = progress(set.len()?, "exporting");
             let mut w = store::SceneWriter::create(&a.out)?;

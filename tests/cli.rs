@@ -292,7 +292,7 @@ fn baselines_on_the_real_lyft_sample() {
     }
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("lyft");
-    let source = format!("lyft:{}", sample.display());
+    let source = format!("l5kit:{}", sample.parent().unwrap().display());
     ok(
         &["run", "--planners", "baselines", "--seeds", "1", "--scenes", &source, "--out", out.to_str().unwrap()],
         dir.path(),
@@ -307,4 +307,23 @@ fn baselines_on_the_real_lyft_sample() {
     assert_eq!(stats["scenes"], 1);
     assert_eq!(stats["frames_max"], 248);
     assert_eq!(stats["log_collisions"], 0);
+    assert_eq!(stats["agent_rows"], 20802);
+    assert_eq!(stats["tracks"], 1653);
+    // Imported to MCAP, the scene reads back unchanged.
+    let mcap = dir.path().join("lyft.mcap");
+    ok(
+        &[
+            "scenes",
+            "import",
+            "--format",
+            "l5kit",
+            "--input",
+            sample.to_str().unwrap(),
+            "--out",
+            mcap.to_str().unwrap(),
+        ],
+        dir.path(),
+    );
+    let stored = stats_json(&["scenes", "stats", "--input", mcap.to_str().unwrap(), "--json"], dir.path());
+    assert_eq!(stored["set_hash"], stats["set_hash"]);
 }

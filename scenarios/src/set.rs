@@ -66,11 +66,11 @@ impl SceneSet {
         SceneSet::File(path.into())
     }
 
-    /// A set named by a source spec: `FORMAT:PATH` for real logs (`lyft:DIR.zarr`), else an
-    /// MCAP scene file.
+    /// A set named by a source spec: `FORMAT:PATH` for real logs (`l5kit:DIR`, DIR being a `.zarr`
+    /// or a folder holding one), else an MCAP scene file.
     pub fn from_source(spec: &str) -> Self {
         match spec.split_once(':') {
-            Some(("lyft", path)) => SceneSet::Lyft(PathBuf::from(path)),
+            Some(("l5kit" | "lyft", path)) => SceneSet::Lyft(crate::lyft::zarr_dir(Path::new(path))),
             _ => SceneSet::File(PathBuf::from(spec)),
         }
     }
@@ -80,7 +80,7 @@ impl SceneSet {
         match self {
             SceneSet::Generated { split, .. } => split.name().to_string(),
             SceneSet::File(p) => p.display().to_string(),
-            SceneSet::Lyft(p) => format!("lyft:{}", p.display()),
+            SceneSet::Lyft(p) => format!("l5kit:{}", p.display()),
         }
     }
 

@@ -55,6 +55,10 @@ pub struct SceneStats {
     pub ego_speed_sum_mps: f64,
     /// |Δspeed| / dt between consecutive frames, m/s².
     pub ego_accel_abs_mps2: Vec<f64>,
+    /// Distinct agent tracks.
+    pub tracks: usize,
+    /// Lanes of the scene's map, and the map's id (maps shared by scenes count once).
+    pub map_lanes: (String, usize),
     /// Events in the scene.
     pub events: SceneEvents,
     /// SHA-256 of the scene's JSON serialisation.
@@ -74,6 +78,12 @@ pub struct SetStats {
     pub frames_max: usize,
     /// Mean number of agents per frame.
     pub agents_per_frame_mean: f64,
+    /// Agent rows over all frames.
+    pub agent_rows: usize,
+    /// Distinct agent tracks, summed over scenes.
+    pub tracks: usize,
+    /// Lanes, summed over distinct maps.
+    pub lanes: usize,
     /// Mean ego speed over all frames, m/s.
     pub ego_speed_mps_mean: f64,
     /// 99th percentile of the ego's |acceleration|, m/s².
@@ -139,6 +149,13 @@ pub fn scene_stats(scene: &Scene) -> SceneStats {
             .windows(2)
             .map(|w| ((w[1].ego.speed_mps - w[0].ego.speed_mps) / dt).abs())
             .collect(),
+        tracks: scene
+            .frames
+            .iter()
+            .flat_map(|f| f.agents.iter().map(|a| a.track_id))
+            .collect::<std::collections::HashSet<_>>()
+            .len(),
+        map_lanes: (scene.map.id().to_string(), scene.map.lanes().len()),
         events: scene_events(scene),
         hash: scene_hash(scene),
     }
@@ -277,6 +294,9 @@ pub fn summarise(set: String, scenes: &[SceneStats]) -> SetStats {
         frames_min: scenes.iter().map(|s| s.frames).min().unwrap_or(0),
         frames_max: scenes.iter().map(|s| s.frames).max().unwrap_or(0),
         agents_per_frame_mean: per_frame(scenes.iter().map(|s| s.agents_total as f64).sum()),
+        agent_rows: scenes.iter().map(|s| s.agents_total).sum(),
+        tracks: scenes.iter().map(|s| s.tracks).sum(),
+        lanes: scenes.iter().map(|s| s.map_lanes.clone()).collect::<std::collections::BTreeMap<_, _>>().values().sum(),
         ego_speed_mps_mean: per_frame(scenes.iter().map(|s| s.ego_speed_sum_mps).sum()),
         ego_accel_abs_p99_mps2: p99,
         scenes_with_red_light_stop: count(|s| s.events.red_light_stop),

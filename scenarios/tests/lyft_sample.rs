@@ -82,3 +82,44 @@ fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
         }
     }
 }
+
+#[test]
+fn mutated_chunks_never_panic() {
+    let Some(dir) = sample() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let copy = tmp.path().join("mutated.zarr");
+    copy_dir(&dir, &copy);
+    let original = std::fs::read(dir.join("frames/0")).unwrap();
+    let mut rejected = 0;
+    // A deterministic sweep of single-byte flips over the frames chunk, header included. Blosc
+    // and LZ4 carry no checksum, so a flip inside the compressed data may decode to other
+    // numbers; every flip must give an error or a scene, never a panic.
+    for k in 0..120 {
+        let mut bytes = original.clone();
+        let at = (k * 7919) % bytes.len();
+        bytes[at] ^= 1 << (k % 8);
+        std::fs::write(copy.join("frames/0"), &bytes).unwrap();
+        let result = std::panic::catch_unwind(|| read_scenes(&copy, |_| Ok(())));
+        match result {
+            Err(_) => panic!("flip {k} at byte {at} panicked"),
+            Ok(Err(_)) => rejected += 1,
+            Ok(Ok(_)) => {}
+        }
+    }
+    assert!(rejected > 0, "no flip was detected at all");
+}
+
+#[test]
+fn the_sample_survives_an_mcap_round_trip() {
+    let Some(dir) = sample() else { return };
+    let mut scenes = Vec::new();
+    read_scenes(&dir, |s| {
+        scenes.push(s);
+        Ok(())
+    })
+    .unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("lyft.mcap");
+    scenarios::store::write_scenes(&path, &scenes).unwrap();
+    assert_eq!(scenarios::store::read_all(&path).unwrap(), scenes);
+}

@@ -105,6 +105,27 @@ fn find_map(zarr_dir: &Path) -> Option<(PathBuf, PathBuf)> {
     None
 }
 
+/// The zarr of `path`: `path` itself when it is a zarr group, else the one `.zarr` folder inside it
+/// (so `l5kit:DIR` may name the dataset folder holding the `.zarr`, `meta.json` and the map).
+pub fn zarr_dir(path: &Path) -> PathBuf {
+    if path.join(".zgroup").exists() {
+        return path.to_path_buf();
+    }
+    let mut found: Vec<PathBuf> = std::fs::read_dir(path)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|e| e == "zarr") && p.join(".zgroup").exists())
+        .collect();
+    found.sort();
+    if found.len() == 1 {
+        found.remove(0)
+    } else {
+        path.to_path_buf()
+    }
+}
+
 /// Number of scenes in an l5kit zarr dataset.
 pub fn count_scenes(zarr_dir: &Path) -> Result<usize, SceneError> {
     Ok(RecordArray::open(&zarr_dir.join("scenes")).map_err(from_zarr)?.len)
@@ -193,6 +214,12 @@ pub fn read_scenes(
             }
             stamps.push(ts);
             let position = Point::new(f64_at(&fr, fr_trans), f64_at(&fr, fr_trans + 8));
+            if !(position.x.is_finite() && position.y.is_finite()) {
+                return Err(corrupt(
+                    &zarr_dir.join("frames"),
+                    format!("frame {f}: ego_translation {position:?} is not finite"),
+                ));
+            }
             let (r00, r10) = (f64_at(&fr, fr_rot), f64_at(&fr, fr_rot + 3 * 8));
             let mut frame_agents = Vec::with_capacity((a1 - a0) as usize);
             for a in a0 as usize..a1 as usize {
@@ -200,6 +227,13 @@ pub fn read_scenes(
                 let mut p = [0f32; 17];
                 for (k, v) in p.iter_mut().enumerate() {
                     *v = f32_at(&ag, ag_labels + 4 * k);
+                }
+                let c = (f64_at(&ag, ag_centroid), f64_at(&ag, ag_centroid + 8));
+                if !(c.0.is_finite() && c.1.is_finite()) {
+                    return Err(corrupt(
+                        &zarr_dir.join("agents"),
+                        format!("agent row {a}: centroid {c:?} is not finite"),
+                    ));
                 }
                 frame_agents.push(AgentState {
                     track_id: u64_at(&ag, ag_track),
