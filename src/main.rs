@@ -197,6 +197,10 @@ fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
     if names.is_empty() {
         bail!("--planners names no planner");
     }
+    // Fail on a planner that cannot be built before loading scenes.
+    for n in &names {
+        planners::create(n)?;
+    }
     let limits = match a.kinematics.as_str() {
         "default" => harness::kinematics::KinematicLimits::DEFAULT,
         "l5kit" => harness::kinematics::KinematicLimits::L5KIT_PARITY,

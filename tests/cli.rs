@@ -40,6 +40,12 @@ fn every_subcommand_has_help() {
     let out = bench(&["scenes", "stats"], cache.path());
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--set heldout|train"));
+    // A planner that is not available fails at once and leaves no run directory behind.
+    let run_dir = cache.path().join("all");
+    let out = bench(&["run", "--planners", "all", "--out", run_dir.to_str().unwrap()], cache.path());
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not in this build yet"));
+    assert!(!run_dir.exists());
 }
 
 /// The held-out set as the foundation issue specifies it, identical at 1 and 2 threads.

@@ -143,10 +143,11 @@ pub fn run(
     mut on_unit: impl FnMut(&str, u64, &UnitStatus),
     mut progress: impl FnMut(usize),
 ) -> Result<Value, RunError> {
+    // Build every planner first, so an unknown or unavailable one fails before anything is
+    // written or simulated.
+    let mut planners: Vec<Box<dyn Planner>> = spec.planners.iter().map(|n| make(n)).collect::<Result<_, _>>()?;
     check_manifest(spec)?;
     write_json(&spec.dir.join("manifest.json"), &manifest_json(spec))?;
-    // Build every planner first, so a typo fails before hours of simulation.
-    let mut planners: Vec<Box<dyn Planner>> = spec.planners.iter().map(|n| make(n)).collect::<Result<_, _>>()?;
     let indexed: Vec<(usize, &Scene)> = spec.scenes.iter().enumerate().collect();
     let mut units: Vec<(String, u64, Vec<SceneRow>)> = Vec::new();
     let mut failures: Vec<String> = Vec::new();
