@@ -172,15 +172,16 @@ fn main() -> Result<()> {
 }
 
 /// A scene set named on the command line of `run` and `score`.
-fn named_set(name: &str, count: Option<usize>, cache: PathBuf) -> Result<SceneSet> {
+/// A scene set named on the command line: `heldout`, `train` (cached under `cache` when given:
+/// train scenes are worth keeping, the held-out set is made in a few seconds) or a source.
+fn named_set(name: &str, count: Option<usize>, cache: Option<PathBuf>) -> Result<SceneSet> {
     Ok(match name {
         "heldout" | "train" => {
             let split: Split = name.parse().map_err(anyhow::Error::msg)?;
             let s = SceneSet::generated(split, count);
-            if split == Split::Train {
-                s.with_cache(cache)
-            } else {
-                s
+            match cache {
+                Some(dir) if split == Split::Train => s.with_cache(dir),
+                _ => s,
             }
         }
         source => {
@@ -206,7 +207,7 @@ fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
         "l5kit" => harness::kinematics::KinematicLimits::L5KIT_PARITY,
         other => bail!("unknown --kinematics `{other}` (expected `default` or `l5kit`)"),
     };
-    let set = named_set(&a.scenes, a.count, cache)?;
+    let set = named_set(&a.scenes, a.count, Some(cache))?;
     let scenes = set.load_all()?;
     if scenes.is_empty() {
         bail!("the scene set {} is empty", set.name());
@@ -292,18 +293,7 @@ struct TrajectoryFile {
 }
 
 fn score(a: ScoreArgs, cache: PathBuf) -> Result<()> {
-    let set = named_set(&a.scenes, None, cache)?;
-    let scene = match &set {
-        SceneSet::Generated { split, count, .. } if a.scene < *count => {
-            scenarios::generated::generate(*split, a.scene as u64)?
-        }
-        SceneSet::Generated { count, .. } => bail!("scene index {} is outside the set ({count} scenes)", a.scene),
-        SceneSet::File(_) | SceneSet::Lyft(_) => set
-            .load_all()?
-            .into_iter()
-            .nth(a.scene)
-            .with_context(|| format!("scene index {} is outside {}", a.scene, set.name()))?,
-    };
+    let scene = named_set(&a.scenes, None, Some(cache))?.scene(a.scene)?;
     let text = std::fs::read_to_string(&a.trajectory).with_context(|| format!("reading {}", a.trajectory.display()))?;
     let t: TrajectoryFile = serde_json::from_str(&text).with_context(|| {
         format!("{}: expected {{\"x\": [...], \"y\": [...], \"yaw\": [...]}}", a.trajectory.display())
@@ -353,11 +343,7 @@ fn score(a: ScoreArgs, cache: PathBuf) -> Result<()> {
 
 fn resolve(args: &SetArgs, cache: PathBuf) -> Result<SceneSet> {
     match (&args.set, &args.input) {
-        (Some(split), None) => {
-            let s = SceneSet::generated(*split, args.count);
-            // Train scenes are worth keeping; the held-out set is made in a few seconds.
-            Ok(if *split == Split::Train && !args.no_cache { s.with_cache(cache) } else { s })
-        }
+        (Some(split), None) => named_set(split.name(), args.count, (!args.no_cache).then_some(cache)),
         (None, Some(path)) => Ok(match args.format.as_deref() {
             None => SceneSet::from_source(&path.to_string_lossy()),
             Some(f @ ("l5kit" | "lyft")) => SceneSet::from_source(&format!("{f}:{}", path.display())),
@@ -433,19 +419,7 @@ fn scenes(cmd: ScenesCommand, cache: PathBuf) -> Result<()> {
         }
         ScenesCommand::Render(a) => {
             let set = resolve(&a.set, cache)?;
-            let scene = match &set {
-                SceneSet::Generated { split, count, .. } => {
-                    if a.index >= *count {
-                        bail!("scene index {} is outside the set ({count} scenes)", a.index);
-                    }
-                    scenarios::generated::generate(*split, a.index as u64)?
-                }
-                SceneSet::File(_) | SceneSet::Lyft(_) => set
-                    .load_all()?
-                    .into_iter()
-                    .nth(a.index)
-                    .with_context(|| format!("scene index {} is outside {}", a.index, set.name()))?,
-            };
+            let scene = set.scene(a.index)?;
             let opts = reports::SvgOptions { frame: a.frame, half_view_m: a.half_view_m, ..Default::default() };
             std::fs::write(&a.out, reports::scene_svg(&scene, &opts))
                 .with_context(|| format!("writing {}", a.out.display()))?;

@@ -103,8 +103,9 @@ impl IdmPlanner {
         let mut end = 0.0;
         for (k, l) in lanes.iter().enumerate() {
             let ln = map.lane(*l);
-            let len = Path::new(ln.centerline.clone()).length();
-            end += if k == 0 { len - Path::new(ln.centerline.clone()).project(ego.position).0 } else { len };
+            let lane_path = Path::new(ln.centerline.clone());
+            let len = lane_path.length();
+            end += if k == 0 { len - lane_path.project(ego.position).0 } else { len };
             if ln.traffic_control != TrafficControl::Signal {
                 continue;
             }
@@ -128,8 +129,8 @@ impl IdmPlanner {
 fn path_ahead(map: &Map, lane: LaneId, from: Point, horizon: f64) -> (Path, Vec<LaneId>) {
     let mut pts: Vec<Point> = map.lane(lane).centerline.clone();
     let mut lanes = vec![lane];
-    let start = Path::new(pts.clone()).project(from).0;
-    let mut length = Path::new(pts.clone()).length() - start;
+    let first = Path::new(pts.clone());
+    let mut length = first.length() - first.project(from).0;
     let mut cur = lane;
     while length < horizon && lanes.len() < 6 {
         let here = &map.lane(cur).centerline;

@@ -54,6 +54,16 @@ pub enum SceneError {
         /// What is wrong, and where in the file.
         what: String,
     },
+    /// A scene index past the end of its set.
+    #[error("scene index {index} is outside {set} ({count} scenes)")]
+    NoSuchScene {
+        /// The set's name.
+        set: String,
+        /// The index asked for.
+        index: usize,
+        /// Scenes in the set.
+        count: usize,
+    },
     /// The generator could not make a scene.
     #[error("generated scene {split}/{index}: {reason}")]
     Generation {

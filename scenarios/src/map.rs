@@ -274,25 +274,31 @@ impl GridIndex {
     }
 }
 
+/// A bare lane along `pts` (boundaries on the centerline, no topology) for tests.
+#[cfg(test)]
+pub(crate) fn test_lane(id: u32, pts: Vec<Point>, traffic_control: TrafficControl, in_junction: bool) -> Lane {
+    Lane {
+        id: LaneId(id),
+        source_id: String::new(),
+        left_boundary: pts.clone(),
+        right_boundary: pts.clone(),
+        centerline: pts,
+        successors: vec![],
+        predecessors: vec![],
+        left_neighbours: vec![],
+        right_neighbours: vec![],
+        traffic_control,
+        in_junction,
+        speed_limit_mps: None,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn lane(id: u32, pts: Vec<Point>) -> Lane {
-        Lane {
-            id: LaneId(id),
-            source_id: String::new(),
-            left_boundary: pts.clone(),
-            right_boundary: pts.clone(),
-            centerline: pts,
-            successors: vec![],
-            predecessors: vec![],
-            left_neighbours: vec![],
-            right_neighbours: vec![],
-            traffic_control: TrafficControl::None,
-            in_junction: false,
-            speed_limit_mps: None,
-        }
+        test_lane(id, pts, TrafficControl::None, false)
     }
 
     #[test]

@@ -123,6 +123,27 @@ impl SceneSet {
         }
     }
 
+    /// Scene `index` of the set: generated directly for generated sets, else read from the source.
+    pub fn scene(&self, index: usize) -> Result<Scene, SceneError> {
+        let count = self.len()?;
+        if index >= count {
+            return Err(SceneError::NoSuchScene { set: self.name(), index, count });
+        }
+        match self {
+            SceneSet::Generated { split, .. } => generated::generate(*split, index as u64),
+            _ => {
+                let mut found = None;
+                self.for_each_block(|first, block| {
+                    if found.is_none() && index < first + block.len() {
+                        found = block.into_iter().nth(index - first);
+                    }
+                    Ok(())
+                })?;
+                found.ok_or(SceneError::NoSuchScene { set: self.name(), index, count })
+            }
+        }
+    }
+
     /// Loads the whole set into memory (for small sets such as the held-out one).
     pub fn load_all(&self) -> Result<Vec<Scene>, SceneError> {
         let mut out = Vec::new();

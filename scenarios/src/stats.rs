@@ -107,15 +107,6 @@ pub struct SetStats {
 /// Consecutive frames a follower must stay close for the scene to count as close following.
 pub const CLOSE_FOLLOW_FRAMES: usize = 20;
 
-fn scene_ego_box(scene: &Scene, f: &crate::model::Frame) -> crate::geometry::OrientedBox {
-    crate::geometry::OrientedBox {
-        center: f.ego.position,
-        yaw: f.ego.yaw_rad,
-        length: scene.ego_extent.length_m,
-        width: scene.ego_extent.width_m,
-    }
-}
-
 /// Whether a vehicle (`other`, at `other_speed`) drives close behind the ego in its lane: both
 /// faster than 3 m/s, the other within 30° of the ego's heading, less than 1.5 m to the side,
 /// and its front less than 1.5 s × its speed + 2 m from the ego's rear. A planner that brakes
@@ -224,8 +215,8 @@ pub fn scene_events(scene: &Scene) -> SceneEvents {
 
     let mut close_run = 0;
     let mut close_follower = false;
-    for f in &scene.frames {
-        let ego = scene_ego_box(scene, f);
+    for (k, f) in scene.frames.iter().enumerate() {
+        let ego = scene.ego_footprint(k);
         let close = f
             .agents
             .iter()
@@ -327,31 +318,19 @@ mod tests {
     use std::sync::Arc;
 
     use super::*;
-    use crate::map::{Lane, Map, MapData};
+    use crate::map::{test_lane, Map, MapData};
     use crate::model::{AgentKind, AgentState, EgoState, Extent, Frame, LaneLight, SceneOrigin};
-
-    fn lane(id: u32, pts: Vec<Point>, control: TrafficControl, in_junction: bool) -> Lane {
-        Lane {
-            id: LaneId(id),
-            source_id: String::new(),
-            left_boundary: pts.clone(),
-            right_boundary: pts.clone(),
-            centerline: pts,
-            successors: vec![],
-            predecessors: vec![],
-            left_neighbours: vec![],
-            right_neighbours: vec![],
-            traffic_control: control,
-            in_junction,
-            speed_limit_mps: None,
-        }
-    }
 
     /// A straight signalised approach (lane 0) along x; the ego drives it at `speeds`.
     fn scene(speeds: &[f64], light: LightState, follower_gap: Option<f64>) -> Scene {
         let map = Map::new(MapData {
             id: "t".into(),
-            lanes: vec![lane(0, vec![Point::new(0.0, 0.0), Point::new(100.0, 0.0)], TrafficControl::Signal, false)],
+            lanes: vec![test_lane(
+                0,
+                vec![Point::new(0.0, 0.0), Point::new(100.0, 0.0)],
+                TrafficControl::Signal,
+                false,
+            )],
             crosswalks: vec![],
             stop_lines: vec![],
         });

@@ -19,6 +19,10 @@ fn mcap_round_trip_gives_equal_scenes() {
     // Derived indexes are rebuilt on load.
     let p = back[0].frames[0].ego.position;
     assert_eq!(back[0].map.nearest_lanes(p, 30.0, 5), scenes[0].map.nearest_lanes(p, 30.0, 5));
+    // One scene by index, from the file or the generator.
+    assert_eq!(SceneSet::file(&path).scene(1).unwrap(), scenes[1]);
+    assert_eq!(SceneSet::generated(Split::Heldout, Some(3)).scene(2).unwrap(), scenes[2]);
+    assert!(matches!(SceneSet::file(&path).scene(3), Err(SceneError::NoSuchScene { index: 3, count: 3, .. })));
     // Stats of the stored set equal those of the generated set.
     let a = set_stats(&SceneSet::file(&path), |_| {}).unwrap();
     let b = set_stats(&SceneSet::generated(Split::Heldout, Some(3)), |_| {}).unwrap();
