@@ -44,7 +44,7 @@ struct RunArgs {
     /// Number of seeds (0, 1, …, N−1).
     #[arg(long, default_value_t = 3)]
     seeds: u64,
-    /// Scene set: `heldout`, `train`, an MCAP scene file, or a real log as `l5kit:DIR`.
+    /// Scene set: `heldout`, `train`, an MCAP scene file, or a real log as `l5kit:DIR`, `waymo:FILE` or `av2:DIR`.
     #[arg(long, default_value = "heldout")]
     scenes: String,
     /// Use only the first N scenes of the set.
@@ -63,7 +63,7 @@ struct RunArgs {
 
 #[derive(Args, Debug)]
 struct ScoreArgs {
-    /// Scene set: `heldout`, `train`, an MCAP scene file, or a real log as `l5kit:DIR`.
+    /// Scene set: `heldout`, `train`, an MCAP scene file, or a real log as `l5kit:DIR`, `waymo:FILE` or `av2:DIR`.
     #[arg(long, default_value = "heldout")]
     scenes: String,
     /// Scene index within the set.
@@ -85,7 +85,7 @@ enum ScenesCommand {
     Stats(StatsArgs),
     /// Write a scene set to an MCAP file.
     Export(ExportArgs),
-    /// Convert a real log (`--format l5kit --input DIR`) into an MCAP scene file.
+    /// Convert a real log (`--format l5kit|waymo|av2 --input PATH`) into an MCAP scene file.
     Import(ExportArgs),
     /// Draw one scene from above as SVG: lanes, crosswalks, agents, the logged ego path.
     Render(RenderArgs),
@@ -101,12 +101,20 @@ struct SetArgs {
     #[arg(long, requires = "set")]
     count: Option<usize>,
     /// A stored set: an MCAP scene file written by `bench scenes export`, or a real log as
-    /// `FORMAT:PATH` (`l5kit:DIR`).
+    /// `FORMAT:PATH` (`l5kit:DIR`, `waymo:FILE`, `av2:DIR`).
     #[arg(long)]
     input: Option<PathBuf>,
-    /// Format of `--input` when it is a real log: `l5kit` (same as `--input l5kit:PATH`).
+    /// Format of `--input` when it is a real log: `l5kit`, `waymo` or `av2` (same as
+    /// `--input FORMAT:PATH`).
     #[arg(long, requires = "input")]
     format: Option<String>,
+    /// l5kit only: the `semantic_map.pb` to use (else looked up beside the zarr or in the
+    /// dataset root).
+    #[arg(long, requires = "meta")]
+    map: Option<PathBuf>,
+    /// l5kit only: the `meta.json` holding `world_to_ecef`, with `--map`.
+    #[arg(long, requires = "map")]
+    meta: Option<PathBuf>,
     /// Generate train scenes afresh instead of reading or filling the cache.
     #[arg(long)]
     no_cache: bool,
@@ -344,11 +352,20 @@ fn score(a: ScoreArgs, cache: PathBuf) -> Result<()> {
 fn resolve(args: &SetArgs, cache: PathBuf) -> Result<SceneSet> {
     match (&args.set, &args.input) {
         (Some(split), None) => named_set(split.name(), args.count, (!args.no_cache).then_some(cache)),
-        (None, Some(path)) => Ok(match args.format.as_deref() {
-            None => SceneSet::from_source(&path.to_string_lossy()),
-            Some(f @ ("l5kit" | "lyft")) => SceneSet::from_source(&format!("{f}:{}", path.display())),
-            Some(other) => bail!("unknown --format `{other}` (supported: l5kit; waymo and av2 are not written yet)"),
-        }),
+        (None, Some(path)) => {
+            let set = match args.format.as_deref() {
+                None => SceneSet::from_source(&path.to_string_lossy()),
+                Some(f @ ("l5kit" | "lyft" | "waymo" | "av2")) => {
+                    SceneSet::from_source(&format!("{f}:{}", path.display()))
+                }
+                Some(other) => bail!("unknown --format `{other}` (expected l5kit, waymo or av2)"),
+            };
+            match (&args.map, &args.meta, &set) {
+                (Some(pb), Some(meta), SceneSet::Lyft { .. }) => Ok(set.with_lyft_map(pb.clone(), meta.clone())),
+                (Some(_), _, _) => bail!("--map and --meta apply to l5kit datasets only"),
+                _ => Ok(set),
+            }
+        }
         _ => bail!("name a scene set: --set heldout|train, or --input FILE.mcap"),
     }
 }

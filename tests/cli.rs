@@ -333,3 +333,43 @@ fn baselines_on_the_real_lyft_sample() {
     let stored = stats_json(&["scenes", "stats", "--input", mcap.to_str().unwrap(), "--json"], dir.path());
     assert_eq!(stored["set_hash"], stats["set_hash"]);
 }
+
+/// The Waymo and Argoverse 2 samples through `bench scenes stats`, `import` and `run`: stats
+/// straight from the source agree with stats of the imported MCAP file, and the baselines run.
+#[test]
+fn waymo_and_av2_samples_through_the_cli() {
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
+    let sources = [
+        ("waymo", data.join("waymo-motion/motion_data_one_scenario.tfrecord"), 91, 83, 199),
+        ("av2", data.join("av2-forecasting/0a1e6f0a-1817-4a98-b02e-db8c9327d151"), 110, 58, 71),
+    ];
+    let dir = tempfile::tempdir().unwrap();
+    for (format, path, frames, tracks, lanes) in sources {
+        if !path.exists() {
+            eprintln!("skipping {format}: {} is absent (the shared test data is not part of a clone)", path.display());
+            continue;
+        }
+        let input = path.to_str().unwrap();
+        let stats = stats_json(&["scenes", "stats", "--format", format, "--input", input, "--json"], dir.path());
+        assert_eq!(stats["scenes"], 1, "{format}");
+        assert_eq!(stats["frames_max"], frames, "{format}");
+        assert_eq!(stats["tracks"], tracks, "{format}");
+        assert_eq!(stats["lanes"], lanes, "{format}");
+        let mcap = dir.path().join(format!("{format}.mcap"));
+        ok(&["scenes", "import", "--format", format, "--input", input, "--out", mcap.to_str().unwrap()], dir.path());
+        let stored = stats_json(&["scenes", "stats", "--input", mcap.to_str().unwrap(), "--json"], dir.path());
+        assert_eq!(stored["set_hash"], stats["set_hash"], "{format}");
+        let out = dir.path().join(format!("{format}-run"));
+        let source = format!("{format}:{input}");
+        ok(
+            &["run", "--planners", "baselines", "--seeds", "1", "--scenes", &source, "--out", out.to_str().unwrap()],
+            dir.path(),
+        );
+        let summary: Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+        assert_eq!(summary["planners"]["log-replay"]["ade_m"]["mean"].as_f64(), Some(0.0), "{format}");
+        assert_eq!(summary["planners"]["log-replay"]["failure"]["mean"].as_f64(), Some(0.0), "{format}");
+    }
+    let bad = bench(&["scenes", "stats", "--format", "nuplan", "--input", "x", "--json"], dir.path());
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("expected l5kit, waymo or av2"));
+}

@@ -278,6 +278,7 @@ mod tests {
             origin: SceneOrigin::Log { dataset: "test".into(), file: String::new() },
             dt_s: 0.1,
             ego_extent: Extent::L5KIT_EGO,
+            ego_track_id: None,
             map: Arc::new(Map::new(MapData { id: "m".into(), lanes: vec![], crosswalks: vec![], stop_lines: vec![] })),
             frames,
         }

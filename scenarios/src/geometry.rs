@@ -107,6 +107,16 @@ pub fn point_polyline_distance(p: Point, points: &[Point]) -> f64 {
     }
 }
 
+/// `n` points evenly spaced by arc length along a polyline, its ends included (a single point
+/// repeats; an empty polyline gives the origin).
+pub fn resample(pts: &[Point], n: usize) -> Vec<Point> {
+    if pts.len() < 2 || n < 2 {
+        return vec![pts.first().copied().unwrap_or_default(); n];
+    }
+    let path = Path::new(pts.to_vec());
+    (0..n).map(|i| path.pose_at(path.length() * i as f64 / (n - 1) as f64, 0).position).collect()
+}
+
 /// Whether `p` lies inside the simple polygon `poly` (even-odd rule; the closing edge is implied).
 pub fn point_in_polygon(p: Point, poly: &[Point]) -> bool {
     let mut inside = false;

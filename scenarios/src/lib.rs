@@ -2,7 +2,8 @@
 //!
 //! Every source of driving scenes converts into one model ([`Scene`], [`Frame`], [`Map`]):
 //! the embedded generated urban world ([`generated`]), Lyft Level 5 zarr datasets ([`lyft`]),
-//! and scene sets stored as MCAP ([`store`]). [`SceneSet`] names a set on the command line (`heldout`, `train`, or a file)
+//! Waymo Open Motion TFRecords ([`waymo`]), Argoverse 2 scenario folders ([`av2`]), and scene
+//! sets stored as MCAP ([`store`]). [`SceneSet`] names a set on the command line (`heldout`, `train`, or a file)
 //! and streams its scenes in order; [`stats`] describes a set (the numbers `bench scenes stats`
 //! prints) and computes its content hash.
 //!
@@ -18,6 +19,7 @@
 //! assert!(!lanes.is_empty());
 //! ```
 
+pub mod av2;
 pub mod generated;
 pub mod geometry;
 pub mod lyft;
@@ -27,6 +29,7 @@ pub mod rng;
 pub mod set;
 pub mod stats;
 pub mod store;
+pub mod waymo;
 
 use std::path::PathBuf;
 

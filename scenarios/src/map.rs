@@ -217,7 +217,13 @@ impl Map {
 #[derive(Clone, Debug, Default)]
 struct GridIndex {
     cells: HashMap<(i64, i64), Vec<u32>>,
+    /// Items with a segment spanning more than [`MAX_SEGMENT_CELLS`] cells (a damaged or
+    /// far-flung coordinate): every query considers them, so building stays cheap whatever the input.
+    oversize: Vec<u32>,
 }
+
+/// Cells one segment may mark before its item goes to the always-checked list.
+const MAX_SEGMENT_CELLS: i64 = 4096;
 
 impl GridIndex {
     fn cell_of(v: f64) -> i64 {
@@ -226,12 +232,23 @@ impl GridIndex {
 
     fn build<'a>(items: impl Iterator<Item = &'a [Point]>) -> Self {
         let mut cells: HashMap<(i64, i64), Vec<u32>> = HashMap::new();
+        let mut oversize = Vec::new();
         for (i, pts) in items.enumerate() {
             // Each segment is registered in the cells of its bounding box, so long straight
             // lanes do not fill every cell of their whole bounding box.
             let mut mark = |a: Point, b: Point| {
-                for cx in Self::cell_of(a.x.min(b.x))..=Self::cell_of(a.x.max(b.x)) {
-                    for cy in Self::cell_of(a.y.min(b.y))..=Self::cell_of(a.y.max(b.y)) {
+                let (x0, x1) = (Self::cell_of(a.x.min(b.x)), Self::cell_of(a.x.max(b.x)));
+                let (y0, y1) = (Self::cell_of(a.y.min(b.y)), Self::cell_of(a.y.max(b.y)));
+                let span =
+                    (x1.saturating_sub(x0).saturating_add(1)).saturating_mul(y1.saturating_sub(y0).saturating_add(1));
+                if span > MAX_SEGMENT_CELLS {
+                    if oversize.last() != Some(&(i as u32)) {
+                        oversize.push(i as u32);
+                    }
+                    return;
+                }
+                for cx in x0..=x1 {
+                    for cy in y0..=y1 {
                         let list = cells.entry((cx, cy)).or_default();
                         if list.last() != Some(&(i as u32)) {
                             list.push(i as u32);
@@ -255,12 +272,12 @@ impl GridIndex {
             list.sort_unstable();
             list.dedup();
         }
-        GridIndex { cells }
+        GridIndex { cells, oversize }
     }
 
     /// Items whose cells meet the square of half-side `radius` around `p`, sorted and unique.
     fn candidates(&self, p: Point, radius: f64) -> Vec<u32> {
-        let mut out = Vec::new();
+        let mut out = self.oversize.clone();
         for cx in Self::cell_of(p.x - radius)..=Self::cell_of(p.x + radius) {
             for cy in Self::cell_of(p.y - radius)..=Self::cell_of(p.y + radius) {
                 if let Some(list) = self.cells.get(&(cx, cy)) {
@@ -303,12 +320,15 @@ mod tests {
 
     #[test]
     fn nearest_lanes_matches_brute_force() {
-        let lanes: Vec<Lane> = (0..40)
+        let mut lanes: Vec<Lane> = (0..40)
             .map(|i| {
                 let y = i as f64 * 7.0 - 100.0;
                 lane(i, vec![Point::new(-300.0, y), Point::new(-50.0, y + 20.0), Point::new(250.0, y - 5.0)])
             })
             .collect();
+        // A lane with a segment thousands of cells long (as a damaged coordinate gives) is found
+        // too, without marking every cell it crosses.
+        lanes.push(lane(40, vec![Point::new(-1e9, 10.0), Point::new(1e9, -230.0)]));
         let map = Map::new(MapData { id: "t".into(), lanes, crosswalks: vec![], stop_lines: vec![] });
         for (px, py) in [(0.0, 0.0), (-280.0, 40.0), (240.0, -120.0), (100.0, 300.0)] {
             let p = Point::new(px, py);

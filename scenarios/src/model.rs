@@ -97,6 +97,39 @@ pub struct EgoState {
     pub speed_mps: f64,
 }
 
+impl EgoState {
+    /// The state a fraction `w` of the way from `a` to `b` (heading along the shorter turn), for
+    /// logs that miss the ego at some step between two recorded ones.
+    pub fn lerp(a: &EgoState, b: &EgoState, w: f64) -> EgoState {
+        EgoState {
+            position: a.position + (b.position - a.position) * w,
+            yaw_rad: crate::geometry::wrap_angle(a.yaw_rad + crate::geometry::wrap_angle(b.yaw_rad - a.yaw_rad) * w),
+            speed_mps: a.speed_mps + (b.speed_mps - a.speed_mps) * w,
+        }
+    }
+
+    /// Fills the missing states between recorded ones by [`EgoState::lerp`]; `None` when the
+    /// first or the last state is missing.
+    pub fn fill_gaps(states: &[Option<EgoState>]) -> Option<Vec<EgoState>> {
+        let mut out = Vec::with_capacity(states.len());
+        let mut prev: Option<(usize, EgoState)> = None;
+        for (k, s) in states.iter().enumerate() {
+            match s {
+                Some(s) => {
+                    prev = Some((k, *s));
+                    out.push(*s);
+                }
+                None => {
+                    let (i, a) = prev?;
+                    let (j, b) = states.iter().enumerate().skip(k).find_map(|(j, s)| s.map(|s| (j, s)))?;
+                    out.push(EgoState::lerp(&a, &b, (k - i) as f64 / (j - i) as f64));
+                }
+            }
+        }
+        Some(out)
+    }
+}
+
 /// The state of a traffic light.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -173,6 +206,10 @@ pub struct Scene {
     pub dt_s: f64,
     /// Footprint of the ego.
     pub ego_extent: Extent,
+    /// The ego's track id where the source records the ego as one of its tracks (Waymo's SDC
+    /// track, Argoverse 2's `AV`); `None` where the ego is logged apart (Lyft, generated).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ego_track_id: Option<u64>,
     /// The map (shared between scenes of one log).
     pub map: Arc<Map>,
     /// The frames, in time order.

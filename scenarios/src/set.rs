@@ -33,7 +33,16 @@ pub enum SceneSet {
     /// Every scene of an MCAP scene file.
     File(PathBuf),
     /// Every scene of a Lyft Level 5 (l5kit) zarr dataset.
-    Lyft(PathBuf),
+    Lyft {
+        /// The `.zarr` group.
+        zarr: PathBuf,
+        /// `semantic_map.pb` and `meta.json`, where not beside the zarr or in the dataset root.
+        map: Option<(PathBuf, PathBuf)>,
+    },
+    /// Every scenario of a Waymo Open Motion TFRecord file, or of the TFRecord files in a folder.
+    Waymo(PathBuf),
+    /// Every Argoverse 2 scenario folder: the one named, or those inside the folder named.
+    Av2(PathBuf),
 }
 
 /// The cache folder: `$BENCH_CACHE_DIR`, else `$XDG_CACHE_HOME/bench`, else `~/.cache/bench`.
@@ -61,16 +70,29 @@ impl SceneSet {
         }
     }
 
+    /// The same l5kit set with its semantic map and `meta.json` named explicitly.
+    pub fn with_lyft_map(self, semantic_map: PathBuf, meta_json: PathBuf) -> Self {
+        match self {
+            SceneSet::Lyft { zarr, .. } => SceneSet::Lyft { zarr, map: Some((semantic_map, meta_json)) },
+            other => other,
+        }
+    }
+
     /// A set stored in an MCAP file.
     pub fn file(path: impl Into<PathBuf>) -> Self {
         SceneSet::File(path.into())
     }
 
     /// A set named by a source spec: `FORMAT:PATH` for real logs (`l5kit:DIR`, DIR being a `.zarr`
-    /// or a folder holding one), else an MCAP scene file.
+    /// or a folder holding one; `waymo:FILE` or `waymo:DIR` of TFRecords; `av2:DIR`, a scenario
+    /// folder or a folder of them), else an MCAP scene file.
     pub fn from_source(spec: &str) -> Self {
         match spec.split_once(':') {
-            Some(("l5kit" | "lyft", path)) => SceneSet::Lyft(crate::lyft::zarr_dir(Path::new(path))),
+            Some(("l5kit" | "lyft", path)) => {
+                SceneSet::Lyft { zarr: crate::lyft::zarr_dir(Path::new(path)), map: None }
+            }
+            Some(("waymo", path)) => SceneSet::Waymo(PathBuf::from(path)),
+            Some(("av2", path)) => SceneSet::Av2(PathBuf::from(path)),
             _ => SceneSet::File(PathBuf::from(spec)),
         }
     }
@@ -80,7 +102,9 @@ impl SceneSet {
         match self {
             SceneSet::Generated { split, .. } => split.name().to_string(),
             SceneSet::File(p) => p.display().to_string(),
-            SceneSet::Lyft(p) => format!("l5kit:{}", p.display()),
+            SceneSet::Lyft { zarr, .. } => format!("l5kit:{}", zarr.display()),
+            SceneSet::Waymo(p) => format!("waymo:{}", p.display()),
+            SceneSet::Av2(p) => format!("av2:{}", p.display()),
         }
     }
 
@@ -89,7 +113,9 @@ impl SceneSet {
         match self {
             SceneSet::Generated { count, .. } => Ok(*count),
             SceneSet::File(p) => store::count_scenes(p),
-            SceneSet::Lyft(p) => crate::lyft::count_scenes(p),
+            SceneSet::Lyft { zarr, .. } => crate::lyft::count_scenes(zarr),
+            SceneSet::Waymo(p) => crate::waymo::count_scenes(p),
+            SceneSet::Av2(p) => crate::av2::count_scenes(p),
         }
     }
 
@@ -119,7 +145,12 @@ impl SceneSet {
                 Ok(())
             }
             SceneSet::File(path) => stream_blocks(|v| store::read_scenes(path, v), f),
-            SceneSet::Lyft(path) => stream_blocks(|v| crate::lyft::read_scenes(path, v), f),
+            SceneSet::Lyft { zarr, map } => {
+                let map = map.as_ref().map(|(pb, meta)| (pb.as_path(), meta.as_path()));
+                stream_blocks(|v| crate::lyft::read_scenes_with_map(zarr, map, v), f)
+            }
+            SceneSet::Waymo(path) => stream_blocks(|v| crate::waymo::read_scenes(path, v), f),
+            SceneSet::Av2(path) => stream_blocks(|v| crate::av2::read_scenes(path, v), f),
         }
     }
 

@@ -55,7 +55,7 @@ pub struct SceneStats {
     pub ego_speed_sum_mps: f64,
     /// |Δspeed| / dt between consecutive frames, m/s².
     pub ego_accel_abs_mps2: Vec<f64>,
-    /// Distinct agent tracks.
+    /// Distinct tracks: the agents' and, where the source logs the ego as a track, the ego's.
     pub tracks: usize,
     /// Lanes of the scene's map, and the map's id (maps shared by scenes count once).
     pub map_lanes: (String, usize),
@@ -80,7 +80,7 @@ pub struct SetStats {
     pub agents_per_frame_mean: f64,
     /// Agent rows over all frames.
     pub agent_rows: usize,
-    /// Distinct agent tracks, summed over scenes.
+    /// Distinct tracks (agents, and the ego where the source logs it as a track), summed over scenes.
     pub tracks: usize,
     /// Lanes, summed over distinct maps.
     pub lanes: usize,
@@ -144,6 +144,7 @@ pub fn scene_stats(scene: &Scene) -> SceneStats {
             .frames
             .iter()
             .flat_map(|f| f.agents.iter().map(|a| a.track_id))
+            .chain(scene.ego_track_id)
             .collect::<std::collections::HashSet<_>>()
             .len(),
         map_lanes: (scene.map.id().to_string(), scene.map.lanes().len()),
@@ -364,6 +365,7 @@ mod tests {
             origin: SceneOrigin::Log { dataset: "test".into(), file: String::new() },
             dt_s: 0.1,
             ego_extent: Extent::L5KIT_EGO,
+            ego_track_id: None,
             map: Arc::new(map),
             frames,
         }

@@ -39,6 +39,8 @@ struct SceneHeader {
     origin: SceneOrigin,
     dt_s: f64,
     ego_extent: Extent,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    ego_track_id: Option<u64>,
     map_id: String,
     frames: usize,
 }
@@ -56,6 +58,7 @@ const SCENE_SCHEMA: &str = r##"{"$schema":"https://json-schema.org/draft/2020-12
 "properties":{"id":{"type":"string"},"origin":{"type":"object","description":"{kind: generated, version, split, index} or {kind: log, dataset, file}"},
 "dt_s":{"type":"number","description":"time between frames, s"},
 "ego_extent":{"type":"object","properties":{"length_m":{"type":"number"},"width_m":{"type":"number"}}},
+"ego_track_id":{"type":"integer","description":"the ego's track id where the source logs the ego as a track (optional)"},
 "map_id":{"type":"string","description":"id of a /bench/map message written earlier"},
 "frames":{"type":"integer","description":"number of /bench/frame messages that follow"}}}"##;
 
@@ -153,6 +156,7 @@ impl SceneWriter {
             origin: scene.origin.clone(),
             dt_s: scene.dt_s,
             ego_extent: scene.ego_extent,
+            ego_track_id: scene.ego_track_id,
             map_id: scene.map.id().to_string(),
             frames: scene.frames.len(),
         };
@@ -246,7 +250,15 @@ pub fn read_scenes(path: &Path, mut visit: impl FnMut(Scene) -> Result<(), Scene
             corrupt(path, format!("scene `{}` uses map `{}`, which the file does not hold", h.id, h.map_id))
         })?;
         *done += 1;
-        visit(Scene { id: h.id, origin: h.origin, dt_s: h.dt_s, ego_extent: h.ego_extent, map, frames })
+        visit(Scene {
+            id: h.id,
+            origin: h.origin,
+            dt_s: h.dt_s,
+            ego_extent: h.ego_extent,
+            ego_track_id: h.ego_track_id,
+            map,
+            frames,
+        })
     };
     for (n, msg) in stream.enumerate() {
         let msg = msg.map_err(|e| {

@@ -83,6 +83,7 @@ pub(crate) fn generate_scene_with_report(split: Split, index: u64) -> Result<(Sc
                 origin: SceneOrigin::Generated { version: GENERATOR_VERSION, split: split.name().into(), index },
                 dt_s: DT,
                 ego_extent: extent,
+                ego_track_id: None,
                 map,
                 frames,
             };
@@ -207,6 +208,7 @@ fn run_and_record(
             origin: SceneOrigin::Log { dataset: String::new(), file: String::new() },
             dt_s: DT,
             ego_extent: c.extent,
+            ego_track_id: None,
             map: map.clone(),
             frames: scene_frames(&frames, &lights, &ego, c.id),
         };

@@ -131,9 +131,16 @@ pub fn count_scenes(zarr_dir: &Path) -> Result<usize, SceneError> {
     Ok(RecordArray::open(&zarr_dir.join("scenes")).map_err(from_zarr)?.len)
 }
 
-/// Reads every scene of the l5kit zarr dataset at `zarr_dir`, handing each to `visit` in order.
-pub fn read_scenes(
+/// Reads every scene of the l5kit zarr dataset at `zarr_dir`, handing each to `visit` in order;
+/// the map is looked up beside the zarr or in the dataset root.
+pub fn read_scenes(zarr_dir: &Path, visit: impl FnMut(Scene) -> Result<(), SceneError>) -> Result<usize, SceneError> {
+    read_scenes_with_map(zarr_dir, None, visit)
+}
+
+/// [`read_scenes`] with the `semantic_map.pb` and `meta.json` given (else looked up).
+pub fn read_scenes_with_map(
     zarr_dir: &Path,
+    map_files: Option<(&Path, &Path)>,
     mut visit: impl FnMut(Scene) -> Result<(), SceneError>,
 ) -> Result<usize, SceneError> {
     let attrs_path = zarr_dir.join(".zattrs");
@@ -161,8 +168,10 @@ pub fn read_scenes(
     let ag_vel = agents.field("velocity", "<f4").map_err(from_zarr)?;
     let ag_track = agents.field("track_id", "<u8").map_err(from_zarr)?;
     let ag_labels = agents.field("label_probabilities", "<f4").map_err(from_zarr)?;
-    let (map_data, links) = match find_map(zarr_dir) {
-        Some((pb, meta)) => semantic_map::read(&pb, &meta)?,
+    let found = find_map(zarr_dir);
+    let map_files = map_files.or(found.as_ref().map(|(pb, meta)| (pb.as_path(), meta.as_path())));
+    let (map_data, links) = match map_files {
+        Some((pb, meta)) => semantic_map::read(pb, meta)?,
         None => {
             tracing::warn!(
                 "{}: no semantic_map.pb and meta.json beside it; scenes get an empty map",
@@ -287,6 +296,7 @@ pub fn read_scenes(
             origin: SceneOrigin::Log { dataset: DATASET.into(), file: file.clone() },
             dt_s: dt,
             ego_extent: Extent::L5KIT_EGO,
+            ego_track_id: None,
             map: map.clone(),
             frames: out_frames,
         })?;

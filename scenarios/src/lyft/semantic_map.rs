@@ -17,7 +17,7 @@ use std::path::Path;
 
 use prost::Message;
 
-use crate::geometry::{Path as Polyline, Point};
+use crate::geometry::Point;
 use crate::map::{Crosswalk, Lane, LaneId, MapData, StopLine, TrafficControl};
 use crate::model::{LaneLight, LightState};
 use crate::SceneError;
@@ -372,14 +372,6 @@ fn decode(xs: &[i32], ys: &[i32], frame: &Option<GeoFrame>, to_world: &dyn Fn([f
         .collect()
 }
 
-fn resample(pts: &[Point], n: usize) -> Vec<Point> {
-    if pts.len() < 2 {
-        return vec![pts.first().copied().unwrap_or_default(); n];
-    }
-    let path = Polyline::new(pts.to_vec());
-    (0..n).map(|i| path.pose_at(path.length() * i as f64 / (n - 1) as f64, 0).position).collect()
-}
-
 /// Converts a decoded map fragment into map data, with `world_to_ecef` from `meta.json`.
 pub fn convert(
     fragment: &MapFragment,
@@ -439,7 +431,7 @@ pub fn convert(
         };
         let (left, right) = (side(&l.left_boundary), side(&l.right_boundary));
         let n = left.len().max(right.len()).max(2);
-        let (ls, rs) = (resample(&left, n), resample(&right, n));
+        let (ls, rs) = (crate::geometry::resample(&left, n), crate::geometry::resample(&right, n));
         let centerline: Vec<Point> = ls.iter().zip(&rs).map(|(a, b)| (*a + *b) * 0.5).collect();
         let ids = |v: &[GlobalId]| -> Vec<LaneId> {
             v.iter().filter_map(|g| lane_index.get(&key(&Some(g.clone())))).map(|i| LaneId(*i)).collect()
