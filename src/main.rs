@@ -3,7 +3,7 @@
 //! `planners`.
 
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
@@ -34,6 +34,14 @@ enum Command {
     Run(RunArgs),
     /// Score a given ego trajectory on one scene with the metrics of a run.
     Score(ScoreArgs),
+    /// Write the report of a finished run: summary.json, tables (md, tex, csv), plots.
+    Report(ReportArgs),
+}
+
+#[derive(Args, Debug)]
+struct ReportArgs {
+    /// The run directory (`bench run --out`).
+    dir: PathBuf,
 }
 
 #[derive(Args, Debug)]
@@ -176,6 +184,7 @@ fn main() -> Result<()> {
         Command::Scenes(cmd) => scenes(cmd, cache),
         Command::Run(args) => run(args, cache),
         Command::Score(args) => score(args, cache),
+        Command::Report(args) => report(&args.dir),
     }
 }
 
@@ -258,7 +267,15 @@ fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
     if failures > 0 {
         println!("{failures} scene(s) failed in the planner; see planner_failures in summary.json");
     }
-    println!("wrote {}", a.out.join("summary.json").display());
+    report(&a.out)
+}
+
+/// `bench report DIR`, also the last step of `bench run`: lists what it wrote.
+fn report(dir: &Path) -> Result<()> {
+    let wrote = reports::report(dir).with_context(|| format!("reporting {}", dir.display()))?;
+    for path in wrote {
+        println!("wrote {}", path.display());
+    }
     Ok(())
 }
 

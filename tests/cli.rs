@@ -33,6 +33,10 @@ fn every_subcommand_has_help() {
         vec!["scenes", "stats", "--help"],
         vec!["scenes", "export", "--help"],
         vec!["scenes", "render", "--help"],
+        vec!["scenes", "import", "--help"],
+        vec!["run", "--help"],
+        vec!["score", "--help"],
+        vec!["report", "--help"],
     ] {
         let text = ok(&args, cache.path());
         assert!(text.contains("Usage"), "{args:?}: {text}");
@@ -158,6 +162,15 @@ fn baselines_on_the_heldout_set() {
         assert!(out.join("units").join(format!("{unit}.scenes.parquet")).exists());
         assert!(out.join("units").join(format!("{unit}.frames.parquet")).exists());
     }
+    // The run ends with its report; `bench report` alone writes the same files again.
+    let tables = std::fs::read_to_string(out.join("tables.md")).unwrap();
+    assert!(tables.contains("| idm |"), "{tables}");
+    std::fs::remove_file(out.join("tables.md")).unwrap();
+    let listed = ok(&["report", out.to_str().unwrap()], dir.path());
+    for f in ["summary.json", "tables.md", "tables.tex", "tables.csv"] {
+        assert!(listed.contains(f), "{f} not listed: {listed}");
+    }
+    assert_eq!(std::fs::read_to_string(out.join("tables.md")).unwrap(), tables);
 }
 
 #[test]

@@ -171,14 +171,75 @@ pub fn run(
             units.push((name.clone(), seed, rows));
         }
     }
+    let summary = summary_json(spec.planners, &units, manifest_json(spec), failures);
+    write_json(&spec.dir.join("summary.json"), &summary)?;
+    Ok(summary)
+}
+
+fn summary_json(
+    planners: &[String],
+    units: &[(String, u64, Vec<SceneRow>)],
+    manifest: Value,
+    failures: Vec<String>,
+) -> Value {
     let keys: serde_json::Map<String, Value> =
         KEYS.iter().map(|(k, d)| (k.to_string(), Value::String(d.to_string()))).collect();
-    let summary = json!({
-        "planners": planners_summary(spec.planners, &units),
-        "manifest": manifest_json(spec),
+    json!({
+        "planners": planners_summary(planners, units),
+        "manifest": manifest,
         "keys": keys,
         "planner_failures": failures,
-    });
-    write_json(&spec.dir.join("summary.json"), &summary)?;
+    })
+}
+
+/// The manifest of the run in `dir`.
+pub fn read_manifest(dir: &Path) -> Result<Value, RunError> {
+    let path = dir.join("manifest.json");
+    let text = std::fs::read_to_string(&path)
+        .map_err(|source| RunError::Results(ResultsError::Io { path: path.clone(), source }))?;
+    serde_json::from_str(&text).map_err(|e| RunError::Mismatch { path, what: format!("unreadable manifest: {e}") })
+}
+
+/// Planner names and seeds of a manifest, in table order.
+pub fn manifest_units(manifest: &Value, path: &Path) -> Result<(Vec<String>, Vec<u64>), RunError> {
+    let bad = |what: &str| RunError::Mismatch { path: path.join("manifest.json"), what: what.to_string() };
+    let planners = manifest["planners"]
+        .as_array()
+        .and_then(|a| a.iter().map(|v| v.as_str().map(str::to_string)).collect::<Option<Vec<_>>>())
+        .ok_or_else(|| bad("`planners` is not a list of names"))?;
+    let seeds = manifest["seeds"]
+        .as_array()
+        .and_then(|a| a.iter().map(Value::as_u64).collect::<Option<Vec<_>>>())
+        .ok_or_else(|| bad("`seeds` is not a list of integers"))?;
+    Ok((planners, seeds))
+}
+
+/// Rewrites `DIR/summary.json` from the manifest and the unit files of a finished run (what
+/// `bench report` does before it draws tables), and returns it. Every unit must be complete.
+pub fn summarise_dir(dir: &Path) -> Result<Value, RunError> {
+    let manifest = read_manifest(dir)?;
+    let (planners, seeds) = manifest_units(&manifest, dir)?;
+    let mut units = Vec::new();
+    let mut failures = Vec::new();
+    for name in &planners {
+        for &seed in &seeds {
+            let (scenes_file, _) = results::unit_files(dir, name, seed);
+            if !scenes_file.exists() {
+                return Err(RunError::Mismatch {
+                    path: scenes_file,
+                    what: format!(
+                        "unit {name} seed {seed} is not finished; run the same `bench run` again to resume it"
+                    ),
+                });
+            }
+            let rows = results::read_scenes(&scenes_file)?;
+            for r in rows.iter().filter(|r| r.error.is_some()) {
+                failures.push(format!("{name} seed {seed} scene {}: {}", r.scene_id, r.error.as_deref().unwrap_or("")));
+            }
+            units.push((name.clone(), seed, rows));
+        }
+    }
+    let summary = summary_json(&planners, &units, manifest, failures);
+    write_json(&dir.join("summary.json"), &summary)?;
     Ok(summary)
 }

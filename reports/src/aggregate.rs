@@ -1,0 +1,175 @@
+//! Aggregation of a run directory with polars: the unit files (one per planner and seed) are read
+//! into one frame, reduced per (planner, seed) with the definitions of `harness::summary::KEYS`,
+//! then to mean and sample standard deviation (ddof 1) over seeds per planner.
+//!
+//! `harness::summary` computes the same numbers in plain Rust for `summary.json`; the tests hold
+//! the two to agreement, so a definition cannot drift in one place only.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use polars::prelude::*;
+
+use crate::ReportError;
+
+/// Per-seed metrics the report shows: the `summary.json` keys plus the validator counts of the
+/// failures table.
+pub const METRICS: [&str; 20] = [
+    "ade_m",
+    "d2r_mean_m",
+    "d2r_fail",
+    "cl_frames",
+    "cf_frames",
+    "cr_frames",
+    "cs_frames",
+    "cf_fail",
+    "cr_fail",
+    "cs_fail",
+    "cl_fail",
+    "acc_abs_mean_mps2",
+    "acc_over_2_pct",
+    "failure",
+    "failed_scenes_unique",
+    "planner_errors",
+    "passive_fail",
+    "aggressive_fail",
+    "uncomfortable",
+    "scenes",
+];
+
+/// One metric of one planner over seeds.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Stat {
+    /// Mean over seeds.
+    pub mean: f64,
+    /// Sample standard deviation (ddof 1); `None` with one seed.
+    pub std: Option<f64>,
+}
+
+/// What a report is made of.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Aggregate {
+    /// The scene set's name (from the manifest).
+    pub set: String,
+    /// Scenes in the set.
+    pub scenes: usize,
+    /// Seeds of the run.
+    pub seeds: Vec<u64>,
+    /// Planners in table (registry) order, each with its metrics keyed as [`METRICS`].
+    pub planners: Vec<(String, BTreeMap<String, Stat>)>,
+}
+
+impl Aggregate {
+    /// The metric `key` of `planner`.
+    pub fn get(&self, planner: &str, key: &str) -> Option<&Stat> {
+        self.planners.iter().find(|(p, _)| p == planner).and_then(|(_, m)| m.get(key))
+    }
+}
+
+fn polars_err(path: &Path) -> impl Fn(PolarsError) -> ReportError + '_ {
+    move |e| ReportError::Invalid { path: path.to_path_buf(), what: e.to_string() }
+}
+
+/// The per-scene frame of every unit, with `planner` and `seed` columns.
+fn units_frame(dir: &Path, planners: &[String], seeds: &[u64]) -> Result<LazyFrame, ReportError> {
+    let mut frames = Vec::new();
+    for name in planners {
+        for &seed in seeds {
+            let (path, _) = harness::results::unit_files(dir, name, seed);
+            let file = std::fs::File::open(&path).map_err(|source| ReportError::Io { path: path.clone(), source })?;
+            let df = ParquetReader::new(file).finish().map_err(polars_err(&path))?;
+            frames.push(df.lazy().with_columns([lit(name.as_str()).alias("planner"), lit(seed).alias("seed")]));
+        }
+    }
+    if frames.is_empty() {
+        return Err(ReportError::Invalid { path: dir.join("manifest.json"), what: "the run has no unit".into() });
+    }
+    concat(frames, UnionArgs::default()).map_err(polars_err(dir))
+}
+
+fn f(name: &str) -> Expr {
+    col(name).cast(DataType::Float64)
+}
+
+/// The per-(planner, seed) expressions, named as [`METRICS`].
+fn seed_exprs() -> Vec<Expr> {
+    let cf = col("cf_frames").gt(lit(0));
+    let cr = col("cr_frames").gt(lit(0));
+    let cs = col("cs_frames").gt(lit(0));
+    let count = |e: Expr| e.cast(DataType::Float64).sum();
+    let acc_frames = f("acc_frames").sum();
+    let any_failure = col("error").is_not_null().or(col("d2r_fail")).or(cf.clone()).or(cr.clone()).or(cs.clone());
+    vec![
+        f("ade_m").mean().alias("ade_m"),
+        f("d2r_mean_m").mean().alias("d2r_mean_m"),
+        count(col("d2r_fail")).alias("d2r_fail"),
+        (f("cf_frames") + f("cr_frames") + f("cs_frames")).mean().alias("cl_frames"),
+        f("cf_frames").mean().alias("cf_frames"),
+        f("cr_frames").mean().alias("cr_frames"),
+        f("cs_frames").mean().alias("cs_frames"),
+        count(cf.clone()).alias("cf_fail"),
+        count(cr.clone()).alias("cr_fail"),
+        count(cs.clone()).alias("cs_fail"),
+        (count(cf.clone()) + count(cr.clone()) + count(cs.clone())).alias("cl_fail"),
+        when(acc_frames.clone().gt(lit(0.0)))
+            .then((f("acc_abs_mean_mps2") * f("acc_frames")).sum() / acc_frames.clone())
+            .otherwise(lit(0.0))
+            .alias("acc_abs_mean_mps2"),
+        when(acc_frames.clone().gt(lit(0.0)))
+            .then(lit(100.0) * f("acc_over_2_frames").sum() / acc_frames)
+            .otherwise(lit(0.0))
+            .alias("acc_over_2_pct"),
+        (count(col("d2r_fail")) + count(cf) + count(cr) + count(cs)).alias("failure"),
+        count(any_failure).alias("failed_scenes_unique"),
+        count(col("error").is_not_null()).alias("planner_errors"),
+        count(col("passive")).alias("passive_fail"),
+        count(col("aggressive")).alias("aggressive_fail"),
+        count(col("comfortable").not()).alias("uncomfortable"),
+        f("ade_m").count().cast(DataType::Float64).alias("scenes"),
+    ]
+}
+
+/// Reads the manifest and the unit files of the finished run in `dir` and aggregates them.
+pub fn aggregate(dir: &Path) -> Result<Aggregate, ReportError> {
+    let manifest = harness::experiment::read_manifest(dir).map_err(|e| ReportError::Run(e.to_string()))?;
+    let (planners, seeds) =
+        harness::experiment::manifest_units(&manifest, dir).map_err(|e| ReportError::Run(e.to_string()))?;
+    let per_seed = units_frame(dir, &planners, &seeds)?.group_by([col("planner"), col("seed")]).agg(seed_exprs());
+    let mut over: Vec<Expr> = Vec::new();
+    for k in METRICS {
+        over.push(col(k).mean().alias(format!("{k}:mean")));
+        over.push(col(k).std(1).alias(format!("{k}:std")));
+    }
+    let df = per_seed.group_by([col("planner")]).agg(over).collect().map_err(polars_err(dir))?;
+    let names = df.column("planner").map_err(polars_err(dir))?.str().map_err(polars_err(dir))?.clone();
+    let mut by_planner: BTreeMap<String, BTreeMap<String, Stat>> = BTreeMap::new();
+    for i in 0..df.height() {
+        let name = names.get(i).unwrap_or_default().to_string();
+        let mut m = BTreeMap::new();
+        for k in METRICS {
+            let get = |c: &str| -> Result<Option<f64>, ReportError> {
+                Ok(df.column(c).map_err(polars_err(dir))?.f64().map_err(polars_err(dir))?.get(i))
+            };
+            let mean = get(&format!("{k}:mean"))?.unwrap_or(f64::NAN);
+            // A single seed gives a null (ddof 1 over one value); keep it as "no std".
+            let std = get(&format!("{k}:std"))?.filter(|s| s.is_finite() && seeds.len() > 1);
+            m.insert(k.to_string(), Stat { mean, std });
+        }
+        by_planner.insert(name, m);
+    }
+    let ordered = planners
+        .iter()
+        .map(|p| {
+            by_planner.remove(p).map(|m| (p.clone(), m)).ok_or_else(|| ReportError::Invalid {
+                path: dir.to_path_buf(),
+                what: format!("no rows for planner {p}"),
+            })
+        })
+        .collect::<Result<_, _>>()?;
+    Ok(Aggregate {
+        set: manifest["scenes"]["set"].as_str().unwrap_or_default().to_string(),
+        scenes: manifest["scenes"]["count"].as_u64().unwrap_or(0) as usize,
+        seeds,
+        planners: ordered,
+    })
+}

@@ -1,0 +1,321 @@
+//! The paper's tables from an [`Aggregate`]: markdown, LaTeX (booktabs) and CSV.
+//!
+//! - Table II, closed-loop evaluation: μ_ADE, μ_D2R, D2R(≥4 m), μ_CL, CL(≥1), μ_ACC,
+//!   ACC(≥2 m/s²), Failure;
+//! - Table III, collisions by type: μ_CF, μ_CR, μ_CS, CF(≥1), CR(≥1), CS(≥1);
+//! - Failures: scenes failed at least once (each counted once) next to each validator's count,
+//!   so both ways of counting failures are visible (the paper's Failure sums D2R and the three
+//!   collision types, so one scene can count up to four times).
+//!
+//! Cells are mean ± sample standard deviation (ddof 1) over seeds with two decimals; with one
+//! seed the deviation is "–". Lower is better in every column; the best mean of each column is
+//! bold (ties at the shown precision all bold). `log-replay` replays the log, so it is the
+//! reference row and is not ranked.
+
+use crate::aggregate::{Aggregate, Stat};
+
+/// The planner that replays the log: shown, never ranked.
+pub const REFERENCE_PLANNER: &str = "log-replay";
+
+/// One column: the metric key, its markdown header and its LaTeX header.
+pub struct ColumnDef {
+    /// Key into the aggregate.
+    pub key: &'static str,
+    /// Header in markdown and CSV.
+    pub header: &'static str,
+    /// Header in LaTeX.
+    pub tex: &'static str,
+}
+
+/// One table.
+pub struct TableDef {
+    /// Short name (CSV `table` column, LaTeX label).
+    pub name: &'static str,
+    /// Title, the start of the caption.
+    pub title: &'static str,
+    /// Columns after the planner name.
+    pub columns: &'static [ColumnDef],
+}
+
+const fn c(key: &'static str, header: &'static str, tex: &'static str) -> ColumnDef {
+    ColumnDef { key, header, tex }
+}
+
+/// The tables of a report, in order.
+pub const TABLES: [TableDef; 3] = [
+    TableDef {
+        name: "closed-loop",
+        title: "Closed-loop evaluation",
+        columns: &[
+            c("ade_m", "μ_ADE (m)", r"$\mu_{\mathrm{ADE}}$ (m)"),
+            c("d2r_mean_m", "μ_D2R (m)", r"$\mu_{\mathrm{D2R}}$ (m)"),
+            c("d2r_fail", "D2R(≥4 m)", r"D2R($\geq$4\,m)"),
+            c("cl_frames", "μ_CL", r"$\mu_{\mathrm{CL}}$"),
+            c("cl_fail", "CL(≥1)", r"CL($\geq$1)"),
+            c("acc_abs_mean_mps2", "μ_ACC (m/s²)", r"$\mu_{\mathrm{ACC}}$ (m/s$^2$)"),
+            c("acc_over_2_pct", "ACC(≥2 m/s²) (%)", r"ACC($\geq$2\,m/s$^2$) (\%)"),
+            c("failure", "Failure", "Failure"),
+        ],
+    },
+    TableDef {
+        name: "collisions",
+        title: "Collisions by type (front, rear, side)",
+        columns: &[
+            c("cf_frames", "μ_CF", r"$\mu_{\mathrm{CF}}$"),
+            c("cr_frames", "μ_CR", r"$\mu_{\mathrm{CR}}$"),
+            c("cs_frames", "μ_CS", r"$\mu_{\mathrm{CS}}$"),
+            c("cf_fail", "CF(≥1)", r"CF($\geq$1)"),
+            c("cr_fail", "CR(≥1)", r"CR($\geq$1)"),
+            c("cs_fail", "CS(≥1)", r"CS($\geq$1)"),
+        ],
+    },
+    TableDef {
+        name: "failures",
+        title: "Failed scenes counted once, and per validator",
+        columns: &[
+            c("failed_scenes_unique", "failed scenes", "failed scenes"),
+            c("failure", "Failure (sum)", "Failure (sum)"),
+            c("d2r_fail", "D2R(≥4 m)", r"D2R($\geq$4\,m)"),
+            c("cf_fail", "CF(≥1)", r"CF($\geq$1)"),
+            c("cr_fail", "CR(≥1)", r"CR($\geq$1)"),
+            c("cs_fail", "CS(≥1)", r"CS($\geq$1)"),
+            c("passive_fail", "passive", "passive"),
+            c("aggressive_fail", "aggressive", "aggressive"),
+            c("uncomfortable", "uncomfortable", "uncomfortable"),
+            c("planner_errors", "planner errors", "planner errors"),
+        ],
+    },
+];
+
+/// How the column meanings read under the tables.
+const LEGEND: &str = "μ_ADE: mean displacement to the log; μ_D2R: mean distance to the logged path; D2R(≥4 m): \
+scenes leaving the logged path by more than 4 m; μ_CL, μ_CF, μ_CR, μ_CS: colliding frames per scene (all, front, \
+rear, side); CL(≥1) etc.: scenes with at least one collision of the type (CL sums the three); μ_ACC: mean \
+|acceleration|; ACC(≥2 m/s²): share of frames at or above 2 m/s²; Failure: D2R(≥4 m) + CL(≥1); failed scenes: \
+scenes with any failure or planner error, each counted once; passive / aggressive: l5kit's validators (±5 m/s \
+against the log for more than 2.3 s); uncomfortable: scenes leaving nuPlan's comfort bounds.";
+
+fn cell(s: Option<&Stat>) -> (String, String) {
+    match s {
+        None => ("–".into(), "–".into()),
+        Some(s) => {
+            let mean = format!("{:.2}", s.mean);
+            let std = s.std.map(|v| format!("{v:.2}")).unwrap_or_else(|| "–".into());
+            (mean, std)
+        }
+    }
+}
+
+/// Whether each (planner, column) cell is the best of its column.
+fn best_cells(agg: &Aggregate, table: &TableDef) -> Vec<Vec<bool>> {
+    let shown = |p: &str, k: &str| agg.get(p, k).map(|s| format!("{:.2}", s.mean));
+    let mut best = vec![vec![false; table.columns.len()]; agg.planners.len()];
+    for (j, col) in table.columns.iter().enumerate() {
+        let ranked: Vec<(usize, f64)> = agg
+            .planners
+            .iter()
+            .enumerate()
+            .filter(|(_, (p, _))| p != REFERENCE_PLANNER)
+            .filter_map(|(i, (p, _))| agg.get(p, col.key).map(|s| (i, s.mean)))
+            .filter(|(_, m)| m.is_finite())
+            .collect();
+        let Some(min) = ranked.iter().map(|(_, m)| *m).reduce(f64::min) else { continue };
+        let min_shown = format!("{min:.2}");
+        for (i, _) in ranked {
+            if shown(&agg.planners[i].0, col.key).as_deref() == Some(min_shown.as_str()) {
+                best[i][j] = true;
+            }
+        }
+    }
+    best
+}
+
+fn caption(agg: &Aggregate, table: &TableDef) -> String {
+    let seeds = agg.seeds.len();
+    format!(
+        "{} on {} ({} scenes): mean ± sample standard deviation (ddof 1) over {} seed{}{}. Lower is better; \
+         the best mean per column is bold ({} is the reference and not ranked).",
+        table.title,
+        agg.set,
+        agg.scenes,
+        seeds,
+        if seeds == 1 { "" } else { "s" },
+        if seeds == 1 { " (one seed: no deviation, shown as –)" } else { "" },
+        REFERENCE_PLANNER
+    )
+}
+
+/// The tables as markdown.
+pub fn markdown(agg: &Aggregate) -> String {
+    let mut out = String::new();
+    for table in &TABLES {
+        let best = best_cells(agg, table);
+        out.push_str(&format!("**{}**\n\n", caption(agg, table)));
+        out.push_str("| Planner |");
+        for c in table.columns {
+            out.push_str(&format!(" {} |", c.header));
+        }
+        out.push_str("\n|:--|");
+        for _ in table.columns {
+            out.push_str("--:|");
+        }
+        out.push('\n');
+        for (i, (planner, _)) in agg.planners.iter().enumerate() {
+            out.push_str(&format!("| {} |", planner.replace('|', "\\|")));
+            for (j, c) in table.columns.iter().enumerate() {
+                let (mean, std) = cell(agg.get(planner, c.key));
+                let text = format!("{mean} ± {std}");
+                if best[i][j] {
+                    out.push_str(&format!(" **{text}** |"));
+                } else {
+                    out.push_str(&format!(" {text} |"));
+                }
+            }
+            out.push('\n');
+        }
+        out.push('\n');
+    }
+    out.push_str(LEGEND);
+    out.push('\n');
+    out
+}
+
+/// Escapes text for LaTeX.
+fn tex_escape(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for ch in s.chars() {
+        match ch {
+            '\\' => out.push_str(r"\textbackslash{}"),
+            '&' | '%' | '$' | '#' | '_' | '{' | '}' => {
+                out.push('\\');
+                out.push(ch);
+            }
+            '~' => out.push_str(r"\textasciitilde{}"),
+            '^' => out.push_str(r"\textasciicircum{}"),
+            '±' => out.push_str(r"$\pm$"),
+            '–' => out.push_str("--"),
+            _ => out.push(ch),
+        }
+    }
+    out
+}
+
+/// The tables as LaTeX `table` environments (booktabs), for `\input` into a paper.
+pub fn latex(agg: &Aggregate) -> String {
+    let mut out = String::from("% Written by `bench report`. Needs \\usepackage{booktabs}.\n");
+    for table in &TABLES {
+        let best = best_cells(agg, table);
+        out.push_str("\\begin{table}[t]\n\\centering\n\\small\n");
+        out.push_str(&format!("\\caption{{{}}}\n", tex_escape(&caption(agg, table))));
+        out.push_str(&format!("\\label{{tab:bench-{}}}\n", table.name));
+        out.push_str(&format!("\\begin{{tabular}}{{l{}}}\n\\toprule\n", "r".repeat(table.columns.len())));
+        out.push_str("Planner");
+        for c in table.columns {
+            out.push_str(&format!(" & {}", c.tex));
+        }
+        out.push_str(" \\\\\n\\midrule\n");
+        for (i, (planner, _)) in agg.planners.iter().enumerate() {
+            out.push_str(&tex_escape(planner));
+            for (j, c) in table.columns.iter().enumerate() {
+                let (mean, std) = cell(agg.get(planner, c.key));
+                let std = if std == "–" { "--".to_string() } else { std };
+                if best[i][j] {
+                    out.push_str(&format!(" & \\textbf{{{mean}}} $\\pm$ \\textbf{{{std}}}"));
+                } else {
+                    out.push_str(&format!(" & {mean} $\\pm$ {std}"));
+                }
+            }
+            out.push_str(" \\\\\n");
+        }
+        out.push_str("\\bottomrule\n\\end{tabular}\n\\end{table}\n\n");
+    }
+    out
+}
+
+/// A document that compiles the tables on their own: `pdflatex tables-standalone.tex`.
+pub const LATEX_WRAPPER: &str = "\\documentclass{article}\n\\usepackage[T1]{fontenc}\n\\usepackage{booktabs}\n\
+\\begin{document}\n\\input{tables.tex}\n\\end{document}\n";
+
+fn csv_field(s: &str) -> String {
+    if s.contains(',') || s.contains('"') || s.contains('\n') {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+/// The tables as CSV, one row per (table, planner, column): `table,planner,metric,header,mean,std,seeds`,
+/// numbers at full precision; `std` is empty with one seed.
+pub fn csv(agg: &Aggregate) -> String {
+    let mut out = String::from("table,planner,metric,header,mean,std,seeds\n");
+    for table in &TABLES {
+        for (planner, _) in &agg.planners {
+            for c in table.columns {
+                let (mean, std) = match agg.get(planner, c.key) {
+                    Some(s) => (format!("{}", s.mean), s.std.map(|v| format!("{v}")).unwrap_or_default()),
+                    None => (String::new(), String::new()),
+                };
+                out.push_str(&format!(
+                    "{},{},{},{},{},{},{}\n",
+                    table.name,
+                    csv_field(planner),
+                    c.key,
+                    csv_field(c.header),
+                    mean,
+                    std,
+                    agg.seeds.len()
+                ));
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::BTreeMap;
+
+    use super::*;
+
+    fn agg(seeds: usize) -> Aggregate {
+        let stat = |mean: f64| Stat { mean, std: (seeds > 1).then_some(0.5) };
+        let metrics = |base: f64| -> BTreeMap<String, Stat> {
+            crate::aggregate::METRICS.iter().map(|k| (k.to_string(), stat(base))).collect()
+        };
+        Aggregate {
+            set: "heldout".into(),
+            scenes: 3,
+            seeds: (0..seeds as u64).collect(),
+            planners: vec![
+                ("log-replay".into(), metrics(0.0)),
+                ("a_b".into(), metrics(2.0)),
+                ("c".into(), metrics(1.004)),
+                ("d".into(), metrics(0.996)),
+            ],
+        }
+    }
+
+    #[test]
+    fn best_cells_skip_the_reference_and_tie_at_the_shown_precision() {
+        let md = markdown(&agg(3));
+        assert!(md.contains("| log-replay | 0.00 ± 0.50 |"), "the reference is never bold");
+        assert!(md.contains("| c | **1.00 ± 0.50** |") && md.contains("| d | **1.00 ± 0.50** |"));
+        assert!(md.contains("| a_b | 2.00 ± 0.50 |"));
+        let tex = latex(&agg(3));
+        assert!(tex.contains(r"a\_b & 2.00 $\pm$ 0.50"));
+        assert!(tex.contains(r"c & \textbf{1.00} $\pm$ \textbf{0.50}"));
+        assert_eq!(tex.matches(r"\begin{table}").count(), 3);
+        assert_eq!(tex.matches(r"\end{table}").count(), 3);
+    }
+
+    #[test]
+    fn one_seed_shows_a_dash_not_nan() {
+        let a = agg(1);
+        for text in [markdown(&a), latex(&a), csv(&a)] {
+            assert!(!text.contains("NaN") && !text.contains("nan"), "{text}");
+        }
+        assert!(markdown(&a).contains("2.00 ± –"));
+        assert!(latex(&a).contains(r"2.00 $\pm$ --"));
+        assert!(csv(&a).contains("closed-loop,a_b,ade_m,μ_ADE (m),2,,1\n"));
+    }
+}

@@ -1,0 +1,95 @@
+//! `reports::report` on real runs of the baselines: the tables agree with `summary.json` (computed
+//! without polars by `harness::summary`), and a golden test fixes the exact text of a small run.
+//! Set `BLESS=1` to rewrite the golden files after an intended change.
+
+use std::path::Path;
+
+use harness::experiment::{run, RunSpec};
+use harness::runner::SimConfig;
+use scenarios::generated::Split;
+use scenarios::SceneSet;
+use serde_json::Value;
+
+fn run_baselines(dir: &Path, scenes: usize, seeds: &[u64]) -> Value {
+    let scenes = SceneSet::generated(Split::Heldout, Some(scenes)).load_all().unwrap();
+    let names = planners::expand("baselines").unwrap();
+    let spec = RunSpec {
+        dir,
+        set_name: "heldout".into(),
+        set_hash: scenarios::stats::set_hash(&scenes),
+        scenes: &scenes,
+        planners: &names,
+        seeds,
+        config: SimConfig::default(),
+        command: vec!["test".into()],
+    };
+    run(&spec, &|n| planners::create(n), |_, _, _| {}, |_| {}).unwrap()
+}
+
+fn fmt2(v: &Value) -> String {
+    v.as_f64().map(|x| format!("{x:.2}")).unwrap_or_else(|| "–".into())
+}
+
+#[test]
+fn tables_agree_with_summary_json_and_each_other() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    run_baselines(dir, 6, &[0, 1, 2]);
+    let wrote = reports::report(dir).unwrap();
+    for f in ["summary.json", "tables.md", "tables.tex", "tables-standalone.tex", "tables.csv"] {
+        assert!(wrote.contains(&dir.join(f)), "{f} not listed in {wrote:?}");
+    }
+    let summary: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let md = std::fs::read_to_string(dir.join("tables.md")).unwrap();
+    let tex = std::fs::read_to_string(dir.join("tables.tex")).unwrap();
+    let csv = std::fs::read_to_string(dir.join("tables.csv")).unwrap();
+    let mut checked = 0;
+    for line in csv.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let (planner, key, mean, std) = (f[1], f[2], f[4], f[5]);
+        let Some(entry) = summary["planners"][planner].get(key) else {
+            continue; // validator counts that summary.json does not carry
+        };
+        let want_mean = entry["mean"].as_f64().unwrap();
+        let got: f64 = mean.parse().unwrap();
+        assert!((got - want_mean).abs() <= 1e-9 * want_mean.abs().max(1.0), "{planner} {key}: {got} vs {want_mean}");
+        let want_std = entry["std"].as_f64().unwrap();
+        let got_std: f64 = std.parse().unwrap();
+        assert!((got_std - want_std).abs() <= 1e-9 * want_std.abs().max(1.0), "{planner} {key} std");
+        // The same numbers, rounded, in the markdown and the LaTeX.
+        let (m, s) = (fmt2(&entry["mean"]), fmt2(&entry["std"]));
+        assert!(md.contains(&format!("{m} ± {s}")), "{planner} {key}: {m} ± {s} not in tables.md");
+        assert!(tex.contains(&format!("{m}}} $\\pm$ \\textbf{{{s}")) || tex.contains(&format!("{m} $\\pm$ {s}")));
+        checked += 1;
+    }
+    assert!(checked >= 3 * 14, "only {checked} cells compared");
+    // The rows follow the registry order of the run.
+    let rows: Vec<&str> = md.lines().filter(|l| l.starts_with("| ") && !l.starts_with("| Planner")).take(3).collect();
+    assert!(
+        rows[0].starts_with("| log-replay")
+            && rows[1].starts_with("| constant-velocity")
+            && rows[2].starts_with("| idm")
+    );
+    // A report of a run missing a unit says which one.
+    std::fs::remove_file(harness::results::unit_files(dir, "idm", 2).0).unwrap();
+    let err = reports::report(dir).unwrap_err().to_string();
+    assert!(err.contains("idm seed 2"), "{err}");
+}
+
+#[test]
+fn golden_tables_of_a_small_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    run_baselines(dir, 3, &[0]);
+    reports::report(dir).unwrap();
+    let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden");
+    for name in ["tables.md", "tables.tex"] {
+        let got = std::fs::read_to_string(dir.join(name)).unwrap();
+        let path = golden.join(name);
+        if std::env::var_os("BLESS").is_some() {
+            std::fs::write(&path, &got).unwrap();
+        }
+        let want = std::fs::read_to_string(&path).unwrap_or_default();
+        assert!(got == want, "{name} differs from {} (BLESS=1 rewrites it):\n{got}", path.display());
+    }
+}
