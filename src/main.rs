@@ -36,6 +36,24 @@ enum Command {
     Score(ScoreArgs),
     /// Write the report of a finished run: summary.json, tables (md, tex, csv), plots.
     Report(ReportArgs),
+    /// Write the worst units of a run as a Rerun recording (DIR/worst.rrd), and as MCAP.
+    Replay(ReplayArgs),
+}
+
+#[derive(Args, Debug)]
+struct ReplayArgs {
+    /// The run directory (`bench run --out`).
+    dir: PathBuf,
+    /// How many (planner, seed, scene) units, worst first: by failure events, then colliding
+    /// frames, then the largest distance to the logged path.
+    #[arg(long, default_value_t = 5)]
+    worst: usize,
+    /// Also write the units as MCAP for Foxglove to this file.
+    #[arg(long)]
+    mcap: Option<PathBuf>,
+    /// Open the recording in the Rerun viewer (the `rerun` command, version 0.36.3).
+    #[arg(long)]
+    spawn: bool,
 }
 
 #[derive(Args, Debug)]
@@ -185,6 +203,7 @@ fn main() -> Result<()> {
         Command::Run(args) => run(args, cache),
         Command::Score(args) => score(args, cache),
         Command::Report(args) => report(&args.dir),
+        Command::Replay(args) => replay(args),
     }
 }
 
@@ -268,6 +287,32 @@ fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
         println!("{failures} scene(s) failed in the planner; see planner_failures in summary.json");
     }
     report(&a.out)
+}
+
+fn replay(a: ReplayArgs) -> Result<()> {
+    let (units, wrote) = reports::replay(&a.dir, a.worst, a.mcap.as_deref())
+        .with_context(|| format!("replaying the worst units of {}", a.dir.display()))?;
+    for u in &units {
+        println!(
+            "{:>3}. {} seed {} scene {} ({}): {} failure events, {} colliding frames, D2R max {:.2} m",
+            u.rank, u.planner, u.seed, u.scene_index, u.scene_id, u.failure_events, u.collision_frames, u.d2r_max_m
+        );
+    }
+    for path in &wrote {
+        println!("wrote {}", path.display());
+    }
+    if a.spawn {
+        let rrd = &wrote[0];
+        match std::process::Command::new("rerun").arg(rrd).spawn() {
+            Ok(_) => println!("opened {} in the Rerun viewer", rrd.display()),
+            Err(e) => bail!(
+                "could not start the Rerun viewer (`rerun`): {e}; install it with `pip install rerun-sdk==0.36.3`, \
+                 or open {} later",
+                rrd.display()
+            ),
+        }
+    }
+    Ok(())
 }
 
 /// `bench report DIR`, also the last step of `bench run`: lists what it wrote.

@@ -3,9 +3,16 @@
 //! - [`report`]: `bench report DIR` — `summary.json` (plain Rust, `harness::summary`), then the
 //!   tables of the paper from the unit files with polars ([`aggregate`], [`tables`]): markdown,
 //!   LaTeX (booktabs, with a standalone wrapper) and CSV.
+//! - [`plots`]: failures with error bars, action distributions against the logs, the worst units'
+//!   speed and acceleration, as SVG and PNG under `DIR/plots/`.
+//! - [`replay()`]: `bench replay DIR --worst K` — the worst units as Rerun recordings in one
+//!   `.rrd` ([`replay`] module) and, with `--mcap`, as MCAP for Foxglove ([`foxglove`]).
 //! - [`scene_svg`]: a top view of a scene as SVG: lanes, crosswalks, stop lines, the agents of one
 //!   frame coloured by kind, and the logged ego path.
 pub mod aggregate;
+pub mod foxglove;
+pub mod plots;
+pub mod replay;
 mod scene_svg;
 pub mod tables;
 
@@ -44,7 +51,7 @@ fn write(path: PathBuf, text: &str, wrote: &mut Vec<PathBuf>) -> Result<(), Repo
 }
 
 /// Writes the report of the finished run in `dir`: `summary.json`, `tables.md`, `tables.tex`
-/// (with `tables-standalone.tex`), `tables.csv`. Returns the files written, in order.
+/// (with `tables-standalone.tex`), `tables.csv`, and the plots. Returns the files written, in order.
 pub fn report(dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
     harness::experiment::summarise_dir(dir).map_err(|e| ReportError::Run(e.to_string()))?;
     let mut wrote = vec![dir.join("summary.json")];
@@ -53,5 +60,32 @@ pub fn report(dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
     write(dir.join("tables.tex"), &tables::latex(&agg), &mut wrote)?;
     write(dir.join("tables-standalone.tex"), tables::LATEX_WRAPPER, &mut wrote)?;
     write(dir.join("tables.csv"), &tables::csv(&agg), &mut wrote)?;
+    match plots::write_plots(dir, &agg)? {
+        Ok(files) => wrote.extend(files),
+        Err(why) => tracing::warn!("plots skipped: {why}"),
+    }
     Ok(wrote)
+}
+
+/// Writes `DIR/worst.rrd` (one Rerun recording per unit) for the `k` worst units of the run in
+/// `dir`, and the same units as MCAP to `mcap` when given. Returns the units and the files written.
+pub fn replay(
+    dir: &Path,
+    k: usize,
+    mcap: Option<&Path>,
+) -> Result<(Vec<replay::WorstUnit>, Vec<PathBuf>), ReportError> {
+    let units = replay::worst_units(dir, k)?;
+    let scenes = replay::scenes_of(dir, &units)?;
+    let frames = units
+        .iter()
+        .map(|u| replay::sim_frames(dir, &u.planner, u.seed, u.scene_index))
+        .collect::<Result<Vec<_>, _>>()?;
+    let rrd = dir.join("worst.rrd");
+    replay::write_rrd(&rrd, &units, &scenes, &frames)?;
+    let mut wrote = vec![rrd];
+    if let Some(path) = mcap {
+        foxglove::write_mcap(path, &units, &scenes, &frames)?;
+        wrote.push(path.to_path_buf());
+    }
+    Ok((units, wrote))
 }

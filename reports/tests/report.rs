@@ -70,6 +70,20 @@ fn tables_agree_with_summary_json_and_each_other() {
             && rows[1].starts_with("| constant-velocity")
             && rows[2].starts_with("| idm")
     );
+    // The plots, where a font exists for their text.
+    match reports::plots::ensure_font() {
+        Err(why) => eprintln!("skipping the plot checks: {why}"),
+        Ok(()) => {
+            for stem in ["failures", "actions", "worst-speed"] {
+                let svg = dir.join("plots").join(format!("{stem}.svg"));
+                let png = dir.join("plots").join(format!("{stem}.png"));
+                assert!(wrote.contains(&svg) && wrote.contains(&png), "{stem} not listed");
+                let text = std::fs::read_to_string(&svg).unwrap();
+                assert!(text.starts_with("<svg") && text.contains("constant-velocity"), "{stem}.svg");
+                assert_eq!(&std::fs::read(&png).unwrap()[..8], b"\x89PNG\r\n\x1a\n", "{stem}.png");
+            }
+        }
+    }
     // A report of a run missing a unit says which one.
     std::fs::remove_file(harness::results::unit_files(dir, "idm", 2).0).unwrap();
     let err = reports::report(dir).unwrap_err().to_string();

@@ -1,0 +1,373 @@
+//! Plots of a run, each as SVG and PNG (plotters), in `DIR/plots/`:
+//! - `failures`: per planner, the paper's Failure (sum over validators), scenes failed at least
+//!   once, D2R(≥4 m) and CL(≥1), mean over seeds with ±1 sample std error bars;
+//! - `actions`: the marginal distributions of acceleration and yaw rate of each planner over every
+//!   simulated frame of every seed, against the logs' (the `log-replay` rows), like the SoftCTRL
+//!   paper's Fig. 3;
+//! - `worst-speed`: speed and acceleration over time of the three worst units (see
+//!   [`crate::replay`]), each against its logged speed where the run has log replay.
+//!
+//! Text needs a TrueType font: the first of [`FONT_DIRS`] that holds a `.ttf` (DejaVu Sans
+//! preferred) is used. Where none is installed the plots are skipped with that reason.
+
+use std::path::{Path, PathBuf};
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use polars::prelude::*;
+
+use crate::aggregate::Aggregate;
+use crate::replay::WorstUnit;
+use crate::ReportError;
+
+/// Where a TrueType font is looked for.
+pub const FONT_DIRS: [&str; 3] = ["/usr/share/fonts", "/usr/local/share/fonts", "/Library/Fonts"];
+
+const FONT: &str = "sans-serif";
+const SIZE: (u32, u32) = (1000, 520);
+const PALETTE: [RGBColor; 8] = [
+    RGBColor(33, 33, 33),
+    RGBColor(230, 81, 0),
+    RGBColor(30, 136, 229),
+    RGBColor(67, 160, 71),
+    RGBColor(142, 36, 170),
+    RGBColor(0, 172, 193),
+    RGBColor(216, 27, 96),
+    RGBColor(121, 85, 72),
+];
+
+fn find_ttf(dir: &Path, depth: usize) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let Ok(rd) = std::fs::read_dir(dir) else { return out };
+    let mut entries: Vec<PathBuf> = rd.flatten().map(|e| e.path()).collect();
+    entries.sort();
+    for p in entries {
+        if p.is_dir() && depth > 0 {
+            out.extend(find_ttf(&p, depth - 1));
+        } else if p.extension().is_some_and(|e| e.eq_ignore_ascii_case("ttf")) {
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// Registers a system font for plot text once; `Err` says why there is none.
+pub fn ensure_font() -> Result<(), String> {
+    static FONT_STATE: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
+    FONT_STATE
+        .get_or_init(|| {
+            let mut fonts: Vec<PathBuf> = FONT_DIRS.iter().flat_map(|d| find_ttf(Path::new(d), 4)).collect();
+            fonts.sort_by_key(|p| {
+                let name = p.file_name().map(|n| n.to_string_lossy().to_lowercase()).unwrap_or_default();
+                (!name.starts_with("dejavusans."), !name.contains("sans"), name.contains("bold"), name)
+            });
+            for path in fonts {
+                let Ok(bytes) = std::fs::read(&path) else { continue };
+                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                if plotters::style::register_font(FONT, FontStyle::Normal, bytes).is_ok() {
+                    tracing::debug!("plot font: {}", path.display());
+                    return Ok(());
+                }
+            }
+            Err(format!("no TrueType font under {} (install e.g. fonts-dejavu-core)", FONT_DIRS.join(", ")))
+        })
+        .clone()
+}
+
+type Drawer<'a> = dyn Fn(&DrawingArea<SVGBackend, Shift>) -> Result<(), String> + 'a;
+type PngDrawer<'a> = dyn Fn(&DrawingArea<BitMapBackend, Shift>) -> Result<(), String> + 'a;
+
+/// Draws one figure as `{stem}.svg` and `{stem}.png`.
+fn both(dir: &Path, stem: &str, svg: &Drawer<'_>, png: &PngDrawer<'_>) -> Result<Vec<PathBuf>, ReportError> {
+    let fail = |path: &Path, what: String| ReportError::Invalid { path: path.to_path_buf(), what };
+    let svg_path = dir.join(format!("{stem}.svg"));
+    {
+        let root = SVGBackend::new(&svg_path, SIZE).into_drawing_area();
+        svg(&root).map_err(|e| fail(&svg_path, e))?;
+        root.present().map_err(|e| fail(&svg_path, e.to_string()))?;
+    }
+    let png_path = dir.join(format!("{stem}.png"));
+    {
+        let root = BitMapBackend::new(&png_path, SIZE).into_drawing_area();
+        png(&root).map_err(|e| fail(&png_path, e))?;
+        root.present().map_err(|e| fail(&png_path, e.to_string()))?;
+    }
+    Ok(vec![svg_path, png_path])
+}
+
+fn e2s<E: std::fmt::Display>(e: E) -> String {
+    e.to_string()
+}
+
+/// The failures figure.
+fn draw_failures<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, agg: &Aggregate) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(e2s)?;
+    let metrics = [
+        ("failure", "Failure (sum)"),
+        ("failed_scenes_unique", "failed scenes"),
+        ("d2r_fail", "D2R(≥4 m)"),
+        ("cl_fail", "CL(≥1)"),
+    ];
+    let n = agg.planners.len();
+    let top = agg
+        .planners
+        .iter()
+        .flat_map(|(p, _)| metrics.iter().filter_map(|(k, _)| agg.get(p, k)).map(|s| s.mean + s.std.unwrap_or(0.0)))
+        .fold(1.0f64, f64::max)
+        * 1.15;
+    let names: Vec<String> = agg.planners.iter().map(|(p, _)| p.clone()).collect();
+    let mut chart = ChartBuilder::on(root)
+        .caption(
+            format!("Failures on {} ({} scenes), mean ± std over {} seed(s)", agg.set, agg.scenes, agg.seeds.len()),
+            (FONT, 22),
+        )
+        .margin(14)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0f64..n as f64, 0f64..top)
+        .map_err(e2s)?;
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(n.max(1) * 2 + 1)
+        .x_label_formatter(&|x| {
+            let i = x.floor() as usize;
+            if (x - i as f64 - 0.5).abs() < 0.26 {
+                names.get(i).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
+        })
+        .y_desc("scenes")
+        .label_style((FONT, 15))
+        .draw()
+        .map_err(e2s)?;
+    let width = 0.8 / metrics.len() as f64;
+    for (j, (key, label)) in metrics.iter().enumerate() {
+        let colour = PALETTE[(j + 1) % PALETTE.len()];
+        let bars: Vec<(f64, f64, f64)> = (0..n)
+            .filter_map(|i| {
+                agg.get(&names[i], key).map(|s| (i as f64 + 0.1 + j as f64 * width, s.mean, s.std.unwrap_or(0.0)))
+            })
+            .collect();
+        chart
+            .draw_series(
+                bars.iter().map(|(x, m, _)| Rectangle::new([(*x, 0.0), (*x + width * 0.9, *m)], colour.filled())),
+            )
+            .map_err(e2s)?
+            .label(*label)
+            .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], colour.filled()));
+        chart
+            .draw_series(bars.iter().filter(|b| b.2 > 0.0).map(|(x, m, s)| {
+                let c = x + width * 0.45;
+                PathElement::new(vec![(c, m - s), (c, m + s)], BLACK.stroke_width(2))
+            }))
+            .map_err(e2s)?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, 15))
+        .draw()
+        .map_err(e2s)?;
+    Ok(())
+}
+
+/// Values of one column of every frames file of `planner` (all seeds).
+fn frame_column(dir: &Path, planner: &str, seeds: &[u64], column: &str) -> Result<Vec<f64>, ReportError> {
+    let mut out = Vec::new();
+    for &seed in seeds {
+        let (_, path) = harness::results::unit_files(dir, planner, seed);
+        let file = std::fs::File::open(&path).map_err(|source| ReportError::Io { path: path.clone(), source })?;
+        let bad = |e: PolarsError| ReportError::Invalid { path: path.clone(), what: e.to_string() };
+        let df = ParquetReader::new(file).with_columns(Some(vec![column.into()])).finish().map_err(bad)?;
+        let ca = df.column(column).map_err(bad)?.f64().map_err(bad)?.clone();
+        out.extend((0..ca.len()).filter_map(|i| ca.get(i)).filter(|v| v.is_finite()));
+    }
+    Ok(out)
+}
+
+/// A density histogram of `xs` over `lo..hi` in `bins` bins, as (bin centre, density).
+fn density(xs: &[f64], lo: f64, hi: f64, bins: usize) -> Vec<(f64, f64)> {
+    let w = (hi - lo) / bins as f64;
+    let mut counts = vec![0usize; bins];
+    for x in xs {
+        if *x >= lo && *x < hi {
+            counts[((x - lo) / w) as usize] += 1;
+        }
+    }
+    let total = xs.len().max(1) as f64;
+    counts.iter().enumerate().map(|(i, c)| (lo + (i as f64 + 0.5) * w, *c as f64 / (total * w))).collect()
+}
+
+/// The action-distribution figure: `series` holds (planner, accel values, yaw-rate values).
+fn draw_actions<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    series: &[(String, Vec<f64>, Vec<f64>)],
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(e2s)?;
+    let panels = root.split_evenly((1, 2));
+    for (k, (area, (title, unit, lo, hi))) in
+        panels.iter().zip([("acceleration", "m/s²", -6.0, 6.0), ("yaw rate", "rad/s", -0.8, 0.8)]).enumerate()
+    {
+        let curves: Vec<(String, Vec<(f64, f64)>)> = series
+            .iter()
+            .map(|(p, acc, yaw)| {
+                let xs = if k == 0 { acc } else { yaw };
+                let name = if p == crate::tables::REFERENCE_PLANNER { "log".to_string() } else { p.clone() };
+                (name, density(xs, lo, hi, 60))
+            })
+            .collect();
+        let top = curves.iter().flat_map(|(_, c)| c.iter().map(|p| p.1)).fold(0.1f64, f64::max) * 1.1;
+        let mut chart = ChartBuilder::on(area)
+            .caption(format!("{title}, all simulated frames"), (FONT, 20))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(55)
+            .build_cartesian_2d(lo..hi, 0f64..top)
+            .map_err(e2s)?;
+        chart
+            .configure_mesh()
+            .x_desc(format!("{title} ({unit})"))
+            .y_desc("density")
+            .label_style((FONT, 14))
+            .draw()
+            .map_err(e2s)?;
+        for (i, (name, pts)) in curves.into_iter().enumerate() {
+            let colour = PALETTE[i % PALETTE.len()];
+            let style = if name == "log" { colour.stroke_width(3) } else { colour.stroke_width(2) };
+            chart
+                .draw_series(LineSeries::new(pts, style))
+                .map_err(e2s)?
+                .label(name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3)));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font((FONT, 14))
+            .draw()
+            .map_err(e2s)?;
+    }
+    Ok(())
+}
+
+/// Time series of one worst unit: (label, dt, speed, accel, logged speed if known).
+type WorstSeries = (String, f64, Vec<f64>, Vec<f64>, Option<Vec<f64>>);
+
+fn draw_worst<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, series: &[WorstSeries]) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(e2s)?;
+    let panels = root.split_evenly((1, 2));
+    let t_max = series.iter().map(|s| s.2.len() as f64 * s.1).fold(1.0, f64::max);
+    for (k, area) in panels.iter().enumerate() {
+        let values = |s: &WorstSeries| -> Vec<f64> {
+            if k == 0 {
+                s.2.clone()
+            } else {
+                s.3.clone()
+            }
+        };
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for s in series {
+            for v in values(s).into_iter().chain(if k == 0 { s.4.clone().unwrap_or_default() } else { vec![] }) {
+                lo = lo.min(v);
+                hi = hi.max(v);
+            }
+        }
+        if !lo.is_finite() {
+            (lo, hi) = (0.0, 1.0);
+        }
+        let pad = ((hi - lo) * 0.08).max(0.5);
+        let mut chart = ChartBuilder::on(area)
+            .caption(if k == 0 { "speed of the worst units" } else { "acceleration of the worst units" }, (FONT, 20))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(55)
+            .build_cartesian_2d(0f64..t_max, (lo - pad)..(hi + pad))
+            .map_err(e2s)?;
+        chart
+            .configure_mesh()
+            .x_desc("time (s)")
+            .y_desc(if k == 0 { "speed (m/s)" } else { "acceleration (m/s²)" })
+            .label_style((FONT, 14))
+            .draw()
+            .map_err(e2s)?;
+        for (i, s) in series.iter().enumerate() {
+            let colour = PALETTE[(i + 1) % PALETTE.len()];
+            let pts: Vec<(f64, f64)> = values(s).into_iter().enumerate().map(|(j, v)| (j as f64 * s.1, v)).collect();
+            chart
+                .draw_series(LineSeries::new(pts, colour.stroke_width(2)))
+                .map_err(e2s)?
+                .label(s.0.clone())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3)));
+            if let (0, Some(log)) = (k, &s.4) {
+                let pts: Vec<(f64, f64)> = log.iter().enumerate().map(|(j, v)| (j as f64 * s.1, *v)).collect();
+                chart.draw_series(DashedLineSeries::new(pts, 6, 4, colour.stroke_width(1))).map_err(e2s)?;
+            }
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font((FONT, 13))
+            .draw()
+            .map_err(e2s)?;
+    }
+    Ok(())
+}
+
+/// Writes every plot of the run in `dir` under `DIR/plots/`; returns the files written, or the
+/// reason plots were skipped.
+pub fn write_plots(dir: &Path, agg: &Aggregate) -> Result<Result<Vec<PathBuf>, String>, ReportError> {
+    if let Err(why) = ensure_font() {
+        return Ok(Err(why));
+    }
+    let out = dir.join("plots");
+    std::fs::create_dir_all(&out).map_err(|source| ReportError::Io { path: out.clone(), source })?;
+    let mut wrote = both(&out, "failures", &|r| draw_failures(r, agg), &|r| draw_failures(r, agg))?;
+
+    let mut actions = Vec::new();
+    for (planner, _) in &agg.planners {
+        let acc = frame_column(dir, planner, &agg.seeds, "accel_mps2")?;
+        let yaw = frame_column(dir, planner, &agg.seeds, "yaw_rate_radps")?;
+        actions.push((planner.clone(), acc, yaw));
+    }
+    wrote.extend(both(&out, "actions", &|r| draw_actions(r, &actions), &|r| draw_actions(r, &actions))?);
+
+    let worst: Vec<WorstUnit> = crate::replay::worst_units(dir, 3)?;
+    let has_log = agg.planners.iter().any(|(p, _)| p == crate::tables::REFERENCE_PLANNER);
+    let scenes = crate::replay::scenes_of(dir, &worst)?;
+    let mut series: Vec<WorstSeries> = Vec::new();
+    for u in &worst {
+        let sim = crate::replay::sim_frames(dir, &u.planner, u.seed, u.scene_index)?;
+        let log = if has_log {
+            Some(crate::replay::sim_frames(dir, crate::tables::REFERENCE_PLANNER, u.seed, u.scene_index)?.speed_mps)
+        } else {
+            None
+        };
+        let dt = scenes[&u.scene_index].dt_s;
+        series.push((
+            format!("#{} {} s{} scene {}", u.rank, u.planner, u.seed, u.scene_index),
+            dt,
+            sim.speed_mps,
+            sim.accel_mps2,
+            log,
+        ));
+    }
+    if !series.is_empty() {
+        wrote.extend(both(&out, "worst-speed", &|r| draw_worst(r, &series), &|r| draw_worst(r, &series))?);
+    }
+    Ok(Ok(wrote))
+}

@@ -1,0 +1,411 @@
+//! Playback of the worst (planner, seed, scene) units of a run: a Rerun recording per unit, all
+//! in one `.rrd` file, and the same scenes as MCAP for Foxglove ([`crate::foxglove`]).
+//!
+//! **Ranking** (worst first): failure events of the scene — D2R(≥4 m) plus one per collision
+//! type seen, plus one when the planner failed on it — then colliding frames, then the largest
+//! distance to the logged path; ties go by the run's planner order, then seed, then scene index.
+//! A unit with the same planner, scene and numbers as one already listed (another seed of a
+//! deterministic planner) is skipped, so the K units are K different outcomes.
+//!
+//! **What a recording holds**, on the `time` timeline (seconds from the scene start; 10 Hz for
+//! the generated world and the real logs) and the `frame` timeline, in metres relative to the
+//! scene's first logged ego position (so f32 keeps millimetres on real logs' world coordinates):
+//! - `map/lanes`, `map/crosswalks`, `map/stop_lines` (static);
+//! - `log/ego_path`: the logged ego path (static); `log/ego`: the logged ego box per frame;
+//! - `sim/ego`: the simulated ego box; `sim/trail`: its path so far;
+//! - `agents`: every agent box of the frame, coloured by kind (car, bus, truck, cyclist,
+//!   pedestrian, other);
+//! - `lights`: the last 8 m of each controlled lane, coloured by the light's state;
+//! - `events/collision`: a text entry (type and track id) and a marker at each colliding frame;
+//! - `plots/speed_mps`, `plots/accel_mps2`, `plots/d2r_m`: the simulated ego's time series.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use polars::prelude::*;
+use scenarios::generated::Split;
+use scenarios::{AgentKind, LightState, Point, Scene, SceneSet};
+
+use crate::ReportError;
+
+/// One unit to replay: where it ranks, what it is, and its simulated frames.
+#[derive(Clone, Debug)]
+pub struct WorstUnit {
+    /// Rank, 1 = worst.
+    pub rank: usize,
+    /// Planner name.
+    pub planner: String,
+    /// Seed.
+    pub seed: u64,
+    /// Index of the scene in the run's set.
+    pub scene_index: usize,
+    /// Scene id.
+    pub scene_id: String,
+    /// Failure events (see the module doc).
+    pub failure_events: usize,
+    /// Colliding frames.
+    pub collision_frames: usize,
+    /// Largest distance to the logged path, m.
+    pub d2r_max_m: f64,
+}
+
+impl WorstUnit {
+    /// A name for the unit: `01-idm-seed0-scene0042`.
+    pub fn name(&self) -> String {
+        let safe: String =
+            self.planner.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '_' }).collect();
+        format!("{:02}-{safe}-seed{}-scene{:04}", self.rank, self.seed, self.scene_index)
+    }
+}
+
+/// The simulated frames of one unit scene, from its frames file.
+#[derive(Clone, Debug, Default)]
+pub struct SimFrames {
+    /// Simulated ego position per frame, m.
+    pub position: Vec<Point>,
+    /// Simulated ego heading, rad.
+    pub yaw_rad: Vec<f64>,
+    /// Speed, m/s.
+    pub speed_mps: Vec<f64>,
+    /// Acceleration, m/s².
+    pub accel_mps2: Vec<f64>,
+    /// Distance to the logged path, m.
+    pub d2r_m: Vec<f64>,
+    /// Collision type (`front`, `rear`, `side`) and the agent's track id, where there is one.
+    pub collision: Vec<Option<(String, u64)>>,
+}
+
+fn invalid(path: &Path) -> impl Fn(PolarsError) -> ReportError + '_ {
+    move |e| ReportError::Invalid { path: path.to_path_buf(), what: e.to_string() }
+}
+
+/// The `k` worst units of the finished run in `dir`.
+pub fn worst_units(dir: &Path, k: usize) -> Result<Vec<WorstUnit>, ReportError> {
+    let manifest = harness::experiment::read_manifest(dir).map_err(|e| ReportError::Run(e.to_string()))?;
+    let (planners, seeds) =
+        harness::experiment::manifest_units(&manifest, dir).map_err(|e| ReportError::Run(e.to_string()))?;
+    let mut all = Vec::new();
+    for (p_order, planner) in planners.iter().enumerate() {
+        for &seed in &seeds {
+            let (path, _) = harness::results::unit_files(dir, planner, seed);
+            let rows = harness::results::read_scenes(&path).map_err(|e| ReportError::Run(e.to_string()))?;
+            for r in rows {
+                let m = &r.metrics;
+                let unit = WorstUnit {
+                    rank: 0,
+                    planner: planner.clone(),
+                    seed,
+                    scene_index: r.scene_index,
+                    scene_id: r.scene_id.clone(),
+                    failure_events: m.failure() + r.error.is_some() as usize,
+                    collision_frames: m.cl_frames(),
+                    d2r_max_m: m.d2r_max_m,
+                };
+                all.push((p_order, unit));
+            }
+        }
+    }
+    all.sort_by(|(pa, a), (pb, b)| {
+        b.failure_events
+            .cmp(&a.failure_events)
+            .then(b.collision_frames.cmp(&a.collision_frames))
+            .then(b.d2r_max_m.total_cmp(&a.d2r_max_m))
+            .then(pa.cmp(pb))
+            .then(a.seed.cmp(&b.seed))
+            .then(a.scene_index.cmp(&b.scene_index))
+    });
+    // A seed that reproduces a unit already listed (same planner, scene and numbers, as every
+    // seed of a deterministic planner does) would only repeat it.
+    let mut seen = std::collections::HashSet::new();
+    Ok(all
+        .into_iter()
+        .filter(|(_, u)| {
+            seen.insert((u.planner.clone(), u.scene_index, u.failure_events, u.collision_frames, u.d2r_max_m.to_bits()))
+        })
+        .take(k)
+        .enumerate()
+        .map(|(i, (_, mut u))| {
+            u.rank = i + 1;
+            u
+        })
+        .collect())
+}
+
+/// Reads the simulated frames of `scene_index` from the unit's frames file.
+pub fn sim_frames(dir: &Path, planner: &str, seed: u64, scene_index: usize) -> Result<SimFrames, ReportError> {
+    let (_, path) = harness::results::unit_files(dir, planner, seed);
+    let file = std::fs::File::open(&path).map_err(|source| ReportError::Io { path: path.clone(), source })?;
+    let df = ParquetReader::new(file)
+        .finish()
+        .map_err(invalid(&path))?
+        .lazy()
+        .filter(col("scene_index").eq(lit(scene_index as u64)))
+        .sort(["frame"], SortMultipleOptions::default())
+        .collect()
+        .map_err(invalid(&path))?;
+    let f64s = |name: &str| -> Result<Vec<f64>, ReportError> {
+        let ca = df.column(name).map_err(invalid(&path))?.f64().map_err(invalid(&path))?.clone();
+        Ok((0..ca.len()).map(|i| ca.get(i).unwrap_or(f64::NAN)).collect())
+    };
+    let (x, y) = (f64s("x_m")?, f64s("y_m")?);
+    let kinds = df.column("collision").map_err(invalid(&path))?.str().map_err(invalid(&path))?.clone();
+    let tracks = df.column("collision_track_id").map_err(invalid(&path))?.u64().map_err(invalid(&path))?.clone();
+    Ok(SimFrames {
+        position: x.iter().zip(&y).map(|(x, y)| Point::new(*x, *y)).collect(),
+        yaw_rad: f64s("yaw_rad")?,
+        speed_mps: f64s("speed_mps")?,
+        accel_mps2: f64s("accel_mps2")?,
+        d2r_m: f64s("d2r_m")?,
+        collision: (0..df.height())
+            .map(|i| kinds.get(i).map(|k| (k.to_string(), tracks.get(i).unwrap_or_default())))
+            .collect(),
+    })
+}
+
+/// The scene set a run was made on, from its manifest (`scenes.set`, `scenes.count`).
+pub fn run_scene_set(dir: &Path) -> Result<SceneSet, ReportError> {
+    let manifest = harness::experiment::read_manifest(dir).map_err(|e| ReportError::Run(e.to_string()))?;
+    let name = manifest["scenes"]["set"].as_str().unwrap_or_default();
+    let count = manifest["scenes"]["count"].as_u64().map(|c| c as usize);
+    Ok(match name.parse::<Split>() {
+        Ok(split) => SceneSet::generated(split, count),
+        Err(_) => SceneSet::from_source(name),
+    })
+}
+
+/// Loads the scene of each unit (each scene once), checking it is the one the run saw.
+pub fn scenes_of(dir: &Path, units: &[WorstUnit]) -> Result<HashMap<usize, Scene>, ReportError> {
+    let set = run_scene_set(dir)?;
+    let mut out = HashMap::new();
+    for u in units {
+        if out.contains_key(&u.scene_index) {
+            continue;
+        }
+        let scene = set.scene(u.scene_index).map_err(|e| ReportError::Run(e.to_string()))?;
+        if scene.id != u.scene_id {
+            return Err(ReportError::Run(format!(
+                "scene {} of {} is `{}`, but the run recorded `{}`: the scene set changed since the run",
+                u.scene_index,
+                set.name(),
+                scene.id,
+                u.scene_id
+            )));
+        }
+        out.insert(u.scene_index, scene);
+    }
+    Ok(out)
+}
+
+/// RGB of an agent kind.
+pub fn kind_colour(kind: AgentKind) -> [u8; 3] {
+    match kind {
+        AgentKind::Car => [66, 133, 244],
+        AgentKind::Bus => [171, 71, 188],
+        AgentKind::Truck => [121, 85, 72],
+        AgentKind::Cyclist => [0, 172, 193],
+        AgentKind::Pedestrian => [67, 160, 71],
+        AgentKind::Other => [158, 158, 158],
+    }
+}
+
+/// RGB of a light state.
+pub fn light_colour(state: LightState) -> [u8; 3] {
+    match state {
+        LightState::Red => [229, 57, 53],
+        LightState::Yellow => [253, 216, 53],
+        LightState::Green => [67, 160, 71],
+        LightState::Unknown => [189, 189, 189],
+    }
+}
+
+/// The corners of a box, closed (first corner repeated), relative to `origin`.
+pub fn box_outline(center: Point, yaw: f64, length: f64, width: f64, origin: Point) -> Vec<[f32; 2]> {
+    let b = scenarios::OrientedBox { center, yaw, length, width };
+    let mut pts: Vec<[f32; 2]> = b.corners().iter().map(|c| rel(*c, origin)).collect();
+    pts.push(pts[0]);
+    pts
+}
+
+/// `p` relative to `origin`, as f32.
+pub fn rel(p: Point, origin: Point) -> [f32; 2] {
+    [(p.x - origin.x) as f32, (p.y - origin.y) as f32]
+}
+
+/// The last `len` metres of a polyline.
+pub fn tail(points: &[Point], len: f64) -> Vec<Point> {
+    let mut out = vec![];
+    let mut acc = 0.0;
+    for w in points.windows(2).rev() {
+        if out.is_empty() {
+            out.push(w[1]);
+        }
+        out.push(w[0]);
+        acc += w[0].distance(w[1]);
+        if acc >= len {
+            break;
+        }
+    }
+    out.reverse();
+    out
+}
+
+/// Writes one Rerun recording per unit into `out` (a `.rrd` file).
+pub fn write_rrd(
+    out: &Path,
+    units: &[WorstUnit],
+    scenes: &HashMap<usize, Scene>,
+    frames: &[SimFrames],
+) -> Result<(), ReportError> {
+    let err = |what: String| ReportError::Invalid { path: out.to_path_buf(), what };
+    let mut storages = Vec::new();
+    for (u, sim) in units.iter().zip(frames) {
+        let scene = &scenes[&u.scene_index];
+        let (rec, storage) = rerun::RecordingStreamBuilder::new("bench-replay")
+            .recording_id(u.name())
+            .memory()
+            .map_err(|e| err(format!("starting a recording: {e}")))?;
+        log_unit(&rec, u, scene, sim).map_err(|e| err(format!("recording {}: {e}", u.name())))?;
+        rec.flush_blocking().map_err(|e| err(format!("flushing {}: {e}", u.name())))?;
+        storages.push(storage);
+    }
+    let refs: Vec<&rerun::sink::MemorySinkStorage> = storages.iter().collect();
+    let bytes = rerun::sink::MemorySinkStorage::concat_memory_sinks_as_bytes(&refs)
+        .map_err(|e| err(format!("encoding: {e}")))?;
+    let tmp: PathBuf = out.with_extension("rrd.tmp");
+    std::fs::write(&tmp, bytes).map_err(|source| ReportError::Io { path: tmp.clone(), source })?;
+    std::fs::rename(&tmp, out).map_err(|source| ReportError::Io { path: out.to_path_buf(), source })
+}
+
+fn colour(c: [u8; 3]) -> rerun::Color {
+    rerun::Color::from_rgb(c[0], c[1], c[2])
+}
+
+fn log_unit(
+    rec: &rerun::RecordingStream,
+    u: &WorstUnit,
+    scene: &Scene,
+    sim: &SimFrames,
+) -> Result<(), rerun::RecordingStreamError> {
+    let origin = scene.frames[0].ego.position;
+    let map = &scene.map;
+    let strips = |lines: Vec<Vec<Point>>| -> Vec<Vec<[f32; 2]>> {
+        lines.into_iter().map(|l| l.into_iter().map(|p| rel(p, origin)).collect()).collect()
+    };
+    rec.log_static(
+        "description",
+        &rerun::TextDocument::new(format!(
+            "Rank {} of the worst units: planner {}, seed {}, scene {} (`{}`). {} failure events, {} colliding \
+             frames, largest distance to the logged path {:.2} m. Coordinates are metres from the scene's first \
+             logged ego position.",
+            u.rank, u.planner, u.seed, u.scene_index, u.scene_id, u.failure_events, u.collision_frames, u.d2r_max_m
+        )),
+    )?;
+    rec.log_static(
+        "map/lanes",
+        &rerun::LineStrips2D::new(strips(map.lanes().iter().map(|l| l.centerline.clone()).collect()))
+            .with_colors([rerun::Color::from_rgb(120, 120, 120)])
+            .with_radii([0.08]),
+    )?;
+    let closed = |p: &Vec<Point>| {
+        let mut v = p.clone();
+        if let Some(first) = p.first() {
+            v.push(*first);
+        }
+        v
+    };
+    rec.log_static(
+        "map/crosswalks",
+        &rerun::LineStrips2D::new(strips(map.crosswalks().iter().map(|c| closed(&c.polygon)).collect()))
+            .with_colors([rerun::Color::from_rgb(230, 230, 230)])
+            .with_radii([0.1]),
+    )?;
+    rec.log_static(
+        "map/stop_lines",
+        &rerun::LineStrips2D::new(strips(map.stop_lines().iter().map(|s| s.line.clone()).collect()))
+            .with_colors([rerun::Color::from_rgb(250, 250, 250)])
+            .with_radii([0.15]),
+    )?;
+    rec.log_static(
+        "log/ego_path",
+        &rerun::LineStrips2D::new(strips(vec![scene.ego_path()]))
+            .with_colors([rerun::Color::from_rgb(255, 255, 255)])
+            .with_radii([0.1]),
+    )?;
+    let ext = scene.ego_extent;
+    for (i, frame) in scene.frames.iter().enumerate() {
+        rec.set_time_sequence("frame", i as i64);
+        rec.set_duration_secs("time", i as f64 * scene.dt_s);
+        let e = &frame.ego;
+        rec.log(
+            "log/ego",
+            &rerun::LineStrips2D::new([box_outline(e.position, e.yaw_rad, ext.length_m, ext.width_m, origin)])
+                .with_colors([rerun::Color::from_rgb(200, 200, 200)])
+                .with_radii([0.05]),
+        )?;
+        rec.log(
+            "agents",
+            &rerun::LineStrips2D::new(
+                frame
+                    .agents
+                    .iter()
+                    .map(|a| box_outline(a.centroid, a.yaw_rad, a.extent.length_m, a.extent.width_m, origin)),
+            )
+            .with_colors(frame.agents.iter().map(|a| colour(kind_colour(a.kind))))
+            .with_radii([0.08]),
+        )?;
+        let lights: Vec<(Vec<[f32; 2]>, rerun::Color)> = frame
+            .traffic_lights
+            .iter()
+            .map(|l| {
+                let pts = tail(&map.lane(l.lane).centerline, 8.0).into_iter().map(|p| rel(p, origin)).collect();
+                (pts, colour(light_colour(l.state)))
+            })
+            .collect();
+        rec.log(
+            "lights",
+            &rerun::LineStrips2D::new(lights.iter().map(|(p, _)| p.clone()))
+                .with_colors(lights.iter().map(|(_, c)| *c))
+                .with_radii([0.25]),
+        )?;
+        if i < sim.position.len() {
+            rec.log(
+                "sim/ego",
+                &rerun::LineStrips2D::new([box_outline(
+                    sim.position[i],
+                    sim.yaw_rad[i],
+                    ext.length_m,
+                    ext.width_m,
+                    origin,
+                )])
+                .with_colors([rerun::Color::from_rgb(255, 112, 67)])
+                .with_radii([0.12]),
+            )?;
+            rec.log(
+                "sim/trail",
+                &rerun::LineStrips2D::new([sim.position[..=i].iter().map(|p| rel(*p, origin)).collect::<Vec<_>>()])
+                    .with_colors([rerun::Color::from_rgb(255, 112, 67)])
+                    .with_radii([0.06]),
+            )?;
+            rec.log("plots/speed_mps", &rerun::Scalars::new([sim.speed_mps[i]]))?;
+            rec.log("plots/accel_mps2", &rerun::Scalars::new([sim.accel_mps2[i]]))?;
+            rec.log("plots/d2r_m", &rerun::Scalars::new([sim.d2r_m[i]]))?;
+            if let Some((kind, track)) = &sim.collision[i] {
+                rec.log(
+                    "events/collision",
+                    &rerun::TextLog::new(format!(
+                        "{kind} collision with track {track} at {:.1} s",
+                        i as f64 * scene.dt_s
+                    ))
+                    .with_level(rerun::TextLogLevel::WARN),
+                )?;
+                rec.log(
+                    "events/collision_marker",
+                    &rerun::Points2D::new([rel(sim.position[i], origin)])
+                        .with_colors([rerun::Color::from_rgb(255, 0, 0)])
+                        .with_radii([1.0]),
+                )?;
+            }
+        }
+    }
+    Ok(())
+}
