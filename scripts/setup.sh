@@ -3,7 +3,7 @@
 # missing. Sourced by scripts/main.sh and scripts/test.sh.
 set -euo pipefail
 
-need_rust="1.85"
+need_rust="1.95"
 if ! command -v cargo >/dev/null 2>&1; then
     if [ -x "$HOME/.cargo/bin/cargo" ]; then
         export PATH="$HOME/.cargo/bin:$PATH"

@@ -38,6 +38,8 @@ enum Command {
     Report(ReportArgs),
     /// Write the worst units of a run as a Rerun recording (DIR/worst.rrd), and as MCAP.
     Replay(ReplayArgs),
+    /// Combine run directories (the shards of a run) into one, then report it.
+    Merge(MergeArgs),
 }
 
 #[derive(Args, Debug)]
@@ -85,6 +87,25 @@ struct RunArgs {
     /// Longest a planner may take for one lockstep call, s.
     #[arg(long, default_value_t = 10.0)]
     step_budget_s: f64,
+    /// Scenes per work unit (a unit is a planner, a seed and a block of this many scenes).
+    #[arg(long, default_value_t = harness::shard::DEFAULT_SCENE_BLOCK)]
+    scene_block: usize,
+    /// Run only shard I of N of the work units (`bench merge` combines the shards).
+    #[arg(long, conflicts_with = "shards")]
+    shard: Option<String>,
+    /// Run one of N shards, its index from SLURM_ARRAY_TASK_ID or JOB_COMPLETION_INDEX.
+    #[arg(long)]
+    shards: Option<usize>,
+}
+
+#[derive(Args, Debug)]
+struct MergeArgs {
+    /// Run directories to combine: shards of one run, or runs of the same scene set and simulator.
+    #[arg(required = true)]
+    dirs: Vec<PathBuf>,
+    /// The merged run directory (then reported as usual).
+    #[arg(long)]
+    out: PathBuf,
 }
 
 #[derive(Args, Debug)]
@@ -204,6 +225,7 @@ fn main() -> Result<()> {
         Command::Score(args) => score(args, cache),
         Command::Report(args) => report(&args.dir),
         Command::Replay(args) => replay(args),
+        Command::Merge(args) => merge(args),
     }
 }
 
@@ -258,34 +280,56 @@ fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
         seeds: &seeds,
         config: harness::runner::SimConfig { limits, step_budget: std::time::Duration::from_secs_f64(a.step_budget_s) },
         command: std::env::args().collect(),
+        scene_block: a.scene_block,
+        shard: match (&a.shard, a.shards) {
+            (Some(s), _) => Some(harness::shard::Shard::parse(s).map_err(anyhow::Error::msg)?),
+            (None, Some(n)) => {
+                Some(harness::shard::Shard::from_env(n, |k| std::env::var(k).ok()).map_err(anyhow::Error::msg)?)
+            }
+            (None, None) => None,
+        },
     };
-    let frames_per_unit: usize = scenes.iter().map(|s| s.frames.len().saturating_sub(1)).sum();
-    let total = frames_per_unit * names.len() * seeds.len();
+    let planned = harness::experiment::planned_units(&spec);
+    let total: usize = planned
+        .iter()
+        .map(|(_, _, b)| scenes[b.first..b.end].iter().map(|s| s.frames.len().saturating_sub(1)).sum::<usize>())
+        .sum();
     let bar = ProgressBar::new(total as u64);
     bar.set_style(
         ProgressStyle::with_template("{msg:28} [{bar:30}] {percent}% of scene-frames, {elapsed} elapsed, ETA {eta}")
             .expect("valid progress template")
             .progress_chars("=> "),
     );
-    // Units started so far; both callbacks read it, so it lives in a Cell.
-    let units_done = std::cell::Cell::new(0usize);
     let summary = harness::experiment::run(
         &spec,
         &|n| planners::create(n),
         |name, seed, status| {
-            bar.set_position((units_done.get() * frames_per_unit) as u64);
-            units_done.set(units_done.get() + 1);
             let verb = if *status == harness::experiment::UnitStatus::Resumed { "resumed" } else { "running" };
             bar.set_message(format!("{verb} {name} seed {seed}"));
         },
-        |n| bar.set_position((units_done.get().saturating_sub(1) * frames_per_unit + n) as u64),
+        |n| bar.set_position(n as u64),
     )?;
     bar.finish_and_clear();
+    let Some(summary) = summary else {
+        let shard = spec.shard.map(|s| format!("shard {}/{}", s.index, s.count)).unwrap_or_default();
+        println!(
+            "{shard}: {} work unit(s) done in {}; combine the shards with `bench merge DIR... --out DIR`",
+            planned.len(),
+            a.out.display()
+        );
+        return Ok(());
+    };
     print_summary(&summary, &names);
     let failures = summary["planner_failures"].as_array().map(Vec::len).unwrap_or(0);
     if failures > 0 {
         println!("{failures} scene(s) failed in the planner; see planner_failures in summary.json");
     }
+    report(&a.out)
+}
+
+fn merge(a: MergeArgs) -> Result<()> {
+    harness::experiment::merge(&a.dirs, &a.out, std::env::args().collect())
+        .with_context(|| format!("merging into {}", a.out.display()))?;
     report(&a.out)
 }
 

@@ -386,3 +386,76 @@ fn waymo_and_av2_samples_through_the_cli() {
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("expected l5kit, waymo or av2"));
 }
+
+/// A run split into 3 shards in separate processes (index from the flag, from Slurm's and from
+/// Kubernetes' variables) merges into exactly the unsharded run; merging again changes nothing.
+#[test]
+fn three_shards_merge_into_the_unsharded_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let base =
+        ["run", "--planners", "baselines", "--seeds", "2", "--scenes", "heldout", "--count", "6", "--scene-block", "2"];
+    let with = |extra: &[&str]| -> Vec<String> { base.iter().chain(extra).map(|s| s.to_string()).collect() };
+    let path = |name: &str| d.join(name).to_str().unwrap().to_string();
+    let whole = with(&["--out", &path("whole")]);
+    ok(&whole.iter().map(String::as_str).collect::<Vec<_>>(), d);
+    let env_cases: [(&str, Option<(&str, &str)>); 3] = [
+        ("--shard 0/3", None),
+        ("--shards 3", Some(("SLURM_ARRAY_TASK_ID", "1"))),
+        ("--shards 3", Some(("JOB_COMPLETION_INDEX", "2"))),
+    ];
+    for (i, (flag, env)) in env_cases.iter().enumerate() {
+        let mut args = with(&["--out", &path(&format!("shard-{i}"))]);
+        args.extend(flag.split(' ').map(str::to_string));
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_bench"));
+        cmd.env("BENCH_CACHE_DIR", d).args(&args).env_remove("SLURM_ARRAY_TASK_ID").env_remove("JOB_COMPLETION_INDEX");
+        if let Some((k, v)) = env {
+            cmd.env(k, v);
+        }
+        let out = cmd.output().unwrap();
+        assert!(out.status.success(), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(text.contains(&format!("shard {i}/3")) && text.contains("bench merge"), "{text}");
+        assert!(!d.join(format!("shard-{i}")).join("summary.json").exists(), "a shard alone is not a whole run");
+    }
+    // Without every shard the merge names what is missing.
+    let err = bench(&["merge", &path("shard-0"), &path("shard-1"), "--out", &path("partial")], d);
+    assert!(!err.status.success());
+    assert!(
+        String::from_utf8_lossy(&err.stderr).contains("in none of the inputs"),
+        "{}",
+        String::from_utf8_lossy(&err.stderr)
+    );
+    let merge =
+        |out: &str| ok(&["merge", &path("shard-0"), &path("shard-1"), &path("shard-2"), "--out", &path(out)], d);
+    merge("merged");
+    for f in ["tables.md", "tables.tex", "tables.csv"] {
+        assert_eq!(
+            std::fs::read_to_string(d.join("merged").join(f)).unwrap(),
+            std::fs::read_to_string(d.join("whole").join(f)).unwrap(),
+            "{f} of the merged shards differs from the unsharded run"
+        );
+    }
+    let planners = |run: &str| -> Value {
+        let s: Value =
+            serde_json::from_str(&std::fs::read_to_string(d.join(run).join("summary.json")).unwrap()).unwrap();
+        s["planners"].clone()
+    };
+    assert_eq!(planners("merged"), planners("whole"));
+    // Merging the same inputs again gives the same files.
+    let before = std::fs::read(d.join("merged/units/idm-seed1.frames.parquet")).unwrap();
+    merge("merged");
+    assert_eq!(std::fs::read(d.join("merged/units/idm-seed1.frames.parquet")).unwrap(), before);
+    assert_eq!(
+        std::fs::read(d.join("merged/units/idm-seed1.frames.parquet")).unwrap(),
+        std::fs::read(d.join("whole/units/idm-seed1.frames.parquet")).unwrap()
+    );
+    // Runs on another scene set do not merge.
+    ok(&["run", "--planners", "idm", "--seeds", "1", "--count", "4", "--out", &path("other")], d);
+    let err = bench(&["merge", &path("whole"), &path("other"), "--out", &path("bad")], d);
+    assert!(
+        String::from_utf8_lossy(&err.stderr).contains("scenes differs"),
+        "{}",
+        String::from_utf8_lossy(&err.stderr)
+    );
+}

@@ -1,11 +1,14 @@
 //! A whole run: every (planner, seed) unit over a scene set, written to a run directory that
 //! can be interrupted and resumed.
 //!
-//! `DIR/manifest.json` describes the run (scene set and its hash, simulator settings, planners,
-//! seeds, versions, the command). Each unit's files are written when the unit is complete
-//! ([`crate::results`]); a rerun skips every unit whose scenes file exists and validates, so a
-//! killed run resumed with the same command ends with the same results as an uninterrupted one.
-//! `DIR/summary.json` is rewritten from the unit files at the end.
+//! `DIR/manifest.json` describes the run (scene set and its hash, simulator settings, scenes per
+//! work unit, planners, seeds, shard, versions, the command). The work is cut into units of
+//! (planner, seed, block of scenes) ([`crate::shard`]); each unit's files are written when it is
+//! complete ([`crate::results`]), and a rerun skips every unit whose files exist and validate,
+//! so a killed run resumed with the same command ends with the same results as an uninterrupted
+//! one. A shard runs only its units; [`merge`] puts shards (or runs) together. Once every unit of a
+//! (planner, seed) is there its unit files are assembled, and `DIR/summary.json` is rewritten
+//! from the unit files at the end.
 
 use std::path::{Path, PathBuf};
 
@@ -15,6 +18,7 @@ use serde_json::{json, Value};
 use crate::planner::{Planner, PlannerError};
 use crate::results::{self, ResultsError, SceneRow};
 use crate::runner::{simulate, SimConfig};
+use crate::shard::{self, Block, Shard, WorkUnit};
 use crate::summary::{planners_summary, KEYS};
 
 /// Errors of a run.
@@ -54,12 +58,16 @@ pub struct RunSpec<'a> {
     pub config: SimConfig,
     /// The command line, for the manifest.
     pub command: Vec<String>,
+    /// Scenes per work unit ([`crate::shard::DEFAULT_SCENE_BLOCK`] unless set).
+    pub scene_block: usize,
+    /// The part of the work this process does; `None` for all of it.
+    pub shard: Option<Shard>,
 }
 
 /// Builds a planner by its registry name.
 pub type PlannerFactory<'a> = &'a dyn Fn(&str) -> Result<Box<dyn Planner>, PlannerError>;
 
-/// How a unit went.
+/// How a work unit went.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum UnitStatus {
     /// Simulated now.
@@ -79,10 +87,15 @@ fn manifest_json(spec: &RunSpec<'_>) -> Value {
             "allow_reverse": spec.config.limits.allow_reverse,
             "step_budget_s": spec.config.step_budget.as_secs_f64(),
         },
+        "scene_block": spec.scene_block,
         "planners": spec.planners,
         "seeds": spec.seeds,
+        "shard": spec.shard.map(|s| json!({ "index": s.index, "count": s.count })),
     })
 }
+
+/// Manifest keys that must agree for two runs to share a directory or be merged.
+const SAME_RUN_KEYS: [&str; 3] = ["scenes", "simulator", "scene_block"];
 
 fn check_manifest(spec: &RunSpec<'_>) -> Result<(), RunError> {
     let path = spec.dir.join("manifest.json");
@@ -90,7 +103,7 @@ fn check_manifest(spec: &RunSpec<'_>) -> Result<(), RunError> {
     let old: Value = serde_json::from_str(&text)
         .map_err(|e| RunError::Mismatch { path: path.clone(), what: format!("unreadable manifest: {e}") })?;
     let new = manifest_json(spec);
-    for key in ["scenes", "simulator"] {
+    for key in SAME_RUN_KEYS {
         if old[key] != new[key] {
             return Err(RunError::Mismatch {
                 path,
@@ -112,15 +125,16 @@ fn write_json(path: &Path, v: &Value) -> Result<(), RunError> {
     std::fs::rename(&tmp, path).map_err(io)
 }
 
-/// Loads a finished unit if its scenes file exists and matches the scene set.
-fn load_unit(spec: &RunSpec<'_>, planner: &str, seed: u64) -> Option<Vec<SceneRow>> {
-    let (scenes_file, _) = results::unit_files(spec.dir, planner, seed);
-    if !scenes_file.exists() {
+/// Loads a finished work unit if its scenes file exists and holds the block's scenes.
+fn load_block(dir: &Path, scenes: &[Scene], planner: &str, seed: u64, block: Block) -> Option<Vec<SceneRow>> {
+    let (scenes_file, frames_file) = results::block_files(dir, planner, seed, block);
+    if !scenes_file.exists() || !frames_file.exists() {
         return None;
     }
     match results::read_scenes(&scenes_file) {
         Ok(rows)
-            if rows.len() == spec.scenes.len() && rows.iter().zip(spec.scenes).all(|(r, s)| r.scene_id == s.id) =>
+            if rows.len() == block.end - block.first
+                && rows.iter().zip(&scenes[block.first..block.end]).all(|(r, s)| r.scene_id == s.id) =>
         {
             Some(rows)
         }
@@ -135,45 +149,165 @@ fn load_unit(spec: &RunSpec<'_>, planner: &str, seed: u64) -> Option<Vec<SceneRo
     }
 }
 
-/// Runs (or resumes) every unit of `spec`. `make` builds a planner by name; `on_unit` is told
-/// about each unit as it starts (planner, seed, status) and `progress` about scene-frames done.
+/// The work units of `spec` this process runs (its shard's), in run order.
+pub fn planned_units(spec: &RunSpec<'_>) -> Vec<(String, u64, Block)> {
+    let blocks = shard::blocks(spec.scenes.len(), spec.scene_block);
+    let mut out = Vec::new();
+    for name in spec.planners {
+        for &seed in spec.seeds {
+            for &block in &blocks {
+                let unit = WorkUnit { planner: name, seed, block };
+                if spec.shard.is_none_or(|s| s.contains(&unit.key())) {
+                    out.push((name.clone(), seed, block));
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Runs (or resumes) the work units of `spec` (its shard's, when it has one). `make` builds a
+/// planner by name; `on_unit` is told about each unit as it starts (planner, seed, status) and
+/// `progress` the scene-frames done so far in this call. Each (planner, seed) whose blocks are all
+/// in the directory is assembled into its unit files; when every one is, `summary.json` is
+/// written and returned, else `None` (a shard: `bench merge` puts the shards together).
 pub fn run(
     spec: &RunSpec<'_>,
     make: PlannerFactory<'_>,
     mut on_unit: impl FnMut(&str, u64, &UnitStatus),
     mut progress: impl FnMut(usize),
-) -> Result<Value, RunError> {
+) -> Result<Option<Value>, RunError> {
     // Build every planner first, so an unknown or unavailable one fails before anything is
     // written or simulated.
     let mut planners: Vec<Box<dyn Planner>> = spec.planners.iter().map(|n| make(n)).collect::<Result<_, _>>()?;
     check_manifest(spec)?;
     write_json(&spec.dir.join("manifest.json"), &manifest_json(spec))?;
-    let indexed: Vec<(usize, &Scene)> = spec.scenes.iter().enumerate().collect();
-    let mut units: Vec<(String, u64, Vec<SceneRow>)> = Vec::new();
-    let mut failures: Vec<String> = Vec::new();
-    for (name, planner) in spec.planners.iter().zip(planners.iter_mut()) {
+    let mut done = 0usize;
+    for (name, seed, block) in planned_units(spec) {
+        let k = spec.planners.iter().position(|p| *p == name).expect("planned from the list");
+        if load_block(spec.dir, spec.scenes, &name, seed, block).is_some() {
+            on_unit(&name, seed, &UnitStatus::Resumed);
+        } else {
+            on_unit(&name, seed, &UnitStatus::Ran);
+            let indexed: Vec<(usize, &Scene)> = (block.first..block.end).map(|i| (i, &spec.scenes[i])).collect();
+            let runs = simulate(planners[k].as_mut(), &indexed, seed, &spec.config, |n| progress(done + n));
+            results::write_block(spec.dir, &name, seed, block, &runs)?;
+        }
+        done += spec.scenes[block.first..block.end].iter().map(|s| s.frames.len().saturating_sub(1)).sum::<usize>();
+        progress(done);
+    }
+    let blocks = shard::blocks(spec.scenes.len(), spec.scene_block);
+    let mut complete = true;
+    for name in spec.planners {
         for &seed in spec.seeds {
-            let rows = match load_unit(spec, name, seed) {
-                Some(rows) => {
-                    on_unit(name, seed, &UnitStatus::Resumed);
-                    rows
-                }
-                None => {
-                    on_unit(name, seed, &UnitStatus::Ran);
-                    let runs = simulate(planner.as_mut(), &indexed, seed, &spec.config, &mut progress);
-                    results::write_unit(spec.dir, name, seed, &runs)?;
-                    results::rows_of(&runs)
-                }
-            };
-            for r in rows.iter().filter(|r| r.error.is_some()) {
-                failures.push(format!("{name} seed {seed} scene {}: {}", r.scene_id, r.error.as_deref().unwrap_or("")));
+            if blocks.iter().all(|b| load_block(spec.dir, spec.scenes, name, seed, *b).is_some()) {
+                results::assemble_unit(spec.dir, name, seed, &blocks)?;
+            } else {
+                complete = false;
             }
-            units.push((name.clone(), seed, rows));
         }
     }
-    let summary = summary_json(spec.planners, &units, manifest_json(spec), failures);
-    write_json(&spec.dir.join("summary.json"), &summary)?;
-    Ok(summary)
+    if complete {
+        summarise_dir(spec.dir).map(Some)
+    } else {
+        Ok(None)
+    }
+}
+
+/// Combines run directories (shards of one run, or runs of the same scene set and simulator
+/// with other planners or seeds) into `out`, then assembles and summarises it; `command` goes
+/// into the manifest. Every work unit must be present in some input; a unit found in several
+/// inputs must have identical files. Merging the same inputs again gives the same files.
+pub fn merge(inputs: &[PathBuf], out: &Path, command: Vec<String>) -> Result<Value, RunError> {
+    let first = inputs.first().ok_or_else(|| RunError::Mismatch {
+        path: out.to_path_buf(),
+        what: "nothing to merge: name at least one run directory".into(),
+    })?;
+    let base = read_manifest(first)?;
+    let (mut planners, mut seeds) = (Vec::<String>::new(), Vec::<u64>::new());
+    for dir in inputs {
+        let m = read_manifest(dir)?;
+        for key in SAME_RUN_KEYS {
+            if m[key] != base[key] {
+                return Err(RunError::Mismatch {
+                    path: dir.join("manifest.json"),
+                    what: format!("{key} differs from {} ({} vs {})", first.display(), m[key], base[key]),
+                });
+            }
+        }
+        let (p, s) = manifest_units(&m, dir)?;
+        for name in p {
+            if !planners.contains(&name) {
+                planners.push(name);
+            }
+        }
+        seeds.extend(s);
+    }
+    seeds.sort_unstable();
+    seeds.dedup();
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| RunError::Results(ResultsError::Io { path, source })
+    };
+    let out_blocks = out.join("blocks");
+    std::fs::create_dir_all(&out_blocks).map_err(io(&out_blocks))?;
+    for dir in inputs {
+        let from = dir.join("blocks");
+        let Ok(entries) = std::fs::read_dir(&from) else { continue };
+        let mut names: Vec<_> = entries.flatten().map(|e| e.file_name()).collect();
+        names.sort();
+        for name in names.into_iter().filter(|n| n.to_string_lossy().ends_with(".parquet")) {
+            let (src, dst) = (from.join(&name), out_blocks.join(&name));
+            let bytes = std::fs::read(&src).map_err(io(&src))?;
+            match std::fs::read(&dst) {
+                Ok(existing) if existing == bytes => {}
+                Ok(_) => {
+                    return Err(RunError::Mismatch {
+                        path: src,
+                        what: format!("differs from the same work unit in another input ({})", dst.display()),
+                    })
+                }
+                Err(_) => {
+                    let tmp = dst.with_extension("parquet.tmp");
+                    std::fs::write(&tmp, &bytes).map_err(io(&tmp))?;
+                    std::fs::rename(&tmp, &dst).map_err(io(&dst))?;
+                }
+            }
+        }
+    }
+    let mut manifest = base.clone();
+    manifest["planners"] = json!(planners);
+    manifest["seeds"] = json!(seeds);
+    manifest["shard"] = Value::Null;
+    manifest["command"] = json!(command);
+    manifest["merged_from"] = json!(inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>());
+    write_json(&out.join("manifest.json"), &manifest)?;
+    let count = base["scenes"]["count"].as_u64().unwrap_or(0) as usize;
+    let size = base["scene_block"].as_u64().unwrap_or(shard::DEFAULT_SCENE_BLOCK as u64) as usize;
+    let blocks = shard::blocks(count, size);
+    let mut missing = Vec::new();
+    for name in &planners {
+        for &seed in &seeds {
+            let lacking: Vec<Block> =
+                blocks.iter().copied().filter(|b| !results::block_files(out, name, seed, *b).0.exists()).collect();
+            if lacking.is_empty() {
+                results::assemble_unit(out, name, seed, &blocks)?;
+            } else {
+                missing.extend(lacking.iter().map(|b| format!("{name} seed {seed} scenes {}-{}", b.first, b.end)));
+            }
+        }
+    }
+    if !missing.is_empty() {
+        return Err(RunError::Mismatch {
+            path: out.to_path_buf(),
+            what: format!(
+                "{} work unit(s) are in none of the inputs, e.g. {}; run their shards, then merge again",
+                missing.len(),
+                missing[..missing.len().min(3)].join(", ")
+            ),
+        });
+    }
+    summarise_dir(out)
 }
 
 fn summary_json(

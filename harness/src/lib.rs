@@ -22,6 +22,7 @@ pub mod metrics;
 pub mod planner;
 pub mod results;
 pub mod runner;
+pub mod shard;
 pub mod summary;
 
 pub use planner::{EgoView, Plan, Planner, PlannerError, SceneInfo};

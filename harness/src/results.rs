@@ -1,6 +1,9 @@
 //! The results schema: one parquet file of scene rows and one of frame rows per
 //! (planner, seed) unit, written atomically, read back for resuming and reporting.
 //!
+//! `DIR/blocks/{planner}-seed{seed}-scenes{first}-{end}.{scenes,frames}.parquet` — the same two
+//! files for one work unit (a block of consecutive scenes), written as each unit finishes; the
+//! unit files below are assembled from them once every block of a (planner, seed) is there.
 //! `DIR/units/{planner}-seed{seed}.scenes.parquet` — one row per scene, every scene metric
 //! (columns named as the fields of [`SceneMetrics`], plus `scene_index`, `scene_id`, `error`).
 //! `DIR/units/{planner}-seed{seed}.frames.parquet` — one row per simulated frame: `scene_index`,
@@ -15,6 +18,7 @@ use polars::prelude::*;
 
 use crate::metrics::SceneMetrics;
 use crate::runner::SceneRun;
+use crate::shard::Block;
 
 /// Errors reading or writing result files.
 #[derive(Debug, thiserror::Error)]
@@ -50,12 +54,56 @@ pub struct SceneRow {
     pub metrics: SceneMetrics,
 }
 
-/// File names of a unit.
+fn safe_name(planner: &str) -> String {
+    planner.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect()
+}
+
+/// File names of a (planner, seed) unit: every scene of the set, assembled from its blocks.
 pub fn unit_files(dir: &Path, planner: &str, seed: u64) -> (PathBuf, PathBuf) {
-    let safe: String =
-        planner.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect();
+    let safe = safe_name(planner);
     let base = dir.join("units");
     (base.join(format!("{safe}-seed{seed}.scenes.parquet")), base.join(format!("{safe}-seed{seed}.frames.parquet")))
+}
+
+/// File names of one work unit (a block of scenes of a planner and seed), under `DIR/blocks/`.
+pub fn block_files(dir: &Path, planner: &str, seed: u64, block: Block) -> (PathBuf, PathBuf) {
+    let stem = format!("{}-seed{seed}-scenes{:05}-{:05}", safe_name(planner), block.first, block.end);
+    let base = dir.join("blocks");
+    (base.join(format!("{stem}.scenes.parquet")), base.join(format!("{stem}.frames.parquet")))
+}
+
+fn read_frame(path: &Path) -> Result<DataFrame, ResultsError> {
+    let f = File::open(path).map_err(|source| ResultsError::Io { path: path.to_path_buf(), source })?;
+    ParquetReader::new(f).finish().map_err(|e| ResultsError::Invalid {
+        path: path.to_path_buf(),
+        what: format!("not a readable parquet file: {e}"),
+    })
+}
+
+/// Writes the (planner, seed) unit files by concatenating its block files in order (frames first,
+/// scenes last, like [`write_unit`]).
+pub fn assemble_unit(dir: &Path, planner: &str, seed: u64, blocks: &[Block]) -> Result<(), ResultsError> {
+    let (scenes_path, frames_path) = unit_files(dir, planner, seed);
+    for (k, target) in [(1usize, &frames_path), (0, &scenes_path)] {
+        let mut out: Option<DataFrame> = None;
+        for b in blocks {
+            let files = block_files(dir, planner, seed, *b);
+            let path = if k == 0 { files.0 } else { files.1 };
+            let df = read_frame(&path)?;
+            match out.as_mut() {
+                None => out = Some(df),
+                Some(acc) => {
+                    acc.vstack_mut(&df)
+                        .map_err(|e| ResultsError::Invalid { path: path.clone(), what: e.to_string() })?;
+                }
+            }
+        }
+        let mut df =
+            out.ok_or_else(|| ResultsError::Invalid { path: target.clone(), what: "no block to assemble".into() })?;
+        df.rechunk_mut();
+        write_atomic(target, &mut df)?;
+    }
+    Ok(())
 }
 
 fn write_atomic(path: &Path, df: &mut DataFrame) -> Result<(), ResultsError> {
@@ -81,6 +129,18 @@ macro_rules! col {
 /// Writes a finished unit: frames first, then scenes (whose presence marks the unit complete).
 pub fn write_unit(dir: &Path, planner: &str, seed: u64, runs: &[SceneRun]) -> Result<(), ResultsError> {
     let (scenes_path, frames_path) = unit_files(dir, planner, seed);
+    write_runs(&scenes_path, &frames_path, runs)
+}
+
+/// Writes a finished work unit (one block of scenes) under `DIR/blocks/`.
+pub fn write_block(dir: &Path, planner: &str, seed: u64, block: Block, runs: &[SceneRun]) -> Result<(), ResultsError> {
+    let (scenes_path, frames_path) = block_files(dir, planner, seed, block);
+    write_runs(&scenes_path, &frames_path, runs)
+}
+
+/// Writes the rows of `runs` to a frames file, then a scenes file.
+fn write_runs(scenes_path: &Path, frames_path: &Path, runs: &[SceneRun]) -> Result<(), ResultsError> {
+    let (scenes_path, frames_path) = (scenes_path.to_path_buf(), frames_path.to_path_buf());
     let mut rows: Vec<(usize, &crate::metrics::FrameMetrics, &crate::kinematics::EgoPose)> = Vec::new();
     for r in runs {
         for (f, p) in r.frames.iter().zip(&r.poses) {

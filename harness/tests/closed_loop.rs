@@ -2,8 +2,9 @@
 
 use harness::experiment::{run, RunSpec, UnitStatus};
 use harness::kinematics::{Action, LocalPose};
-use harness::results::{read_scenes, rows_of, unit_files, write_unit};
+use harness::results::{block_files, read_scenes, rows_of, unit_files, write_block, write_unit};
 use harness::runner::{simulate, SimConfig};
+use harness::shard::{Block, DEFAULT_SCENE_BLOCK};
 use harness::{EgoView, Plan, Planner, PlannerError, SceneInfo};
 use scenarios::generated::{generate, Split};
 use scenarios::Scene;
@@ -139,18 +140,22 @@ fn unit_files_round_trip_and_runs_resume() {
         seeds: &[6, 7],
         config: SimConfig::default(),
         command: vec![],
+        scene_block: DEFAULT_SCENE_BLOCK,
+        shard: None,
     };
+    // A finished work unit found in the directory is resumed, not run again.
+    write_block(dir.path(), "coast", 7, Block { first: 0, end: 3 }, &runs).unwrap();
     let mut statuses = Vec::new();
-    let summary = run(&spec, &make, |_, seed, st| statuses.push((seed, st.clone())), |_| {}).unwrap();
+    let summary = run(&spec, &make, |_, seed, st| statuses.push((seed, st.clone())), |_| {}).unwrap().unwrap();
     assert_eq!(statuses, vec![(6, UnitStatus::Ran), (7, UnitStatus::Resumed)]);
-    let again = run(&spec, &make, |_, _, st| assert_eq!(*st, UnitStatus::Resumed), |_| {}).unwrap();
+    let again = run(&spec, &make, |_, _, st| assert_eq!(*st, UnitStatus::Resumed), |_| {}).unwrap().unwrap();
     assert_eq!(summary["planners"], again["planners"]);
     assert_eq!(summary["planners"]["coast"]["ade_m"]["per_seed"].as_array().unwrap().len(), 2);
     // A damaged unit file is not trusted: that unit runs again.
-    let (seed6, _) = unit_files(dir.path(), "coast", 6);
+    let (seed6, _) = block_files(dir.path(), "coast", 6, Block { first: 0, end: 3 });
     std::fs::write(&seed6, b"not parquet").unwrap();
     let mut statuses = Vec::new();
-    let third = run(&spec, &make, |_, seed, st| statuses.push((seed, st.clone())), |_| {}).unwrap();
+    let third = run(&spec, &make, |_, seed, st| statuses.push((seed, st.clone())), |_| {}).unwrap().unwrap();
     assert_eq!(statuses, vec![(6, UnitStatus::Ran), (7, UnitStatus::Resumed)]);
     assert_eq!(third["planners"], summary["planners"]);
     // Another scene set in the same directory is refused.

@@ -67,7 +67,8 @@ pub fn report(dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
     Ok(wrote)
 }
 
-/// Writes `DIR/worst.rrd` (one Rerun recording per unit) for the `k` worst units of the run in
+/// Writes `DIR/worst.rrd` (one Rerun recording per unit) and a still of each unit
+/// (`DIR/worst/{unit}.svg`, at its first colliding frame) for the `k` worst units of the run in
 /// `dir`, and the same units as MCAP to `mcap` when given. Returns the units and the files written.
 pub fn replay(
     dir: &Path,
@@ -83,6 +84,24 @@ pub fn replay(
     let rrd = dir.join("worst.rrd");
     replay::write_rrd(&rrd, &units, &scenes, &frames)?;
     let mut wrote = vec![rrd];
+    // A still of each unit at its first colliding frame (else its farthest from the log).
+    let stills = dir.join("worst");
+    std::fs::create_dir_all(&stills).map_err(|source| ReportError::Io { path: stills.clone(), source })?;
+    for (u, sim) in units.iter().zip(&frames) {
+        let frame = sim.collision.iter().position(Option::is_some).unwrap_or_else(|| {
+            (0..sim.d2r_m.len()).max_by(|a, b| sim.d2r_m[*a].total_cmp(&sim.d2r_m[*b])).unwrap_or(0)
+        });
+        let opts = SvgOptions {
+            frame,
+            half_view_m: 40.0,
+            sim_ego: sim.position.iter().copied().zip(sim.yaw_rad.iter().copied()).collect(),
+            ..Default::default()
+        };
+        let path = stills.join(format!("{}.svg", u.name()));
+        std::fs::write(&path, scene_svg(&scenes[&u.scene_index], &opts))
+            .map_err(|source| ReportError::Io { path: path.clone(), source })?;
+        wrote.push(path);
+    }
     if let Some(path) = mcap {
         foxglove::write_mcap(path, &units, &scenes, &frames)?;
         wrote.push(path.to_path_buf());

@@ -1,4 +1,5 @@
-//! A top view of a scene as SVG: map, agents of one frame coloured by kind, the logged ego path.
+//! A top view of a scene as SVG: map, agents of one frame coloured by kind, the logged ego path,
+//! and, for a replayed unit, the simulated ego with its trail.
 
 use std::fmt::Write;
 
@@ -13,11 +14,14 @@ pub struct SvgOptions {
     pub half_view_m: f64,
     /// Picture width and height, px.
     pub size_px: u32,
+    /// Simulated ego poses (position, heading) from frame 0, for a replayed unit: its trail up to
+    /// `frame` and its box there are drawn in orange, and the view centres on it.
+    pub sim_ego: Vec<(Point, f64)>,
 }
 
 impl Default for SvgOptions {
     fn default() -> Self {
-        SvgOptions { frame: 0, half_view_m: 80.0, size_px: 900 }
+        SvgOptions { frame: 0, half_view_m: 80.0, size_px: 900, sim_ego: Vec::new() }
     }
 }
 
@@ -35,7 +39,8 @@ fn kind_colour(kind: AgentKind) -> &'static str {
 /// Renders frame `opts.frame` of `scene` as an SVG document (x east, y north).
 pub fn scene_svg(scene: &Scene, opts: &SvgOptions) -> String {
     let frame = &scene.frames[opts.frame.min(scene.frames.len() - 1)];
-    let c = frame.ego.position;
+    let sim_at = opts.sim_ego.get(opts.frame.min(opts.sim_ego.len().saturating_sub(1))).copied();
+    let c = sim_at.map(|(p, _)| p).unwrap_or(frame.ego.position);
     let h = opts.half_view_m;
     let k = opts.size_px as f64 / (2.0 * h);
     let tx = |p: Point| ((p.x - c.x + h) * k, (h - (p.y - c.y)) * k);
@@ -118,8 +123,19 @@ pub fn scene_svg(scene: &Scene, opts: &SvgOptions) -> String {
             kind_colour(a.kind)
         );
     }
+    if let Some((p, yaw)) = sim_at {
+        let trail: Vec<Point> = opts.sim_ego.iter().take(opts.frame + 1).map(|(p, _)| *p).collect();
+        let _ =
+            writeln!(s, r##"<polyline points="{}" fill="none" stroke="#ff7043" stroke-width="2.5"/>"##, poly(&trail));
+        let sim = OrientedBox { center: p, yaw, length: scene.ego_extent.length_m, width: scene.ego_extent.width_m };
+        let _ = writeln!(
+            s,
+            r##"<polygon class="sim-ego" points="{}" fill="#ff7043" stroke="#000" stroke-width="1.2"/>"##,
+            poly(&sim.corners())
+        );
+    }
     let ego = OrientedBox {
-        center: c,
+        center: frame.ego.position,
         yaw: frame.ego.yaw_rad,
         length: scene.ego_extent.length_m,
         width: scene.ego_extent.width_m,
@@ -138,14 +154,17 @@ pub fn scene_svg(scene: &Scene, opts: &SvgOptions) -> String {
         frame.agents.len(),
         frame.ego.speed_mps
     );
-    let legend = [
-        ("ego", "#ffd400"),
+    let mut legend = vec![
+        ("logged ego", "#ffd400"),
         ("car", "#4c78a8"),
         ("bus", "#f58518"),
         ("truck", "#b279a2"),
         ("cyclist", "#54a24b"),
         ("pedestrian", "#e45756"),
     ];
+    if sim_at.is_some() {
+        legend.insert(0, ("simulated ego", "#ff7043"));
+    }
     for (i, (name, col)) in legend.iter().enumerate() {
         let y = 44 + 20 * i;
         let _ = writeln!(
@@ -171,5 +190,10 @@ mod tests {
         let agents = scene.frames[10].agents.len();
         assert!(agents > 0);
         assert_eq!(svg.matches(r#"class="agent""#).count(), agents);
+        assert!(!svg.contains("sim-ego"));
+        let sim: Vec<(Point, f64)> =
+            scene.frames.iter().map(|f| (f.ego.position + Point::new(3.0, 0.0), 0.0)).collect();
+        let svg = scene_svg(&scene, &SvgOptions { frame: 10, sim_ego: sim, ..Default::default() });
+        assert_eq!(svg.matches(r#"class="sim-ego""#).count(), 1);
     }
 }

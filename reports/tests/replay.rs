@@ -23,6 +23,8 @@ fn run_baselines(dir: &Path) {
         seeds: &[0, 1],
         config: SimConfig::default(),
         command: vec!["test".into()],
+        scene_block: harness::shard::DEFAULT_SCENE_BLOCK,
+        shard: None,
     };
     run(&spec, &|n| planners::create(n), |_, _, _| {}, |_| {}).unwrap();
 }
@@ -36,7 +38,13 @@ fn worst_units_replay_as_rerun_and_mcap() {
     let mcap_path = dir.join("worst.mcap");
     let (units, wrote) = reports::replay(dir, k, Some(&mcap_path)).unwrap();
     assert_eq!(units.len(), k);
-    assert_eq!(wrote, vec![dir.join("worst.rrd"), mcap_path.clone()]);
+    assert_eq!(wrote.first(), Some(&dir.join("worst.rrd")));
+    assert_eq!(wrote.last(), Some(&mcap_path));
+    for u in &units {
+        let still = dir.join("worst").join(format!("{}.svg", u.name()));
+        assert!(wrote.contains(&still));
+        assert!(std::fs::read_to_string(&still).unwrap().contains("sim-ego"));
+    }
     // Worst first: failure events never increase down the ranking, and log replay (no failure)
     // is not among the worst.
     assert!(units.windows(2).all(|w| w[0].failure_events >= w[1].failure_events));

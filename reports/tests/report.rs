@@ -22,8 +22,10 @@ fn run_baselines(dir: &Path, scenes: usize, seeds: &[u64]) -> Value {
         seeds,
         config: SimConfig::default(),
         command: vec!["test".into()],
+        scene_block: harness::shard::DEFAULT_SCENE_BLOCK,
+        shard: None,
     };
-    run(&spec, &|n| planners::create(n), |_, _, _| {}, |_| {}).unwrap()
+    run(&spec, &|n| planners::create(n), |_, _, _| {}, |_| {}).unwrap().expect("every unit ran")
 }
 
 fn fmt2(v: &Value) -> String {
