@@ -459,3 +459,46 @@ fn three_shards_merge_into_the_unsharded_run() {
         String::from_utf8_lossy(&err.stderr)
     );
 }
+
+/// The Python example planner through `bench run`: its rows appear in the tables next to idm.
+#[test]
+fn a_python_planner_runs_through_exec() {
+    if !Command::new("python3").arg("--version").output().is_ok_and(|o| o.status.success()) {
+        eprintln!("skipping: python3 is not installed");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("py");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/exec_planner.py");
+    let planners = format!("idm,exec:python3 {}", script.display());
+    let text = ok(
+        &[
+            "run",
+            "--planners",
+            &planners,
+            "--seeds",
+            "1",
+            "--scenes",
+            "heldout",
+            "--count",
+            "3",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        dir.path(),
+    );
+    assert!(text.contains("exec:python3"), "{text}");
+    let tables = std::fs::read_to_string(out.join("tables.md")).unwrap();
+    let row =
+        tables.lines().find(|l| l.starts_with("| exec:python3")).unwrap_or_else(|| panic!("no exec row:\n{tables}"));
+    assert!(row.contains(" ± – |"), "{row}");
+    let summary: Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let name = format!("exec:python3 {}", script.display());
+    assert_eq!(
+        summary["planners"][&name]["planner_errors"]["mean"].as_f64(),
+        Some(0.0),
+        "{}",
+        summary["planner_failures"]
+    );
+    assert!(summary["planners"][&name]["ade_m"]["mean"].as_f64().unwrap() > 0.0);
+}

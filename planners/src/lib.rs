@@ -2,7 +2,8 @@
 //!
 //! Every planner implements [`harness::Planner`]; [`create`] builds one by its registry name.
 //! Today: the rule baselines — `log-replay` (the calibration row: the log itself),
-//! `constant-velocity`, and `idm` (lane following with a leader, stopping for red lights). The
+//! `constant-velocity`, and `idm` (lane following with a leader, stopping for red lights); and
+//! `exec:COMMAND`, a planner in another process in any language ([`exec`]). The
 //! learned planners of the SoftCTRL paper (`all` = `bc-perturb`, `bptt`, `ppo`, `sac`,
 //! `sac-exkl`, `sac-imkl`) are registered by name and land with their own issues.
 //!
@@ -12,6 +13,7 @@
 //! ```
 
 mod baselines;
+pub mod exec;
 mod idm;
 
 pub use baselines::{ConstantVelocity, LogReplay};
@@ -24,10 +26,16 @@ pub const BASELINES: [&str; 3] = ["log-replay", "constant-velocity", "idm"];
 /// The learned planners of the paper, in table order; `all` names these.
 pub const LEARNED: [&str; 6] = ["bc-perturb", "bptt", "ppo", "sac", "sac-exkl", "sac-imkl"];
 
-/// Expands a `--planners` value (`all`, or names separated by commas) into registry names.
+/// Expands a `--planners` value (`all`, `baselines`, or names separated by commas) into registry
+/// names. An `exec:COMMAND` entry runs to the end of the value (its command may hold commas), so
+/// it comes last.
 pub fn expand(spec: &str) -> Result<Vec<String>, PlannerError> {
     let mut out = Vec::new();
-    for name in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+    let (names, exec) = match spec.find(exec::PREFIX) {
+        Some(at) => (&spec[..at], Some(spec[at..].trim())),
+        None => (spec, None),
+    };
+    for name in names.split(',').map(str::trim).filter(|s| !s.is_empty()) {
         match name {
             "all" => out.extend(LEARNED.iter().map(|s| s.to_string())),
             "baselines" => out.extend(BASELINES.iter().map(|s| s.to_string())),
@@ -44,6 +52,12 @@ pub fn expand(spec: &str) -> Result<Vec<String>, PlannerError> {
             }
         }
     }
+    if let Some(e) = exec {
+        if e.len() == exec::PREFIX.len() {
+            return Err(PlannerError::Unavailable { name: e.to_string(), reason: "exec: needs a command".into() });
+        }
+        out.push(e.to_string());
+    }
     out.dedup();
     Ok(out)
 }
@@ -54,6 +68,9 @@ pub fn create(name: &str) -> Result<Box<dyn Planner>, PlannerError> {
         "log-replay" => Ok(Box::new(LogReplay)),
         "constant-velocity" => Ok(Box::new(ConstantVelocity)),
         "idm" => Ok(Box::new(IdmPlanner::new(IdmParams::default()))),
+        n if n.starts_with(exec::PREFIX) => {
+            Ok(Box::new(exec::ExecPlanner::new(n, &n[exec::PREFIX.len()..], exec::timeout())))
+        }
         n if LEARNED.contains(&n) => Err(PlannerError::Unavailable {
             name: n.to_string(),
             reason: "learned planners are not in this build yet (they come with `bench train`)".into(),

@@ -1,0 +1,522 @@
+//! Out-of-process planners: `--planners exec:'COMMAND ARGS'` runs a program in any language that
+//! speaks the bench planner protocol on its stdin and stdout (`docs/protocol.md`,
+//! `docs/protocol.schema.json`).
+//!
+//! The command starts (through `sh -c 'exec …'`) at the first batch of a work unit and is asked
+//! for its handshake; it then gets a `reset` per batch and a `step` per lockstep frame, and
+//! answers each with `ready` / `plans`. A child that exits, answers late (after
+//! [`timeout`] per message), writes something that does not decode, or answers with the wrong
+//! number of plans fails the scenes of that batch with the reason, is killed and reaped; the next
+//! batch starts a fresh child, and the run goes on.
+
+use std::collections::VecDeque;
+use std::io::{BufRead, BufReader, Read, Write};
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use harness::kinematics::{Action, LocalPose};
+use harness::{EgoView, Plan, Planner, PlannerError, SceneInfo};
+use serde::{Deserialize, Serialize};
+
+/// Protocol version spoken here.
+pub const PROTOCOL: u32 = 1;
+/// Largest message accepted from a child, bytes (a guard against garbage length prefixes).
+pub const MAX_MESSAGE_BYTES: usize = 256 << 20;
+/// Registry prefix of out-of-process planners.
+pub const PREFIX: &str = "exec:";
+
+/// Longest wait for one answer of a child: `BENCH_EXEC_TIMEOUT_S` seconds, else 30 s.
+pub fn timeout() -> Duration {
+    std::env::var("BENCH_EXEC_TIMEOUT_S")
+        .ok()
+        .and_then(|v| v.parse::<f64>().ok())
+        .filter(|v| *v > 0.0)
+        .map(Duration::from_secs_f64)
+        .unwrap_or(Duration::from_secs(30))
+}
+
+/// How messages after the handshake are framed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Framing {
+    /// u32 little-endian length, then a MessagePack map.
+    Msgpack,
+    /// One JSON object per line.
+    Jsonl,
+}
+
+#[derive(Serialize)]
+struct HelloOut<'a> {
+    r#type: &'a str,
+    protocol: u32,
+    framings: [Framing; 2],
+    observations: [&'a str; 1],
+}
+
+#[derive(Deserialize)]
+struct HelloIn {
+    r#type: String,
+    protocol: u32,
+    #[serde(default)]
+    name: String,
+    framing: Framing,
+    #[serde(default = "state")]
+    observation: String,
+}
+
+fn state() -> String {
+    "state".into()
+}
+
+/// A lane of a scene's map, as sent in `reset`.
+#[derive(Serialize)]
+pub struct LaneMsg {
+    id: u32,
+    centerline: Vec<[f64; 2]>,
+    successors: Vec<u32>,
+    left_neighbours: Vec<u32>,
+    right_neighbours: Vec<u32>,
+    traffic_control: scenarios::TrafficControl,
+    in_junction: bool,
+    speed_limit_mps: Option<f64>,
+}
+
+#[derive(Serialize)]
+struct SceneMsg<'a> {
+    slot: usize,
+    id: &'a str,
+    dt_s: f64,
+    ego_length_m: f64,
+    ego_width_m: f64,
+    lanes: Vec<LaneMsg>,
+    crosswalks: Vec<Vec<[f64; 2]>>,
+}
+
+#[derive(Serialize)]
+struct ResetMsg<'a> {
+    r#type: &'a str,
+    seed: u64,
+    scenes: Vec<SceneMsg<'a>>,
+}
+
+#[derive(Serialize)]
+struct EgoMsg {
+    x: f64,
+    y: f64,
+    yaw: f64,
+    speed: f64,
+}
+
+#[derive(Serialize)]
+struct AgentMsg {
+    id: u64,
+    kind: scenarios::AgentKind,
+    x: f64,
+    y: f64,
+    yaw: f64,
+    length: f64,
+    width: f64,
+    vx: f64,
+    vy: f64,
+}
+
+#[derive(Serialize)]
+struct LightMsg {
+    lane: u32,
+    state: scenarios::LightState,
+}
+
+#[derive(Serialize)]
+struct ViewMsg {
+    slot: usize,
+    frame: usize,
+    ego: EgoMsg,
+    agents: Vec<AgentMsg>,
+    lights: Vec<LightMsg>,
+}
+
+#[derive(Serialize)]
+struct StepMsg<'a> {
+    r#type: &'a str,
+    frame: usize,
+    views: Vec<ViewMsg>,
+}
+
+/// One plan as a child writes it.
+#[derive(Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+enum PlanMsg {
+    Action { accel_mps2: f64, yaw_rate_radps: f64 },
+    Trajectory { poses: Vec<[f64; 3]> },
+}
+
+#[derive(Deserialize)]
+struct Reply {
+    r#type: String,
+    #[serde(default)]
+    plans: Vec<PlanMsg>,
+}
+
+/// A running child with its reader, writer and stderr threads.
+struct Session {
+    child: Child,
+    framing: Framing,
+    to_child: Option<Sender<Vec<u8>>>,
+    from_child: Receiver<Result<Vec<u8>, String>>,
+    stderr_tail: Arc<Mutex<VecDeque<u8>>>,
+}
+
+impl Session {
+    fn start(command: &str, wait: Duration) -> Result<(Session, String), String> {
+        let mut child = Command::new("sh")
+            .arg("-c")
+            .arg(format!("exec {command}"))
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| format!("cannot start `{command}`: {e}"))?;
+        let stdin = child.stdin.take().expect("piped");
+        let stdout = child.stdout.take().expect("piped");
+        let stderr = child.stderr.take().expect("piped");
+        let stderr_tail = Arc::new(Mutex::new(VecDeque::new()));
+        let tail = stderr_tail.clone();
+        std::thread::spawn(move || {
+            let mut buf = [0u8; 4096];
+            let mut r = stderr;
+            while let Ok(n) = r.read(&mut buf) {
+                if n == 0 {
+                    break;
+                }
+                let mut t = tail.lock().unwrap_or_else(|p| p.into_inner());
+                t.extend(&buf[..n]);
+                while t.len() > 2048 {
+                    t.pop_front();
+                }
+            }
+        });
+        let (to_child, writer_rx) = mpsc::channel::<Vec<u8>>();
+        std::thread::spawn(move || write_loop(stdin, writer_rx));
+        let (reader_tx, from_child) = mpsc::channel();
+        std::thread::spawn(move || read_loop(stdout, reader_tx));
+        let hello = HelloOut {
+            r#type: "hello",
+            protocol: PROTOCOL,
+            framings: [Framing::Msgpack, Framing::Jsonl],
+            observations: ["state"],
+        };
+        let mut line = serde_json::to_vec(&hello).expect("plain values serialise");
+        line.push(b'\n');
+        let mut s = Session { child, framing: Framing::Jsonl, to_child: Some(to_child), from_child, stderr_tail };
+        s.send_raw(line)?;
+        let bytes = s.receive(wait)?;
+        let h: HelloIn = serde_json::from_slice(&bytes).map_err(|e| format!("handshake: not a hello message ({e})"))?;
+        if h.r#type != "hello" || h.protocol != PROTOCOL {
+            return Err(format!(
+                "handshake: expected hello for protocol {PROTOCOL}, got `{}` protocol {}",
+                h.r#type, h.protocol
+            ));
+        }
+        if h.observation != "state" {
+            return Err(format!(
+                "handshake: observation `{}` is not offered by this build (only `state`; the vectorized tensors come with the learned planners)",
+                h.observation
+            ));
+        }
+        s.framing = h.framing;
+        Ok((s, h.name))
+    }
+
+    fn send_raw(&mut self, bytes: Vec<u8>) -> Result<(), String> {
+        let tx = self.to_child.as_ref().ok_or("the child's stdin is closed")?;
+        tx.send(bytes).map_err(|_| self.died("its stdin closed"))
+    }
+
+    fn send<T: Serialize>(&mut self, msg: &T) -> Result<(), String> {
+        let bytes = match self.framing {
+            Framing::Jsonl => {
+                let mut v = serde_json::to_vec(msg).expect("plain values serialise");
+                v.push(b'\n');
+                v
+            }
+            Framing::Msgpack => {
+                let body = rmp_serde::to_vec_named(msg).expect("plain values serialise");
+                let mut v = (body.len() as u32).to_le_bytes().to_vec();
+                v.extend(body);
+                v
+            }
+        };
+        self.send_raw(bytes)
+    }
+
+    fn receive(&mut self, wait: Duration) -> Result<Vec<u8>, String> {
+        match self.from_child.recv_timeout(wait) {
+            Ok(Ok(bytes)) => Ok(bytes),
+            Ok(Err(e)) => Err(self.died(&e)),
+            Err(RecvTimeoutError::Timeout) => Err(format!("no answer within {:.1} s", wait.as_secs_f64())),
+            Err(RecvTimeoutError::Disconnected) => Err(self.died("its stdout closed")),
+        }
+    }
+
+    fn reply(&mut self, wait: Duration, want: &str) -> Result<Reply, String> {
+        let bytes = self.receive(wait)?;
+        let reply: Reply = match self.framing {
+            Framing::Jsonl => {
+                serde_json::from_slice(&bytes).map_err(|e| format!("answer is not valid JSON for `{want}`: {e}"))?
+            }
+            Framing::Msgpack => rmp_serde::from_slice(&bytes)
+                .map_err(|e| format!("answer is not valid MessagePack for `{want}`: {e}"))?,
+        };
+        if reply.r#type != want {
+            return Err(format!("expected a `{want}` message, got `{}`", reply.r#type));
+        }
+        Ok(reply)
+    }
+
+    /// Why the child stopped: its exit status and the end of its stderr.
+    fn died(&mut self, what: &str) -> String {
+        std::thread::sleep(Duration::from_millis(50));
+        let status = match self.child.try_wait() {
+            Ok(Some(s)) => format!("exited with {s}"),
+            _ => "still running".into(),
+        };
+        let tail = self.stderr_tail.lock().unwrap_or_else(|p| p.into_inner());
+        let text = String::from_utf8_lossy(&tail.iter().copied().collect::<Vec<_>>()).trim().to_string();
+        if text.is_empty() {
+            format!("the planner process {what}; it {status}")
+        } else {
+            format!("the planner process {what}; it {status}; its stderr ends: {text}")
+        }
+    }
+
+    /// Asks the child to stop, then kills it if it does not, and reaps it.
+    fn stop(mut self) {
+        let _ = self.send(&serde_json::json!({ "type": "bye" }));
+        self.to_child = None;
+        for _ in 0..20 {
+            if let Ok(Some(_)) = self.child.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(25));
+        }
+        self.kill();
+    }
+
+    fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn write_loop(mut stdin: ChildStdin, rx: Receiver<Vec<u8>>) {
+    for bytes in rx {
+        if stdin.write_all(&bytes).and_then(|_| stdin.flush()).is_err() {
+            break;
+        }
+    }
+}
+
+/// Reads the hello line, then frames of the framing the hello names, until the stream ends.
+fn read_loop(stdout: std::process::ChildStdout, tx: Sender<Result<Vec<u8>, String>>) {
+    let mut r = BufReader::new(stdout);
+    let mut line = Vec::new();
+    match r.read_until(b'\n', &mut line) {
+        Ok(0) | Err(_) => {
+            let _ = tx.send(Err("ended before its handshake".into()));
+            return;
+        }
+        Ok(_) => {}
+    }
+    let framing = serde_json::from_slice::<serde_json::Value>(&line)
+        .ok()
+        .and_then(|v| serde_json::from_value::<Framing>(v["framing"].clone()).ok())
+        .unwrap_or(Framing::Jsonl);
+    if tx.send(Ok(line)).is_err() {
+        return;
+    }
+    loop {
+        let frame = match framing {
+            Framing::Jsonl => {
+                let mut line = Vec::new();
+                match r.read_until(b'\n', &mut line) {
+                    Ok(0) => return,
+                    Ok(_) => Ok(line),
+                    Err(e) => Err(format!("read failed: {e}")),
+                }
+            }
+            Framing::Msgpack => {
+                let mut len = [0u8; 4];
+                match r.read_exact(&mut len) {
+                    Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => return,
+                    Err(e) => Err(format!("read failed: {e}")),
+                    Ok(()) => {
+                        let n = u32::from_le_bytes(len) as usize;
+                        if n > MAX_MESSAGE_BYTES {
+                            Err(format!("wrote a frame length of {n} bytes, over {MAX_MESSAGE_BYTES}"))
+                        } else {
+                            let mut body = vec![0u8; n];
+                            r.read_exact(&mut body).map(|_| body).map_err(|e| format!("truncated frame: {e}"))
+                        }
+                    }
+                }
+            }
+        };
+        let failed = frame.is_err();
+        if tx.send(frame).is_err() || failed {
+            return;
+        }
+    }
+}
+
+/// A planner in another process.
+pub struct ExecPlanner {
+    name: String,
+    command: String,
+    wait: Duration,
+    session: Option<Session>,
+    /// The name the child gave in its handshake.
+    pub child_name: String,
+}
+
+impl ExecPlanner {
+    /// A planner that runs `command`; `name` is its registry name (`exec:COMMAND`).
+    pub fn new(name: &str, command: &str, wait: Duration) -> Self {
+        ExecPlanner {
+            name: name.to_string(),
+            command: command.to_string(),
+            wait,
+            session: None,
+            child_name: String::new(),
+        }
+    }
+
+    fn fail(&mut self, reason: String) -> PlannerError {
+        if let Some(mut s) = self.session.take() {
+            s.kill();
+        }
+        PlannerError::Failed { name: self.name.clone(), reason }
+    }
+}
+
+impl Drop for ExecPlanner {
+    fn drop(&mut self) {
+        if let Some(s) = self.session.take() {
+            s.stop();
+        }
+    }
+}
+
+fn lane_msg(l: &scenarios::Lane) -> LaneMsg {
+    let ids = |v: &[scenarios::LaneId]| v.iter().map(|x| x.0).collect::<Vec<_>>();
+    LaneMsg {
+        id: l.id.0,
+        centerline: l.centerline.iter().map(|p| [p.x, p.y]).collect(),
+        successors: ids(&l.successors),
+        left_neighbours: ids(&l.left_neighbours),
+        right_neighbours: ids(&l.right_neighbours),
+        traffic_control: l.traffic_control,
+        in_junction: l.in_junction,
+        speed_limit_mps: l.speed_limit_mps,
+    }
+}
+
+impl Planner for ExecPlanner {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn reset(&mut self, scenes: &[SceneInfo], seed: u64) -> Result<(), PlannerError> {
+        if self.session.is_none() {
+            let (s, child_name) = Session::start(&self.command, self.wait).map_err(|e| self.fail(e))?;
+            self.session = Some(s);
+            self.child_name = child_name;
+        }
+        let msg = ResetMsg {
+            r#type: "reset",
+            seed,
+            scenes: scenes
+                .iter()
+                .enumerate()
+                .map(|(slot, s)| SceneMsg {
+                    slot,
+                    id: &s.id,
+                    dt_s: s.dt_s,
+                    ego_length_m: s.ego_extent.length_m,
+                    ego_width_m: s.ego_extent.width_m,
+                    lanes: s.map.lanes().iter().map(lane_msg).collect(),
+                    crosswalks: s
+                        .map
+                        .crosswalks()
+                        .iter()
+                        .map(|c| c.polygon.iter().map(|p| [p.x, p.y]).collect())
+                        .collect(),
+                })
+                .collect(),
+        };
+        let wait = self.wait;
+        let session = self.session.as_mut().expect("started above");
+        let result = session.send(&msg).and_then(|_| session.reply(wait, "ready").map(|_| ()));
+        result.map_err(|e| self.fail(format!("reset: {e}")))
+    }
+
+    fn plan(&mut self, views: &[EgoView<'_>]) -> Result<Vec<Plan>, PlannerError> {
+        let frame = views.first().map(|v| v.frame_index()).unwrap_or(0);
+        let msg = StepMsg {
+            r#type: "step",
+            frame,
+            views: views
+                .iter()
+                .map(|v| ViewMsg {
+                    slot: v.slot(),
+                    frame: v.frame_index(),
+                    ego: EgoMsg {
+                        x: v.ego().position.x,
+                        y: v.ego().position.y,
+                        yaw: v.ego().yaw_rad,
+                        speed: v.ego().speed_mps,
+                    },
+                    agents: v
+                        .agents()
+                        .iter()
+                        .map(|a| AgentMsg {
+                            id: a.track_id,
+                            kind: a.kind,
+                            x: a.centroid.x,
+                            y: a.centroid.y,
+                            yaw: a.yaw_rad,
+                            length: a.extent.length_m,
+                            width: a.extent.width_m,
+                            vx: a.velocity_mps.x,
+                            vy: a.velocity_mps.y,
+                        })
+                        .collect(),
+                    lights: v.traffic_lights().iter().map(|l| LightMsg { lane: l.lane.0, state: l.state }).collect(),
+                })
+                .collect(),
+        };
+        let wait = self.wait;
+        let Some(session) = self.session.as_mut() else {
+            return Err(self.fail("no planner process (its reset failed)".into()));
+        };
+        let reply = match session.send(&msg).and_then(|_| session.reply(wait, "plans")) {
+            Ok(r) => r,
+            Err(e) => return Err(self.fail(format!("frame {frame}: {e}"))),
+        };
+        if reply.plans.len() != views.len() {
+            let n = reply.plans.len();
+            return Err(self.fail(format!("frame {frame}: {n} plans for {} views", views.len())));
+        }
+        Ok(reply
+            .plans
+            .into_iter()
+            .map(|p| match p {
+                PlanMsg::Action { accel_mps2, yaw_rate_radps } => Plan::Action(Action { yaw_rate_radps, accel_mps2 }),
+                PlanMsg::Trajectory { poses } => {
+                    Plan::Trajectory(poses.into_iter().map(|[x, y, yaw]| LocalPose { x, y, yaw_rad: yaw }).collect())
+                }
+            })
+            .collect())
+    }
+}
