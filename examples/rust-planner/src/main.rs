@@ -1,0 +1,36 @@
+//! Runs bench's closed loop with this crate's `cruise-control` next to bench's own planners:
+//! `cargo run -p rust-planner-example -- --count 10 --out runs/cruise`.
+
+use anyhow::{bail, Context, Result};
+use scenarios::generated::Split;
+use scenarios::SceneSet;
+
+fn main() -> Result<()> {
+    let args: Vec<String> = std::env::args().collect();
+    let flag = |name: &str| args.iter().position(|a| a == name).and_then(|i| args.get(i + 1)).cloned();
+    let Some(out) = flag("--out") else { bail!("usage: rust-planner-example [--count N] [--planners LIST] --out DIR") };
+    let count: usize = flag("--count").map(|c| c.parse()).transpose().context("--count")?.unwrap_or(100);
+    let names: Vec<String> = flag("--planners")
+        .unwrap_or_else(|| format!("idm,{}", rust_planner_example::NAME))
+        .split(',')
+        .map(str::to_string)
+        .collect();
+    let scenes = SceneSet::generated(Split::Heldout, Some(count)).load_all()?;
+    let spec = harness::experiment::RunSpec {
+        dir: std::path::Path::new(&out),
+        set_name: "heldout".into(),
+        set_hash: scenarios::stats::set_hash(&scenes),
+        scenes: &scenes,
+        planners: &names,
+        seeds: &[0],
+        config: harness::runner::SimConfig::default(),
+        command: args.clone(),
+        scene_block: harness::shard::DEFAULT_SCENE_BLOCK,
+        shard: None,
+    };
+    harness::experiment::run(&spec, &rust_planner_example::registry, |_, _, _| {}, |_| {})?;
+    for path in reports::report(spec.dir)? {
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
