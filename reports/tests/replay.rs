@@ -2,38 +2,17 @@
 //! (decoded back here) and as MCAP (read back with the mcap crate).
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::Path;
 
-use harness::experiment::{run, RunSpec};
-use harness::runner::SimConfig;
 use rerun::external::re_log_encoding::DecoderApp;
 use rerun::log::{Chunk, LogMsg};
-use scenarios::generated::Split;
-use scenarios::SceneSet;
 
-fn run_baselines(dir: &Path) {
-    let scenes = SceneSet::generated(Split::Heldout, Some(4)).load_all().unwrap();
-    let names = planners::expand("baselines").unwrap();
-    let spec = RunSpec {
-        dir,
-        set_name: "heldout".into(),
-        set_hash: scenarios::stats::set_hash(&scenes),
-        scenes: &scenes,
-        planners: &names,
-        seeds: &[0, 1],
-        config: SimConfig::default(),
-        command: vec!["test".into()],
-        scene_block: harness::shard::DEFAULT_SCENE_BLOCK,
-        shard: None,
-    };
-    run(&spec, &|n| planners::create(n), |_, _, _| {}, |_| {}).unwrap();
-}
+mod common;
 
 #[test]
 fn worst_units_replay_as_rerun_and_mcap() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
-    run_baselines(dir);
+    common::run_baselines(dir, 4, &[0, 1]);
     let k = 3;
     let mcap_path = dir.join("worst.mcap");
     let (units, wrote) = reports::replay(dir, k, Some(&mcap_path)).unwrap();

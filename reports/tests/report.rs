@@ -4,29 +4,10 @@
 
 use std::path::Path;
 
-use harness::experiment::{run, RunSpec};
-use harness::runner::SimConfig;
-use scenarios::generated::Split;
-use scenarios::SceneSet;
 use serde_json::Value;
 
-fn run_baselines(dir: &Path, scenes: usize, seeds: &[u64]) -> Value {
-    let scenes = SceneSet::generated(Split::Heldout, Some(scenes)).load_all().unwrap();
-    let names = planners::expand("baselines").unwrap();
-    let spec = RunSpec {
-        dir,
-        set_name: "heldout".into(),
-        set_hash: scenarios::stats::set_hash(&scenes),
-        scenes: &scenes,
-        planners: &names,
-        seeds,
-        config: SimConfig::default(),
-        command: vec!["test".into()],
-        scene_block: harness::shard::DEFAULT_SCENE_BLOCK,
-        shard: None,
-    };
-    run(&spec, &|n| planners::create(n), |_, _, _| {}, |_| {}).unwrap().expect("every unit ran")
-}
+mod common;
+use common::run_baselines;
 
 fn fmt2(v: &Value) -> String {
     v.as_f64().map(|x| format!("{x:.2}")).unwrap_or_else(|| "–".into())

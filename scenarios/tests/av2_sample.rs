@@ -9,23 +9,14 @@ use scenarios::{AgentKind, Scene, SceneError};
 
 const ID: &str = "0a1e6f0a-1817-4a98-b02e-db8c9327d151";
 
+mod common;
+
 fn sample() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/av2-forecasting").join(ID);
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!("skipping: {} is absent (the shared test data is not part of a clone)", p.display());
-        None
-    }
+    common::shared_data(&format!("av2-forecasting/{ID}"))
 }
 
 fn read(path: &Path) -> Result<Vec<Scene>, SceneError> {
-    let mut scenes = Vec::new();
-    read_scenes(path, |s| {
-        scenes.push(s);
-        Ok(())
-    })?;
-    Ok(scenes)
+    common::collect(|p, v| read_scenes(p, v), path)
 }
 
 fn parquet_name() -> String {

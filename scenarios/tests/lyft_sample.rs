@@ -6,26 +6,17 @@ use std::path::PathBuf;
 use scenarios::lyft::{count_scenes, read_scenes};
 use scenarios::{AgentKind, SceneError};
 
+mod common;
+
 fn sample() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/l5kit-sample/single_scene.zarr");
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!("skipping: {} is absent (the shared test data is not part of a clone)", p.display());
-        None
-    }
+    common::shared_data("l5kit-sample/single_scene.zarr")
 }
 
 #[test]
 fn the_sample_scene_reads_as_documented() {
     let Some(dir) = sample() else { return };
     assert_eq!(count_scenes(&dir).unwrap(), 1);
-    let mut scenes = Vec::new();
-    read_scenes(&dir, |s| {
-        scenes.push(s);
-        Ok(())
-    })
-    .unwrap();
+    let scenes = common::collect(|p, v| read_scenes(p, v), &dir).unwrap();
     let s = &scenes[0];
     assert!(s.id.contains("host-a101"), "{}", s.id);
     assert_eq!(s.frames.len(), 248);
@@ -112,12 +103,7 @@ fn mutated_chunks_never_panic() {
 #[test]
 fn the_sample_survives_an_mcap_round_trip() {
     let Some(dir) = sample() else { return };
-    let mut scenes = Vec::new();
-    read_scenes(&dir, |s| {
-        scenes.push(s);
-        Ok(())
-    })
-    .unwrap();
+    let scenes = common::collect(|p, v| read_scenes(p, v), &dir).unwrap();
     let tmp = tempfile::tempdir().unwrap();
     let path = tmp.path().join("lyft.mcap");
     scenarios::store::write_scenes(&path, &scenes).unwrap();

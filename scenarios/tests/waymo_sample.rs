@@ -9,24 +9,14 @@ use scenarios::waymo::tfrecord::{frame, Records};
 use scenarios::waymo::{count_scenes, read_scenes};
 use scenarios::{LightState, Scene, SceneError, TrafficControl};
 
+mod common;
+
 fn sample() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/data/waymo-motion/motion_data_one_scenario.tfrecord");
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!("skipping: {} is absent (the shared test data is not part of a clone)", p.display());
-        None
-    }
+    common::shared_data("waymo-motion/motion_data_one_scenario.tfrecord")
 }
 
 fn read(path: &Path) -> Result<Vec<Scene>, SceneError> {
-    let mut scenes = Vec::new();
-    read_scenes(path, |s| {
-        scenes.push(s);
-        Ok(())
-    })?;
-    Ok(scenes)
+    common::collect(|p, v| read_scenes(p, v), path)
 }
 
 /// The sample's one record, decoded directly.
