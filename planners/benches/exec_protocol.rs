@@ -1,6 +1,7 @@
 //! Cost of the exec protocol per lockstep frame at batch 100: one `step` with 100 views out, 100
 //! plans back, against the Python example answering constant actions (`--constant`), so the
 //! time is the protocol's (encoding, pipes, decoding on both sides), not planning.
+//! Also the harness side alone: encoding the `step` and decoding the 100 `plans`.
 //! `cargo bench -p planners --bench exec_protocol`.
 
 use std::time::Duration;
@@ -8,7 +9,7 @@ use std::time::Duration;
 use criterion::{criterion_group, criterion_main, Criterion};
 use harness::kinematics::EgoPose;
 use harness::{EgoView, Planner, SceneInfo};
-use planners::exec::ExecPlanner;
+use planners::exec::{decode_plans, encode_step, ExecPlanner, Framing};
 use scenarios::generated::Split;
 
 fn bench(c: &mut Criterion) {
@@ -37,6 +38,25 @@ fn bench(c: &mut Criterion) {
         let views: Vec<EgoView<'_>> =
             scenes.iter().zip(&histories).enumerate().map(|(k, (s, h))| EgoView::new(s, k, frame, h)).collect();
         group.bench_function(framing, |b| b.iter(|| p.plan(&views).unwrap()));
+    }
+    group.finish();
+
+    let views: Vec<EgoView<'_>> =
+        scenes.iter().zip(&histories).enumerate().map(|(k, (s, h))| EgoView::new(s, k, frame, h)).collect();
+    let plans = serde_json::json!({
+        "type": "plans",
+        "plans": (0..100).map(|_| serde_json::json!({"kind": "action", "accel_mps2": 0.5, "yaw_rate_radps": -0.01})).collect::<Vec<_>>(),
+    });
+    let mut group = c.benchmark_group("exec_harness_side_batch100");
+    for (name, framing, reply) in [
+        ("jsonl", Framing::Jsonl, serde_json::to_vec(&plans).unwrap()),
+        ("msgpack", Framing::Msgpack, rmp_serde::to_vec_named(&plans).unwrap()),
+    ] {
+        let bytes = encode_step(&views, framing).len();
+        group.bench_function(format!("{name}_encode_step_{}kB", bytes / 1000), |b| {
+            b.iter(|| encode_step(&views, framing))
+        });
+        group.bench_function(format!("{name}_decode_plans"), |b| b.iter(|| decode_plans(&reply, framing).unwrap()));
     }
     group.finish();
 }

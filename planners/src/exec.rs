@@ -235,19 +235,7 @@ impl Session {
     }
 
     fn send<T: Serialize>(&mut self, msg: &T) -> Result<(), String> {
-        let bytes = match self.framing {
-            Framing::Jsonl => {
-                let mut v = serde_json::to_vec(msg).expect("plain values serialise");
-                v.push(b'\n');
-                v
-            }
-            Framing::Msgpack => {
-                let body = rmp_serde::to_vec_named(msg).expect("plain values serialise");
-                let mut v = (body.len() as u32).to_le_bytes().to_vec();
-                v.extend(body);
-                v
-            }
-        };
+        let bytes = frame_bytes(msg, self.framing);
         self.send_raw(bytes)
     }
 
@@ -262,17 +250,7 @@ impl Session {
 
     fn reply(&mut self, wait: Duration, want: &str) -> Result<Reply, String> {
         let bytes = self.receive(wait)?;
-        let reply: Reply = match self.framing {
-            Framing::Jsonl => {
-                serde_json::from_slice(&bytes).map_err(|e| format!("answer is not valid JSON for `{want}`: {e}"))?
-            }
-            Framing::Msgpack => rmp_serde::from_slice(&bytes)
-                .map_err(|e| format!("answer is not valid MessagePack for `{want}`: {e}"))?,
-        };
-        if reply.r#type != want {
-            return Err(format!("expected a `{want}` message, got `{}`", reply.r#type));
-        }
-        Ok(reply)
+        parse_reply(&bytes, self.framing, want)
     }
 
     /// Why the child stopped: its exit status and the end of its stderr.
@@ -307,6 +285,96 @@ impl Session {
     fn kill(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
+    }
+}
+
+/// `msg` framed as `framing` asks (a line, or a length and a MessagePack map).
+fn frame_bytes<T: Serialize>(msg: &T, framing: Framing) -> Vec<u8> {
+    match framing {
+        Framing::Jsonl => {
+            let mut v = serde_json::to_vec(msg).expect("plain values serialise");
+            v.push(b'\n');
+            v
+        }
+        Framing::Msgpack => {
+            let body = rmp_serde::to_vec_named(msg).expect("plain values serialise");
+            let mut v = (body.len() as u32).to_le_bytes().to_vec();
+            v.extend(body);
+            v
+        }
+    }
+}
+
+/// Decodes one message body (without its length prefix) that must be of type `want`.
+fn parse_reply(bytes: &[u8], framing: Framing, want: &str) -> Result<Reply, String> {
+    let reply: Reply = match framing {
+        Framing::Jsonl => {
+            serde_json::from_slice(bytes).map_err(|e| format!("answer is not valid JSON for `{want}`: {e}"))?
+        }
+        Framing::Msgpack => {
+            rmp_serde::from_slice(bytes).map_err(|e| format!("answer is not valid MessagePack for `{want}`: {e}"))?
+        }
+    };
+    if reply.r#type != want {
+        return Err(format!("expected a `{want}` message, got `{}`", reply.r#type));
+    }
+    Ok(reply)
+}
+
+/// The `step` message bench writes for `views`, framed (the harness side of a frame's cost).
+pub fn encode_step(views: &[EgoView<'_>], framing: Framing) -> Vec<u8> {
+    frame_bytes(&step_msg(views), framing)
+}
+
+/// Decodes a `plans` message body into plans (the harness side of an answer's cost).
+pub fn decode_plans(bytes: &[u8], framing: Framing) -> Result<Vec<Plan>, String> {
+    Ok(parse_reply(bytes, framing, "plans")?.plans.into_iter().map(PlanMsg::into_plan).collect())
+}
+
+impl PlanMsg {
+    fn into_plan(self) -> Plan {
+        match self {
+            PlanMsg::Action { accel_mps2, yaw_rate_radps } => Plan::Action(Action { yaw_rate_radps, accel_mps2 }),
+            PlanMsg::Trajectory { poses } => {
+                Plan::Trajectory(poses.into_iter().map(|[x, y, yaw]| LocalPose { x, y, yaw_rad: yaw }).collect())
+            }
+        }
+    }
+}
+
+fn step_msg(views: &[EgoView<'_>]) -> StepMsg<'static> {
+    StepMsg {
+        r#type: "step",
+        frame: views.first().map(|v| v.frame_index()).unwrap_or(0),
+        views: views
+            .iter()
+            .map(|v| ViewMsg {
+                slot: v.slot(),
+                frame: v.frame_index(),
+                ego: EgoMsg {
+                    x: v.ego().position.x,
+                    y: v.ego().position.y,
+                    yaw: v.ego().yaw_rad,
+                    speed: v.ego().speed_mps,
+                },
+                agents: v
+                    .agents()
+                    .iter()
+                    .map(|a| AgentMsg {
+                        id: a.track_id,
+                        kind: a.kind,
+                        x: a.centroid.x,
+                        y: a.centroid.y,
+                        yaw: a.yaw_rad,
+                        length: a.extent.length_m,
+                        width: a.extent.width_m,
+                        vx: a.velocity_mps.x,
+                        vy: a.velocity_mps.y,
+                    })
+                    .collect(),
+                lights: v.traffic_lights().iter().map(|l| LightMsg { lane: l.lane.0, state: l.state }).collect(),
+            })
+            .collect(),
     }
 }
 
@@ -463,39 +531,7 @@ impl Planner for ExecPlanner {
 
     fn plan(&mut self, views: &[EgoView<'_>]) -> Result<Vec<Plan>, PlannerError> {
         let frame = views.first().map(|v| v.frame_index()).unwrap_or(0);
-        let msg = StepMsg {
-            r#type: "step",
-            frame,
-            views: views
-                .iter()
-                .map(|v| ViewMsg {
-                    slot: v.slot(),
-                    frame: v.frame_index(),
-                    ego: EgoMsg {
-                        x: v.ego().position.x,
-                        y: v.ego().position.y,
-                        yaw: v.ego().yaw_rad,
-                        speed: v.ego().speed_mps,
-                    },
-                    agents: v
-                        .agents()
-                        .iter()
-                        .map(|a| AgentMsg {
-                            id: a.track_id,
-                            kind: a.kind,
-                            x: a.centroid.x,
-                            y: a.centroid.y,
-                            yaw: a.yaw_rad,
-                            length: a.extent.length_m,
-                            width: a.extent.width_m,
-                            vx: a.velocity_mps.x,
-                            vy: a.velocity_mps.y,
-                        })
-                        .collect(),
-                    lights: v.traffic_lights().iter().map(|l| LightMsg { lane: l.lane.0, state: l.state }).collect(),
-                })
-                .collect(),
-        };
+        let msg = step_msg(views);
         let wait = self.wait;
         let Some(session) = self.session.as_mut() else {
             return Err(self.fail("no planner process (its reset failed)".into()));
@@ -508,15 +544,6 @@ impl Planner for ExecPlanner {
             let n = reply.plans.len();
             return Err(self.fail(format!("frame {frame}: {n} plans for {} views", views.len())));
         }
-        Ok(reply
-            .plans
-            .into_iter()
-            .map(|p| match p {
-                PlanMsg::Action { accel_mps2, yaw_rate_radps } => Plan::Action(Action { yaw_rate_radps, accel_mps2 }),
-                PlanMsg::Trajectory { poses } => {
-                    Plan::Trajectory(poses.into_iter().map(|[x, y, yaw]| LocalPose { x, y, yaw_rad: yaw }).collect())
-                }
-            })
-            .collect())
+        Ok(reply.plans.into_iter().map(PlanMsg::into_plan).collect())
     }
 }
