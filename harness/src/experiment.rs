@@ -183,6 +183,8 @@ pub fn run(
     check_manifest(spec)?;
     write_json(&spec.dir.join("manifest.json"), &manifest_json(spec))?;
     let mut done = 0usize;
+    // Units known complete in the directory: this process's, checked or written just now.
+    let mut present = std::collections::HashSet::new();
     for (name, seed, block) in planned_units(spec) {
         let k = spec.planners.iter().position(|p| *p == name).expect("planned from the list");
         if load_block(spec.dir, spec.scenes, &name, seed, block).is_some() {
@@ -193,6 +195,7 @@ pub fn run(
             let runs = simulate(planners[k].as_mut(), &indexed, seed, &spec.config, |n| progress(done + n));
             results::write_block(spec.dir, &name, seed, block, &runs)?;
         }
+        present.insert((name.clone(), seed, block));
         done += spec.scenes[block.first..block.end].iter().map(|s| s.frames.len().saturating_sub(1)).sum::<usize>();
         progress(done);
     }
@@ -200,7 +203,12 @@ pub fn run(
     let mut complete = true;
     for name in spec.planners {
         for &seed in spec.seeds {
-            if blocks.iter().all(|b| load_block(spec.dir, spec.scenes, name, seed, *b).is_some()) {
+            // Blocks of other shards are validated here; this process's are known already.
+            let have = |b: &Block| {
+                present.contains(&(name.clone(), seed, *b))
+                    || load_block(spec.dir, spec.scenes, name, seed, *b).is_some()
+            };
+            if blocks.iter().all(have) {
                 results::assemble_unit(spec.dir, name, seed, &blocks)?;
             } else {
                 complete = false;

@@ -178,16 +178,22 @@ where
     Ok(())
 }
 
-/// Values of one column of every frames file of `planner` (all seeds).
-fn frame_column(dir: &Path, planner: &str, seeds: &[u64], column: &str) -> Result<Vec<f64>, ReportError> {
-    let mut out = Vec::new();
+/// Values of the columns `names` of every frames file of `planner` (all seeds), one list per
+/// column, each file read once.
+fn frame_columns(dir: &Path, planner: &str, seeds: &[u64], names: &[&str]) -> Result<Vec<Vec<f64>>, ReportError> {
+    let mut out = vec![Vec::new(); names.len()];
     for &seed in seeds {
         let (_, path) = harness::results::unit_files(dir, planner, seed);
         let file = std::fs::File::open(&path).map_err(|source| ReportError::Io { path: path.clone(), source })?;
         let bad = |e: PolarsError| ReportError::Invalid { path: path.clone(), what: e.to_string() };
-        let df = ParquetReader::new(file).with_columns(Some(vec![column.into()])).finish().map_err(bad)?;
-        let ca = df.column(column).map_err(bad)?.f64().map_err(bad)?.clone();
-        out.extend((0..ca.len()).filter_map(|i| ca.get(i)).filter(|v| v.is_finite()));
+        let df = ParquetReader::new(file)
+            .with_columns(Some(names.iter().map(|n| n.to_string()).collect()))
+            .finish()
+            .map_err(bad)?;
+        for (column, values) in names.iter().zip(out.iter_mut()) {
+            let ca = df.column(column).map_err(bad)?.f64().map_err(bad)?.clone();
+            values.extend((0..ca.len()).filter_map(|i| ca.get(i)).filter(|v| v.is_finite()));
+        }
     }
     Ok(out)
 }
@@ -340,8 +346,9 @@ pub fn write_plots(dir: &Path, agg: &Aggregate) -> Result<Result<Vec<PathBuf>, S
 
     let mut actions = Vec::new();
     for (planner, _) in &agg.planners {
-        let acc = frame_column(dir, planner, &agg.seeds, "accel_mps2")?;
-        let yaw = frame_column(dir, planner, &agg.seeds, "yaw_rate_radps")?;
+        let mut columns = frame_columns(dir, planner, &agg.seeds, &["accel_mps2", "yaw_rate_radps"])?;
+        let yaw = columns.pop().expect("two columns");
+        let acc = columns.pop().expect("two columns");
         actions.push((planner.clone(), acc, yaw));
     }
     wrote.extend(both(&out, "actions", &|r| draw_actions(r, &actions), &|r| draw_actions(r, &actions))?);
