@@ -40,6 +40,57 @@ enum Command {
     Replay(ReplayArgs),
     /// Combine run directories (the shards of a run) into one, then report it.
     Merge(MergeArgs),
+    /// Train learned planners (BC-perturb, BPTT) and write their checkpoints.
+    Train(TrainArgs),
+    /// Write a checkpoint as a TorchScript module (runs again as `--planners torchscript:FILE`).
+    Export(ExportModelArgs),
+}
+
+#[derive(Args, Debug)]
+struct ExportModelArgs {
+    /// The planner: `bc-perturb` or `bptt`.
+    #[arg(long)]
+    planner: String,
+    /// The seed of the checkpoint.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output file (`.pt`).
+    #[arg(long)]
+    out: PathBuf,
+    #[command(flatten)]
+    model: ModelArgs,
+}
+
+/// Where learned planners come from, shared by `bench run` and `bench train`.
+#[derive(Args, Debug, Clone)]
+struct ModelArgs {
+    /// Training profile: `smoke` (seconds, for tests), `cpu` (fits 2 cores) or `paper` (GPU sizes).
+    #[arg(long, default_value = "cpu")]
+    profile: String,
+    /// Checkpoint folder.
+    #[arg(long, default_value = "models")]
+    models: PathBuf,
+    /// libtorch device: `cpu`, `cuda` or `cuda:N`.
+    #[arg(long, default_value = "cpu")]
+    device: String,
+}
+
+#[derive(Args, Debug)]
+struct TrainArgs {
+    /// Planners to train, separated by commas: `bc-perturb`, `bptt` (or `all` for both).
+    #[arg(long)]
+    planner: String,
+    /// Seeds, separated by commas (e.g. `0,1,2`).
+    #[arg(long, default_value = "0,1,2")]
+    seeds: String,
+    /// Train again even where a matching checkpoint exists.
+    #[arg(long)]
+    force: bool,
+    /// Train only shard I of N of the (planner, seed) jobs, by the same stable hash as `bench run`.
+    #[arg(long)]
+    shard: Option<String>,
+    #[command(flatten)]
+    model: ModelArgs,
 }
 
 #[derive(Args, Debug)]
@@ -96,6 +147,8 @@ struct RunArgs {
     /// Run one of N shards, its index from SLURM_ARRAY_TASK_ID or JOB_COMPLETION_INDEX.
     #[arg(long)]
     shards: Option<usize>,
+    #[command(flatten)]
+    model: ModelArgs,
 }
 
 #[derive(Args, Debug)]
@@ -217,6 +270,7 @@ fn main() -> Result<()> {
         .init();
     if let Some(n) = cli.threads {
         rayon::ThreadPoolBuilder::new().num_threads(n).build_global().context("setting up the thread pool")?;
+        learned::tch::set_num_threads(n as i32);
     }
     let cache = cli.cache_dir.clone().unwrap_or_else(set::default_cache_dir);
     match cli.command {
@@ -226,6 +280,8 @@ fn main() -> Result<()> {
         Command::Report(args) => report(&args.dir),
         Command::Replay(args) => replay(args),
         Command::Merge(args) => merge(args),
+        Command::Train(args) => train(args, cache),
+        Command::Export(args) => export_model(args),
     }
 }
 
@@ -256,21 +312,71 @@ fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
     if names.is_empty() {
         bail!("--planners names no planner");
     }
+    let registry = registry(&a.model)?;
     // Fail on a planner that cannot be built before loading scenes.
     for n in &names {
-        planners::create(n)?;
+        registry.create(n)?;
     }
     let limits = match a.kinematics.as_str() {
         "default" => harness::kinematics::KinematicLimits::DEFAULT,
         "l5kit" => harness::kinematics::KinematicLimits::L5KIT_PARITY,
         other => bail!("unknown --kinematics `{other}` (expected `default` or `l5kit`)"),
     };
-    let set = named_set(&a.scenes, a.count, Some(cache))?;
+    let set = named_set(&a.scenes, a.count, Some(cache.clone()))?;
     let scenes = set.load_all()?;
     if scenes.is_empty() {
         bail!("the scene set {} is empty", set.name());
     }
     let seeds: Vec<u64> = (0..a.seeds).collect();
+    // Learned planners use the checkpoints of each seed; missing or stale ones are trained first.
+    let learned: Vec<learned::Method> = names.iter().filter_map(|n| learned::Method::from_name(n)).collect();
+    let mut checkpoints = serde_json::Map::new();
+    if !learned.is_empty() {
+        let profile = learned::Profile::named(&a.model.profile)?;
+        let mut jobs = Vec::new();
+        for &m in &learned {
+            for &seed in &seeds {
+                if let Err(why) = learned::checkpoint::status(&a.model.models, m, &profile, seed) {
+                    println!("{} seed {seed} ({} profile): {why}; training it first", m.name(), profile.name);
+                    jobs.push((m, seed));
+                }
+            }
+        }
+        // A BPTT that starts from BC-perturb goes stale when that BC-perturb is trained again.
+        if profile.bptt_from_bc && learned.contains(&learned::Method::Bptt) {
+            for seed in jobs.iter().filter(|j| j.0 == learned::Method::BcPerturb).map(|j| j.1).collect::<Vec<_>>() {
+                if !jobs.contains(&(learned::Method::Bptt, seed)) {
+                    jobs.push((learned::Method::Bptt, seed));
+                }
+            }
+        }
+        train_jobs(&jobs, &profile, &a.model, &cache)?;
+        // The run records which checkpoints it ran, and keeps their manifests (loss curves) for
+        // the report.
+        let training = a.out.join("training");
+        std::fs::create_dir_all(&training).with_context(|| format!("creating {}", training.display()))?;
+        for &m in &learned {
+            let mut per_seed = serde_json::Map::new();
+            for &seed in &seeds {
+                let manifest = learned::checkpoint::read_manifest(&a.model.models, m.name(), &profile.name, seed)?
+                    .context("a checkpoint just trained or checked is missing")?;
+                per_seed.insert(
+                    seed.to_string(),
+                    serde_json::json!({
+                        "profile": manifest.profile,
+                        "steps": manifest.steps,
+                        "config_hash": manifest.config_hash,
+                        "weights_sha256": manifest.weights_sha256,
+                    }),
+                );
+                let (_, json) = learned::checkpoint::paths(&a.model.models, m.name(), &profile.name, seed);
+                let copy = training.join(json.file_name().expect("a file name"));
+                std::fs::copy(&json, &copy)
+                    .with_context(|| format!("copying {} to {}", json.display(), copy.display()))?;
+            }
+            checkpoints.insert(m.name().to_string(), serde_json::Value::Object(per_seed));
+        }
+    }
     let spec = harness::experiment::RunSpec {
         dir: &a.out,
         set_name: set.name(),
@@ -288,6 +394,11 @@ fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
             }
             (None, None) => None,
         },
+        checkpoints: if checkpoints.is_empty() {
+            serde_json::Value::Null
+        } else {
+            serde_json::Value::Object(checkpoints)
+        },
     };
     let planned = harness::experiment::planned_units(&spec);
     let total: usize = planned
@@ -302,7 +413,7 @@ fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
     );
     let summary = harness::experiment::run(
         &spec,
-        &|n| planners::create(n),
+        &|n| registry.create(n),
         |name, seed, status| {
             let verb = if *status == harness::experiment::UnitStatus::Resumed { "resumed" } else { "running" };
             bar.set_message(format!("{verb} {name} seed {seed}"));
@@ -325,6 +436,130 @@ fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
         println!("{failures} scene(s) failed in the planner; see planner_failures in summary.json");
     }
     report(&a.out)
+}
+
+fn registry(m: &ModelArgs) -> Result<planners::Registry> {
+    learned::Profile::named(&m.profile)?;
+    Ok(planners::Registry {
+        models: m.models.clone(),
+        profile: m.profile.clone(),
+        device: learned::parse_device(&m.device).map_err(anyhow::Error::msg)?,
+    })
+}
+
+fn export_model(a: ExportModelArgs) -> Result<()> {
+    let method = learned::Method::from_name(&a.planner)
+        .with_context(|| format!("--planner {}: expected bc-perturb or bptt", a.planner))?;
+    let loaded =
+        learned::checkpoint::load(&a.model.models, method.name(), &a.model.profile, a.seed, learned::tch::Device::Cpu)?;
+    learned::torchscript::export(&loaded.net, method, &a.out)?;
+    println!(
+        "wrote {} ({} seed {}, {} profile); run it with --planners torchscript:{}",
+        a.out.display(),
+        method.name(),
+        a.seed,
+        a.model.profile,
+        a.out.display()
+    );
+    Ok(())
+}
+
+fn train(a: TrainArgs, cache: PathBuf) -> Result<()> {
+    let profile = learned::Profile::named(&a.model.profile)?;
+    let methods: Vec<learned::Method> = if a.planner == "all" {
+        vec![learned::Method::BcPerturb, learned::Method::Bptt]
+    } else {
+        a.planner
+            .split(',')
+            .map(|n| {
+                learned::Method::from_name(n.trim())
+                    .with_context(|| format!("--planner {n}: `bench train` trains bc-perturb and bptt"))
+            })
+            .collect::<Result<_>>()?
+    };
+    let seeds: Vec<u64> = a
+        .seeds
+        .split(',')
+        .map(|s| s.trim().parse::<u64>().with_context(|| format!("--seeds: `{s}` is not a seed")))
+        .collect::<Result<_>>()?;
+    let shard = a.shard.as_deref().map(harness::shard::Shard::parse).transpose().map_err(anyhow::Error::msg)?;
+    let mut jobs = Vec::new();
+    for &m in &methods {
+        for &seed in &seeds {
+            let key = format!("train;planner={};seed={seed};profile={}", m.name(), profile.name);
+            if shard.is_some_and(|s| !s.contains(&key)) {
+                continue;
+            }
+            match learned::checkpoint::status(&a.model.models, m, &profile, seed) {
+                Ok(()) if !a.force => println!("{} seed {seed}: a matching checkpoint exists; skipped", m.name()),
+                _ => jobs.push((m, seed)),
+            }
+        }
+    }
+    train_jobs(&jobs, &profile, &a.model, &cache)
+}
+
+/// Trains each (planner, seed) of `jobs` under `profile`, with a progress bar, and writes the
+/// checkpoints into `--models`.
+fn train_jobs(jobs: &[(learned::Method, u64)], profile: &learned::Profile, m: &ModelArgs, cache: &Path) -> Result<()> {
+    if jobs.is_empty() {
+        return Ok(());
+    }
+    let device = learned::parse_device(&m.device).map_err(anyhow::Error::msg)?;
+    // BPTT may start from BC-perturb of its seed: train that first when it is not ready.
+    let mut jobs = jobs.to_vec();
+    if profile.bptt_from_bc {
+        for &(method, seed) in jobs.clone().iter() {
+            let bc = (learned::Method::BcPerturb, seed);
+            if method == learned::Method::Bptt
+                && !jobs.contains(&bc)
+                && learned::checkpoint::status(&m.models, learned::Method::BcPerturb, profile, seed).is_err()
+            {
+                println!("bptt seed {seed} starts from bc-perturb seed {seed}, which is not ready; training it first");
+                jobs.push(bc);
+            }
+        }
+        jobs.sort_by_key(|&(method, seed)| (method == learned::Method::Bptt, seed));
+    }
+    eprintln!(
+        "loading {} training scenes ({}) ...",
+        profile.train_scenes + profile.val_scenes,
+        learned::checkpoint::data_description(profile)
+    );
+    let data = learned::checkpoint::training_data(profile, Some(cache))?;
+    for (k, &(method, seed)) in jobs.iter().enumerate() {
+        let steps = profile.settings(method).steps;
+        let bar = ProgressBar::new(steps as u64);
+        bar.set_style(
+            ProgressStyle::with_template("{msg:40} [{bar:30}] {pos}/{len} steps, {elapsed} elapsed, ETA {eta}")
+                .expect("valid progress template")
+                .progress_chars("=> "),
+        );
+        let label = format!("[{}/{}] {} seed {seed}", k + 1, jobs.len(), method.name());
+        bar.set_message(label.clone());
+        let mut last_val = f64::NAN;
+        let manifest =
+            learned::checkpoint::train_and_save(method, profile, seed, &data, &m.models, device, |e| match e {
+                learned::train::TrainEvent::Step { done, loss } => {
+                    bar.set_position(done as u64);
+                    bar.set_message(format!("{label} loss {loss:.4} val {last_val:.4}"));
+                }
+                learned::train::TrainEvent::Curve(p) => last_val = p.val_loss,
+            })?;
+        bar.finish_and_clear();
+        let curve = &manifest.curve;
+        println!(
+            "{} seed {seed}: {} steps in {:.0} s, {:.0} samples/s; validation loss {:.4} -> {:.4}; {}",
+            method.name(),
+            manifest.steps,
+            manifest.train_seconds,
+            manifest.samples_per_s,
+            curve.first().map_or(f64::NAN, |p| p.val_loss),
+            curve.last().map_or(f64::NAN, |p| p.val_loss),
+            learned::checkpoint::paths(&m.models, method.name(), &profile.name, seed).0.display()
+        );
+    }
+    Ok(())
 }
 
 fn merge(a: MergeArgs) -> Result<()> {

@@ -62,6 +62,10 @@ pub struct RunSpec<'a> {
     pub scene_block: usize,
     /// The part of the work this process does; `None` for all of it.
     pub shard: Option<Shard>,
+    /// What the learned planners run from: `{planner: {seed: {...checkpoint identity...}}}`
+    /// (`Value::Null` when none). A directory whose manifest names other checkpoints for the same
+    /// (planner, seed) is refused, so results of two checkpoints never mix.
+    pub checkpoints: Value,
 }
 
 /// Builds a planner by its registry name.
@@ -91,6 +95,7 @@ fn manifest_json(spec: &RunSpec<'_>) -> Value {
         "planners": spec.planners,
         "seeds": spec.seeds,
         "shard": spec.shard.map(|s| json!({ "index": s.index, "count": s.count })),
+        "checkpoints": spec.checkpoints,
     })
 }
 
@@ -112,6 +117,23 @@ fn check_manifest(spec: &RunSpec<'_>) -> Result<(), RunError> {
                     old[key], new[key]
                 ),
             });
+        }
+    }
+    if let (Some(old), Some(new)) = (old["checkpoints"].as_object(), new["checkpoints"].as_object()) {
+        for (planner, seeds) in new {
+            for (seed, id) in seeds.as_object().into_iter().flatten() {
+                let before = &old.get(planner).map(|s| &s[seed]);
+                if let Some(before) = before.filter(|b| !b.is_null()) {
+                    if before != id {
+                        return Err(RunError::Mismatch {
+                            path,
+                            what: format!(
+                                "this directory holds results of {planner} seed {seed} from another checkpoint ({before} vs {id}); use another --out"
+                            ),
+                        });
+                    }
+                }
+            }
         }
     }
     Ok(())

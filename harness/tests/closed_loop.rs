@@ -142,6 +142,7 @@ fn unit_files_round_trip_and_runs_resume() {
         command: vec![],
         scene_block: DEFAULT_SCENE_BLOCK,
         shard: None,
+        checkpoints: serde_json::Value::Null,
     };
     // A finished work unit found in the directory is resumed, not run again.
     write_block(dir.path(), "coast", 7, Block { first: 0, end: 3 }, &runs).unwrap();

@@ -3,9 +3,10 @@
 //! Every planner implements [`harness::Planner`]; [`create`] builds one by its registry name.
 //! Today: the rule baselines — `log-replay` (the calibration row: the log itself),
 //! `constant-velocity`, and `idm` (lane following with a leader, stopping for red lights); and
-//! `exec:COMMAND`, a planner in another process in any language ([`exec`]). The
-//! learned planners of the SoftCTRL paper (`all` = `bc-perturb`, `bptt`, `ppo`, `sac`,
-//! `sac-exkl`, `sac-imkl`) are registered by name and land with their own issues.
+//! `exec:COMMAND`, a planner in another process in any language ([`exec`]); the learned planners
+//! of the SoftCTRL paper (`all` = `bc-perturb`, `bptt`, `ppo`, `sac`, `sac-exkl`, `sac-imkl`), of
+//! which `bc-perturb` and `bptt` exist today (crate `learned`, checkpoints from `bench train`);
+//! and `torchscript:PATH`, a TorchScript module over the vectorized observation.
 //!
 //! ```
 //! let mut p = planners::create("constant-velocity").unwrap();
@@ -18,6 +19,8 @@ mod idm;
 
 pub use baselines::{ConstantVelocity, LogReplay};
 pub use idm::{IdmParams, IdmPlanner};
+
+use std::path::PathBuf;
 
 use harness::{Planner, PlannerError};
 
@@ -40,11 +43,14 @@ pub fn expand(spec: &str) -> Result<Vec<String>, PlannerError> {
             "all" => out.extend(LEARNED.iter().map(|s| s.to_string())),
             "baselines" => out.extend(BASELINES.iter().map(|s| s.to_string())),
             n if BASELINES.contains(&n) || LEARNED.contains(&n) => out.push(n.to_string()),
+            n if n.starts_with(learned::torchscript::PREFIX) && n.len() > learned::torchscript::PREFIX.len() => {
+                out.push(n.to_string())
+            }
             n => {
                 return Err(PlannerError::Unavailable {
                     name: n.to_string(),
                     reason: format!(
-                        "unknown planner; known: {}, {} (or `all`, `baselines`)",
+                        "unknown planner; known: {}, {} (or `all`, `baselines`, `torchscript:PATH`, `exec:COMMAND`)",
                         BASELINES.join(", "),
                         LEARNED.join(", ")
                     ),
@@ -62,19 +68,57 @@ pub fn expand(spec: &str) -> Result<Vec<String>, PlannerError> {
     Ok(out)
 }
 
-/// Builds the planner registered as `name`.
-pub fn create(name: &str) -> Result<Box<dyn Planner>, PlannerError> {
-    match name {
-        "log-replay" => Ok(Box::new(LogReplay)),
-        "constant-velocity" => Ok(Box::new(ConstantVelocity)),
-        "idm" => Ok(Box::new(IdmPlanner::new(IdmParams::default()))),
-        n if n.starts_with(exec::PREFIX) => {
-            Ok(Box::new(exec::ExecPlanner::new(n, &n[exec::PREFIX.len()..], exec::timeout())))
-        }
-        n if LEARNED.contains(&n) => Err(PlannerError::Unavailable {
-            name: n.to_string(),
-            reason: "learned planners are not in this build yet (they come with `bench train`)".into(),
-        }),
-        n => Err(PlannerError::Unavailable { name: n.to_string(), reason: "unknown planner".into() }),
+/// Where the learned planners find their checkpoints, and where they run.
+#[derive(Clone, Debug)]
+pub struct Registry {
+    /// Checkpoint folder (`bench train --models`).
+    pub models: PathBuf,
+    /// Training profile whose checkpoints are used.
+    pub profile: String,
+    /// libtorch device for learned and TorchScript planners.
+    pub device: learned::tch::Device,
+}
+
+impl Default for Registry {
+    /// `models/`, the `cpu` profile, on the CPU.
+    fn default() -> Self {
+        Registry { models: PathBuf::from("models"), profile: "cpu".into(), device: learned::tch::Device::Cpu }
     }
+}
+
+impl Registry {
+    /// Builds the planner registered as `name`.
+    pub fn create(&self, name: &str) -> Result<Box<dyn Planner>, PlannerError> {
+        match name {
+            "log-replay" => Ok(Box::new(LogReplay)),
+            "constant-velocity" => Ok(Box::new(ConstantVelocity)),
+            "idm" => Ok(Box::new(IdmPlanner::new(IdmParams::default()))),
+            n if n.starts_with(exec::PREFIX) => {
+                Ok(Box::new(exec::ExecPlanner::new(n, &n[exec::PREFIX.len()..], exec::timeout())))
+            }
+            n if n.starts_with(learned::torchscript::PREFIX) => Ok(Box::new(learned::TorchScriptPlanner::load(
+                n,
+                PathBuf::from(&n[learned::torchscript::PREFIX.len()..]),
+                self.device,
+            )?)),
+            n => match learned::Method::from_name(n) {
+                Some(m) => Ok(Box::new(learned::LearnedPlanner::new(
+                    m,
+                    self.models.clone(),
+                    self.profile.clone(),
+                    self.device,
+                ))),
+                None if LEARNED.contains(&n) => Err(PlannerError::Unavailable {
+                    name: n.to_string(),
+                    reason: "the RL planners (ppo, sac, sac-exkl, sac-imkl) are not in this build yet".into(),
+                }),
+                None => Err(PlannerError::Unavailable { name: n.to_string(), reason: "unknown planner".into() }),
+            },
+        }
+    }
+}
+
+/// Builds the planner registered as `name`, with the [`Registry::default`] settings.
+pub fn create(name: &str) -> Result<Box<dyn Planner>, PlannerError> {
+    Registry::default().create(name)
 }

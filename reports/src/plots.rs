@@ -334,6 +334,78 @@ where
     Ok(())
 }
 
+/// One training curve: (planner, seed, (step, validation loss) points).
+type TrainingCurve = (String, u64, Vec<(f64, f64)>);
+
+/// The training curves of the checkpoints a run used: `DIR/training/*.json`, the manifests
+/// `bench run` copies there (`planner`, `seed`, `curve[].step`, `curve[].val_loss`).
+pub fn training_curves(dir: &Path) -> Result<Vec<TrainingCurve>, ReportError> {
+    let folder = dir.join("training");
+    let Ok(entries) = std::fs::read_dir(&folder) else { return Ok(Vec::new()) };
+    let mut paths: Vec<PathBuf> =
+        entries.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "json")).collect();
+    paths.sort();
+    let mut out = Vec::new();
+    for path in paths {
+        let bad = |what: String| ReportError::Invalid { path: path.clone(), what };
+        let text = std::fs::read_to_string(&path).map_err(|source| ReportError::Io { path: path.clone(), source })?;
+        let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(format!("not JSON: {e}")))?;
+        let planner = v["planner"].as_str().ok_or_else(|| bad("no `planner`".into()))?.to_string();
+        let seed = v["seed"].as_u64().ok_or_else(|| bad("no `seed`".into()))?;
+        let points = v["curve"]
+            .as_array()
+            .ok_or_else(|| bad("no `curve`".into()))?
+            .iter()
+            .map(|p| match (p["step"].as_f64(), p["val_loss"].as_f64()) {
+                (Some(s), Some(l)) => Ok((s, l)),
+                _ => Err(bad(format!("curve point {p} lacks `step` or `val_loss`"))),
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        out.push((planner, seed, points));
+    }
+    Ok(out)
+}
+
+fn draw_training<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, curves: &[TrainingCurve]) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(e2s)?;
+    let mut planners: Vec<&str> = curves.iter().map(|c| c.0.as_str()).collect();
+    planners.dedup();
+    let panels = root.split_evenly((1, planners.len().max(1)));
+    for (area, planner) in panels.iter().zip(&planners) {
+        let mine: Vec<&TrainingCurve> = curves.iter().filter(|c| c.0 == *planner).collect();
+        let pts = mine.iter().flat_map(|c| c.2.iter());
+        let x_max = pts.clone().map(|p| p.0).fold(1.0, f64::max);
+        let y_max = pts.map(|p| p.1).fold(1e-6, f64::max) * 1.08;
+        let mut chart = ChartBuilder::on(area)
+            .caption(format!("{planner}: validation loss"), (FONT, 20))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(55)
+            .build_cartesian_2d(0f64..x_max, 0f64..y_max)
+            .map_err(e2s)?;
+        chart.configure_mesh().x_desc("training step").y_desc("loss").label_style((FONT, 14)).draw().map_err(e2s)?;
+        for (i, c) in mine.iter().enumerate() {
+            let colour = PALETTE[(i + 1) % PALETTE.len()];
+            chart
+                .draw_series(LineSeries::new(c.2.clone(), colour.stroke_width(2)))
+                .map_err(e2s)?
+                .label(format!("seed {}", c.1))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3)));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font((FONT, 13))
+            .draw()
+            .map_err(e2s)?;
+    }
+    Ok(())
+}
+
 /// Writes every plot of the run in `dir` under `DIR/plots/`; returns the files written, or the
 /// reason plots were skipped.
 pub fn write_plots(dir: &Path, agg: &Aggregate) -> Result<Result<Vec<PathBuf>, String>, ReportError> {
@@ -375,6 +447,10 @@ pub fn write_plots(dir: &Path, agg: &Aggregate) -> Result<Result<Vec<PathBuf>, S
     }
     if !series.is_empty() {
         wrote.extend(both(&out, "worst-speed", &|r| draw_worst(r, &series), &|r| draw_worst(r, &series))?);
+    }
+    let curves = training_curves(dir)?;
+    if !curves.is_empty() {
+        wrote.extend(both(&out, "training", &|r| draw_training(r, &curves), &|r| draw_training(r, &curves))?);
     }
     Ok(Ok(wrote))
 }

@@ -27,6 +27,7 @@ fn main() -> Result<()> {
         command: args.clone(),
         scene_block: harness::shard::DEFAULT_SCENE_BLOCK,
         shard: None,
+        checkpoints: serde_json::Value::Null,
     };
     harness::experiment::run(&spec, &rust_planner_example::registry, |_, _, _| {}, |_| {})?;
     for path in reports::report(spec.dir)? {

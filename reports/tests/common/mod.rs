@@ -24,6 +24,7 @@ pub fn run_baselines(dir: &Path, scenes: usize, seeds: &[u64]) -> Value {
         command: vec!["test".into()],
         scene_block: harness::shard::DEFAULT_SCENE_BLOCK,
         shard: None,
+        checkpoints: serde_json::Value::Null,
     };
     run(&spec, &|n| planners::create(n), |_, _, _| {}, |_| {}).unwrap().expect("every unit ran")
 }

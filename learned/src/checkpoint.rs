@@ -1,0 +1,270 @@
+//! Checkpoints: the weights as safetensors, next to a JSON manifest that says what they are.
+//!
+//! `DIR/{planner}-{profile}-seed{seed}.safetensors` holds the parameters;
+//! `DIR/{planner}-{profile}-seed{seed}.json` the [`Manifest`] (planner, profile, seed, steps, the
+//! training data and its content hash, the config hash, the code version, the loss curve and the
+//! SHA-256 of the weights file). A checkpoint matches a request when planner, profile, seed,
+//! config hash, data description and code version all agree; `bench run` trains any that do not.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use tch::{nn, Device};
+
+use crate::model::Backbone;
+use crate::profile::{Method, Profile};
+use crate::train::CurvePoint;
+use crate::{TrainError, TRAINING_CODE_VERSION};
+
+/// What a checkpoint is.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    /// Registry name of the planner.
+    pub planner: String,
+    /// Training profile.
+    pub profile: String,
+    /// Seed.
+    pub seed: u64,
+    /// Optimiser steps done.
+    pub steps: usize,
+    /// The training data: which scenes (e.g. `generated:train[0..800]`).
+    pub data: String,
+    /// Content hash of the training scenes.
+    pub data_hash: String,
+    /// [`Profile::config_hash`] of the planner.
+    pub config_hash: String,
+    /// The whole profile, for the record.
+    pub config: Profile,
+    /// What the profile changes from the paper.
+    pub differences_from_paper: Vec<String>,
+    /// [`TRAINING_CODE_VERSION`] and the crate version.
+    pub code_version: String,
+    /// SHA-256 of the weights file.
+    pub weights_sha256: String,
+    /// Wall time of training, s.
+    pub train_seconds: f64,
+    /// Training samples per second.
+    pub samples_per_s: f64,
+    /// Device it trained on.
+    pub device: String,
+    /// Loss curve.
+    pub curve: Vec<CurvePoint>,
+    /// The weights it started from (`bc-perturb` weights SHA-256 for BPTT under `bptt_from_bc`).
+    #[serde(default)]
+    pub initialised_from: Option<String>,
+}
+
+/// The version string written into manifests.
+pub fn code_version() -> String {
+    format!("bench {} / training code {}", env!("CARGO_PKG_VERSION"), TRAINING_CODE_VERSION)
+}
+
+/// The file stem of a checkpoint.
+pub fn stem(planner: &str, profile: &str, seed: u64) -> String {
+    format!("{planner}-{profile}-seed{seed}")
+}
+
+/// Paths of the weights and the manifest of a checkpoint in `dir`.
+pub fn paths(dir: &Path, planner: &str, profile: &str, seed: u64) -> (PathBuf, PathBuf) {
+    let s = stem(planner, profile, seed);
+    (dir.join(format!("{s}.safetensors")), dir.join(format!("{s}.json")))
+}
+
+fn sha256_file(path: &Path) -> Result<String, TrainError> {
+    let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, e))?;
+    Ok(Sha256::digest(&bytes).iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// Writes weights and manifest (each atomically: a temporary file, then a rename). The
+/// manifest's `weights_sha256` is filled in here.
+pub fn save(dir: &Path, vs: &nn::VarStore, mut manifest: Manifest) -> Result<Manifest, TrainError> {
+    std::fs::create_dir_all(dir).map_err(|e| TrainError::io(dir, e))?;
+    let (weights, json) = paths(dir, &manifest.planner, &manifest.profile, manifest.seed);
+    let tmp = weights.with_extension("tmp.safetensors");
+    vs.save(&tmp).map_err(|e| TrainError::Torch(format!("{}: {e}", tmp.display())))?;
+    manifest.weights_sha256 = sha256_file(&tmp)?;
+    std::fs::rename(&tmp, &weights).map_err(|e| TrainError::io(&weights, e))?;
+    let tmp = json.with_extension("json.tmp");
+    let text = serde_json::to_string_pretty(&manifest).expect("manifests serialise");
+    std::fs::write(&tmp, text).map_err(|e| TrainError::io(&tmp, e))?;
+    std::fs::rename(&tmp, &json).map_err(|e| TrainError::io(&json, e))?;
+    Ok(manifest)
+}
+
+/// Reads the manifest of a checkpoint, if there is one.
+pub fn read_manifest(dir: &Path, planner: &str, profile: &str, seed: u64) -> Result<Option<Manifest>, TrainError> {
+    let (_, json) = paths(dir, planner, profile, seed);
+    let text = match std::fs::read_to_string(&json) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(TrainError::io(&json, e)),
+    };
+    serde_json::from_str(&text)
+        .map(Some)
+        .map_err(|e| TrainError::Checkpoint { path: json, reason: format!("unreadable manifest: {e}") })
+}
+
+/// Why an existing checkpoint does not serve a request, or `None` when it does.
+pub fn mismatch(m: &Manifest, method: Method, profile: &Profile, data: &str) -> Option<String> {
+    if m.planner != method.name() {
+        return Some(format!("it is a {} checkpoint", m.planner));
+    }
+    if m.config_hash != profile.config_hash(method) {
+        return Some(format!("its config hash {} is not the profile's {}", m.config_hash, profile.config_hash(method)));
+    }
+    if m.data != data {
+        return Some(format!("it was trained on {} (wanted {data})", m.data));
+    }
+    if m.code_version != code_version() {
+        return Some(format!("it was trained by {} (this is {})", m.code_version, code_version()));
+    }
+    if m.steps != profile.settings(method).steps {
+        return Some(format!("it has {} steps, the profile {}", m.steps, profile.settings(method).steps));
+    }
+    None
+}
+
+/// A loaded checkpoint: network and manifest.
+pub struct Loaded {
+    /// Parameters (kept alive with the network).
+    pub vs: nn::VarStore,
+    /// The network.
+    pub net: Backbone,
+    /// Its manifest.
+    pub manifest: Manifest,
+}
+
+/// Loads a checkpoint onto `device`, checking the weights against the manifest's hash.
+pub fn load(dir: &Path, planner: &str, profile: &str, seed: u64, device: Device) -> Result<Loaded, TrainError> {
+    let (weights, json) = paths(dir, planner, profile, seed);
+    let manifest = read_manifest(dir, planner, profile, seed)?
+        .ok_or_else(|| TrainError::Checkpoint { path: json.clone(), reason: "no such checkpoint".into() })?;
+    let sha = sha256_file(&weights)?;
+    if sha != manifest.weights_sha256 {
+        return Err(TrainError::Checkpoint {
+            path: weights,
+            reason: format!("weights hash {sha} differs from the manifest's {}", manifest.weights_sha256),
+        });
+    }
+    let method = Method::from_name(planner)
+        .ok_or_else(|| TrainError::Checkpoint { path: json.clone(), reason: format!("unknown planner {planner}") })?;
+    let mut vs = nn::VarStore::new(device);
+    let net = Backbone::new(&vs.root(), manifest.config.backbone_for(method));
+    vs.load(&weights).map_err(|e| TrainError::Checkpoint { path: weights.clone(), reason: e.to_string() })?;
+    vs.freeze();
+    Ok(Loaded { vs, net, manifest })
+}
+
+/// The training and validation scenes of a profile: the first `train_scenes` of the generated
+/// `train` split, then the next `val_scenes` (cached under `cache` when given).
+pub struct TrainingData {
+    /// Training scenes.
+    pub train: Vec<scenarios::Scene>,
+    /// Validation scenes (training distribution, never the held-out set).
+    pub val: Vec<scenarios::Scene>,
+    /// The description written into manifests, e.g. `generated:train[0..800]`.
+    pub description: String,
+    /// Content hash of the training scenes.
+    pub hash: String,
+}
+
+/// The description of a profile's training data (what a checkpoint must have been trained on).
+pub fn data_description(profile: &Profile) -> String {
+    format!("generated:train[0..{}]", profile.train_scenes)
+}
+
+/// Loads (generating, or reading from `cache`) the scenes `profile` trains and validates on.
+pub fn training_data(profile: &Profile, cache: Option<&Path>) -> Result<TrainingData, TrainError> {
+    let n = profile.train_scenes + profile.val_scenes;
+    let mut set = scenarios::SceneSet::generated(scenarios::generated::Split::Train, Some(n));
+    if let Some(dir) = cache {
+        set = set.with_cache(dir.to_path_buf());
+    }
+    let mut train = set.load_all().map_err(|e| TrainError::Data(e.to_string()))?;
+    if train.len() < n {
+        return Err(TrainError::Data(format!("the train split has {} scenes, the profile needs {n}", train.len())));
+    }
+    let val = train.split_off(profile.train_scenes);
+    let hash = scenarios::stats::set_hash(&train);
+    Ok(TrainingData { train, val, description: data_description(profile), hash })
+}
+
+/// Trains `method` for `seed` under `profile` on `data` and writes its checkpoint into `dir`.
+pub fn train_and_save(
+    method: Method,
+    profile: &Profile,
+    seed: u64,
+    data: &TrainingData,
+    dir: &Path,
+    device: Device,
+    on_event: impl FnMut(crate::train::TrainEvent<'_>),
+) -> Result<Manifest, TrainError> {
+    let init = if method == Method::Bptt && profile.bptt_from_bc {
+        status(dir, Method::BcPerturb, profile, seed).map_err(|why| TrainError::Checkpoint {
+            path: paths(dir, "bc-perturb", &profile.name, seed).1,
+            reason: format!(
+                "BPTT of the {} profile starts from bc-perturb seed {seed}, which is not ready: {why}",
+                profile.name
+            ),
+        })?;
+        Some(load(dir, "bc-perturb", &profile.name, seed, device)?)
+    } else {
+        None
+    };
+    let t = crate::train::train(
+        method,
+        profile,
+        seed,
+        &data.train,
+        &data.val,
+        device,
+        init.as_ref().map(|l| &l.vs),
+        on_event,
+    )?;
+    let manifest = Manifest {
+        planner: method.name().into(),
+        profile: profile.name.clone(),
+        seed,
+        steps: profile.settings(method).steps,
+        data: data.description.clone(),
+        data_hash: data.hash.clone(),
+        config_hash: profile.config_hash(method),
+        config: profile.clone(),
+        differences_from_paper: profile.differences(),
+        code_version: code_version(),
+        weights_sha256: String::new(),
+        train_seconds: t.seconds,
+        samples_per_s: t.samples_per_s,
+        device: format!("{device:?}"),
+        curve: t.curve,
+        initialised_from: init.map(|l| l.manifest.weights_sha256),
+    };
+    save(dir, &t.vs, manifest)
+}
+
+/// Whether the checkpoint of (`method`, `profile`, `seed`) in `dir` can be used; the reason
+/// when it cannot (missing, stale, damaged).
+pub fn status(dir: &Path, method: Method, profile: &Profile, seed: u64) -> Result<(), String> {
+    match read_manifest(dir, method.name(), &profile.name, seed) {
+        Ok(None) => Err("no checkpoint yet".into()),
+        Ok(Some(m)) => match mismatch(&m, method, profile, &data_description(profile)) {
+            Some(why) => Err(why),
+            None => {
+                let (weights, _) = paths(dir, method.name(), &profile.name, seed);
+                if let Some(from) = &m.initialised_from {
+                    match read_manifest(dir, "bc-perturb", &profile.name, seed) {
+                        Ok(Some(bc)) if &bc.weights_sha256 == from => {}
+                        _ => return Err("the bc-perturb checkpoint it started from has changed or is gone".into()),
+                    }
+                }
+                match sha256_file(&weights) {
+                    Ok(sha) if sha == m.weights_sha256 => Ok(()),
+                    Ok(_) => Err("its weights file does not match its manifest".into()),
+                    Err(e) => Err(e.to_string()),
+                }
+            }
+        },
+        Err(e) => Err(e.to_string()),
+    }
+}

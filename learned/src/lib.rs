@@ -1,0 +1,92 @@
+//! # learned — the learned planners of bench
+//!
+//! Urban Driver's vectorized observation ([`observation`]) and backbone ([`model`]), the
+//! imitation planners of the SoftCTRL paper trained by this crate — BC-perturb (open loop, with a
+//! perturbed ego history) and BPTT (closed loop through the unrolled step model) — their training
+//! profiles ([`profile`]), loops ([`train`]) and checkpoints ([`checkpoint`]), the closed-loop
+//! planner over a checkpoint ([`planner`]) and TorchScript modules as planners ([`torchscript`]).
+//! Everything runs on CPU through tch (libtorch); `Device::Cuda` where libtorch sees a GPU.
+
+pub mod checkpoint;
+pub mod model;
+pub mod observation;
+pub mod planner;
+pub mod profile;
+pub mod samples;
+pub mod torchscript;
+pub mod train;
+
+pub use planner::LearnedPlanner;
+pub use profile::{Method, Profile};
+pub use tch;
+pub use torchscript::TorchScriptPlanner;
+
+use std::path::{Path, PathBuf};
+
+/// Version of the training code: part of every config hash, so a change that alters training
+/// results makes old checkpoints stale. Bump it with such a change.
+pub const TRAINING_CODE_VERSION: u32 = 1;
+
+/// Errors of training and checkpoints.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A checkpoint is missing, damaged or does not match.
+    #[error("checkpoint {path}: {reason}")]
+    Checkpoint {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// An unknown profile.
+    #[error("{0}")]
+    Profile(String),
+    /// The training data cannot be used.
+    #[error("training data: {0}")]
+    Data(String),
+    /// libtorch reported an error.
+    #[error("libtorch: {0}")]
+    Torch(String),
+    /// The loss became non-finite.
+    #[error("training diverged at step {step}: loss {loss}")]
+    Diverged {
+        /// The step.
+        step: usize,
+        /// The loss.
+        loss: f64,
+    },
+}
+
+impl TrainError {
+    fn io(path: &Path, source: std::io::Error) -> Self {
+        TrainError::Io { path: path.to_path_buf(), source }
+    }
+}
+
+/// Parses a `--device` value: `cpu`, `cuda` or `cuda:N`.
+pub fn parse_device(s: &str) -> Result<tch::Device, String> {
+    match s {
+        "cpu" => Ok(tch::Device::Cpu),
+        "cuda" => {
+            if tch::Cuda::is_available() {
+                Ok(tch::Device::Cuda(0))
+            } else {
+                Err("--device cuda: libtorch sees no GPU (install the full torch wheel with CUDA, and set LIBTORCH)"
+                    .into())
+            }
+        }
+        s => match s.strip_prefix("cuda:").and_then(|n| n.parse::<usize>().ok()) {
+            Some(n) if tch::Cuda::is_available() && (n as i64) < tch::Cuda::device_count() => Ok(tch::Device::Cuda(n)),
+            Some(_) => Err(format!("--device {s}: no such GPU visible to libtorch")),
+            None => Err(format!("--device {s}: expected cpu, cuda or cuda:N")),
+        },
+    }
+}

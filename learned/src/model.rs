@@ -1,0 +1,203 @@
+//! The Urban Driver backbone (l5kit's `VectorizedModel`): a PointNet-style local subgraph per
+//! polyline, then multi-head attention from the ego element over all elements, then an MLP head.
+//!
+//! Input tensors are those of [`crate::observation::ObservationBatch`]: `points`
+//! `[B, 81, 20, 3]` f32 (ego frame, m and rad), `avail` `[B, 81, 20]` f32 and `types` `[B, 81]`
+//! i64. The network standardises the features itself (l5kit's constants), so callers never do.
+//! Sizes come from [`BackboneConfig`]; l5kit's are d = 256, 3 subgraph layers, 8 heads and a
+//! 1024-wide head (see [`BackboneConfig::paper`]).
+
+use serde::{Deserialize, Serialize};
+use tch::nn::{self, Module};
+use tch::{Device, Kind, Tensor};
+
+use crate::observation::{ELEMENTS, FEATURES, POINTS, TYPES};
+
+/// Feature scales of the ego element (l5kit's `agent_std` of the ego: x, y, yaw).
+const EGO_SCALE: [f32; 3] = [1.6919, 0.0365, 0.0218];
+/// Feature scales of every other element (other agents and the map).
+const OTHER_SCALE: [f32; 3] = [33.2631, 21.3976, 1.5490];
+
+/// The per-step position scales of Urban Driver's trajectory head: the network predicts
+/// (x / sx(t), y / sy(t), yaw), with sx and sy cubic in the step index t.
+pub fn xy_scale(t: usize) -> (f64, f64) {
+    let t = t as f64;
+    (
+        3.28e-5 * t.powi(3) - 0.0017684 * t * t + 1.8088969 * t + 2.211737,
+        -5.67e-5 * t.powi(3) + 0.0052056 * t * t + 0.0138343 * t + 0.0588579,
+    )
+}
+
+/// Sizes of the backbone and its head.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct BackboneConfig {
+    /// Width of every element embedding.
+    pub d_model: i64,
+    /// Local subgraph layers.
+    pub subgraph_layers: i64,
+    /// Attention heads (`d_model` must divide by it).
+    pub heads: i64,
+    /// Width of the two hidden layers of the output MLP.
+    pub head_hidden: i64,
+    /// Future poses predicted (x, y, yaw each).
+    pub future_steps: i64,
+}
+
+impl BackboneConfig {
+    /// Urban Driver's sizes (about 2.2 M parameters with 12 future steps).
+    pub fn paper(future_steps: i64) -> Self {
+        BackboneConfig { d_model: 256, subgraph_layers: 3, heads: 8, head_hidden: 1024, future_steps }
+    }
+}
+
+/// One local subgraph layer: h = ReLU(LayerNorm(W x)); x ← Linear([h, maxpool(h)]).
+struct SubgraphLayer {
+    project: nn::Linear,
+    norm: nn::LayerNorm,
+    remap: nn::Linear,
+}
+
+/// The backbone and its trajectory head.
+pub struct Backbone {
+    /// Its sizes.
+    pub config: BackboneConfig,
+    input: nn::Linear,
+    layers: Vec<SubgraphLayer>,
+    types: nn::Embedding,
+    query: nn::Linear,
+    key: nn::Linear,
+    value: nn::Linear,
+    attention_out: nn::Linear,
+    head: nn::Sequential,
+    positional: Tensor,
+    scale: Tensor,
+}
+
+/// Sinusoidal embedding of the point index: PE[p, 2i] = sin(p·ω_i), PE[p, 2i+1] = cos(p·ω_i).
+fn positional_embedding(points: i64, d: i64, device: Device) -> Tensor {
+    let mut v = vec![0f32; (points * d) as usize];
+    for p in 0..points {
+        for i in 0..d / 2 {
+            let w = (-(1e4f64.ln()) * (2 * i) as f64 / d as f64).exp();
+            v[(p * d + 2 * i) as usize] = (p as f64 * w).sin() as f32;
+            v[(p * d + 2 * i + 1) as usize] = (p as f64 * w).cos() as f32;
+        }
+    }
+    Tensor::from_slice(&v).view([points, d]).to_device(device)
+}
+
+impl Backbone {
+    /// A new backbone with its parameters under `vs`.
+    pub fn new(vs: &nn::Path<'_>, config: BackboneConfig) -> Self {
+        let d = config.d_model;
+        assert!(d % config.heads == 0 && d % 2 == 0, "d_model must divide by the heads and by 2");
+        let no_bias = nn::LinearConfig { bias: false, ..Default::default() };
+        let layers = (0..config.subgraph_layers)
+            .map(|i| {
+                let p = vs / "subgraph" / i;
+                SubgraphLayer {
+                    project: nn::linear(&p / "project", d, d, no_bias),
+                    norm: nn::layer_norm(&p / "norm", vec![d], Default::default()),
+                    remap: nn::linear(&p / "remap", 2 * d, d, Default::default()),
+                }
+            })
+            .collect();
+        let h = config.head_hidden;
+        let head = nn::seq()
+            .add(nn::linear(vs / "head" / 0, d, h, Default::default()))
+            .add_fn(|x| x.relu())
+            .add(nn::linear(vs / "head" / 1, h, h, Default::default()))
+            .add_fn(|x| x.relu())
+            .add(nn::linear(vs / "head" / 2, h, config.future_steps * 3, Default::default()));
+        let mut scale = vec![0f32; ELEMENTS * FEATURES];
+        for e in 0..ELEMENTS {
+            let s = if e == 0 { EGO_SCALE } else { OTHER_SCALE };
+            scale[e * FEATURES..(e + 1) * FEATURES].copy_from_slice(&s);
+        }
+        Backbone {
+            config,
+            input: nn::linear(vs / "input", FEATURES as i64, d, Default::default()),
+            layers,
+            types: nn::embedding(vs / "types", TYPES, d, Default::default()),
+            query: nn::linear(vs / "attention" / "query", d, d, Default::default()),
+            key: nn::linear(vs / "attention" / "key", d, d, Default::default()),
+            value: nn::linear(vs / "attention" / "value", d, d, Default::default()),
+            attention_out: nn::linear(vs / "attention" / "out", d, d, Default::default()),
+            head,
+            positional: positional_embedding(POINTS as i64, d, vs.device()),
+            scale: Tensor::from_slice(&scale).view([1, ELEMENTS as i64, 1, FEATURES as i64]).to_device(vs.device()),
+        }
+    }
+
+    /// The attended ego feature `[B, d_model]`: what every head (trajectory, actor, critic) reads.
+    pub fn features(&self, points: &Tensor, avail: &Tensor, types: &Tensor) -> Tensor {
+        let d = self.config.d_model;
+        let invalid_point = avail.lt(0.5).unsqueeze(-1); // [B, E, P, 1]
+        let element_valid = avail.gt(0.5).any_dim(-1, false); // [B, E]
+                                                              // The ego element is always valid.
+        let _ = element_valid.narrow(1, 0, 1).fill_(1);
+        let invalid_element = element_valid.logical_not();
+        let invalid_element4 = invalid_element.unsqueeze(-1).unsqueeze(-1); // [B, E, 1, 1]
+
+        let mut x = self.input.forward(&(points / &self.scale)) + &self.positional;
+        for layer in &self.layers {
+            let h = layer.norm.forward(&layer.project.forward(&x)).relu();
+            let pooled = h
+                .masked_fill(&invalid_point, f64::NEG_INFINITY)
+                .amax(&[2i64][..], true)
+                .masked_fill(&invalid_element4, 0.0);
+            let pooled = pooled.expand_as(&h);
+            x = layer.remap.forward(&Tensor::cat(&[h, pooled], -1));
+        }
+        let element = x
+            .masked_fill(&invalid_point, f64::NEG_INFINITY)
+            .amax(&[2i64][..], false)
+            .masked_fill(&invalid_element.unsqueeze(-1), 0.0); // [B, E, d]
+                                                               // F.normalize(·)·√d; all-zero (invalid) elements stay zero.
+        let norm = element.norm_scalaropt_dim(2, &[-1i64][..], true).clamp_min(1e-12);
+        let element = element / norm * (d as f64).sqrt();
+
+        // Shapes use -1 for the batch, so a traced module (TorchScript export) takes any batch.
+        let heads = self.config.heads;
+        let dh = d / heads;
+        let ego = element.narrow(1, 0, 1); // [B, 1, d]
+        let q = self.query.forward(&ego).view([-1, 1, heads, dh]).transpose(1, 2);
+        let k = self
+            .key
+            .forward(&(&element + self.types.forward(types)))
+            .view([-1, ELEMENTS as i64, heads, dh])
+            .transpose(1, 2);
+        let v = self.value.forward(&element).view([-1, ELEMENTS as i64, heads, dh]).transpose(1, 2);
+        let scores = q.matmul(&k.transpose(-2, -1)) / (dh as f64).sqrt(); // [B, H, 1, E]
+        let scores = scores.masked_fill(&invalid_element.view([-1, 1, 1, ELEMENTS as i64]), f64::NEG_INFINITY);
+        let attended = scores.softmax(-1, Kind::Float).matmul(&v); // [B, H, 1, dh]
+        self.attention_out.forward(&attended.transpose(1, 2).reshape([-1, d]))
+    }
+
+    /// The raw head output `[B, future_steps, 3]`: normalised x, y and yaw per future step.
+    pub fn forward(&self, points: &Tensor, avail: &Tensor, types: &Tensor) -> Tensor {
+        let f = self.features(points, avail, types);
+        self.head.forward(&f).view([-1, self.config.future_steps, 3])
+    }
+}
+
+/// The tensor `[T, 2]` of Urban Driver's position scales for the first `steps` steps.
+pub fn xy_scales(steps: usize, device: Device) -> Tensor {
+    let v: Vec<f32> = (0..steps)
+        .flat_map(|t| {
+            let (sx, sy) = xy_scale(t);
+            [sx as f32, sy as f32]
+        })
+        .collect();
+    Tensor::from_slice(&v).view([steps as i64, 2]).to_device(device)
+}
+
+/// The observation batch as tensors on `device`: (points, avail, types).
+pub fn observation_tensors(b: &crate::observation::ObservationBatch, device: Device) -> (Tensor, Tensor, Tensor) {
+    let n = b.len as i64;
+    (
+        Tensor::from_slice(&b.points).view([n, ELEMENTS as i64, POINTS as i64, FEATURES as i64]).to_device(device),
+        Tensor::from_slice(&b.avail).view([n, ELEMENTS as i64, POINTS as i64]).to_device(device),
+        Tensor::from_slice(&b.types).view([n, ELEMENTS as i64]).to_device(device),
+    )
+}

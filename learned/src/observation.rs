@@ -1,0 +1,309 @@
+//! The vectorized observation of Urban Driver (l5kit's `EgoDatasetVectorized`), built from what
+//! a planner may see.
+//!
+//! One observation is a set of [`ELEMENTS`] polylines of [`POINTS`] points with [`FEATURES`]
+//! features each, in the current ego frame (metres and radians, f32), with a per-point
+//! availability and a per-element type index:
+//!
+//! | elements | what | points | features |
+//! |---|---|---|---|
+//! | 0 | the ego: now, and the previous frame | 2 of 20 used | x, y, yaw |
+//! | 1…30 | the 30 nearest other agents within 35 m, over the last 4 frames (newest first) | 4 of 20 | x, y, yaw |
+//! | 31…60 | the 30 nearest lanes within 35 m: centerline resampled to 20 points | 20 | x, y, 0 |
+//! | 61…80 | the 20 nearest crosswalks within 35 m: polygon vertices | ≤ 20 | x, y, 0 |
+//!
+//! Lane points farther than 35 m from the ego are unavailable (as l5kit). Types follow l5kit's
+//! global-graph embedding: 0 ego; 1 other agent, 2 car, 3 cyclist, 4 pedestrian; lanes 5 + light
+//! (5 unknown, 6 green, 7 yellow, 8 red, 9 no signal); 10 crosswalk. Buses and trucks are type 1,
+//! as l5kit's VAN/TRUCK. Differences from l5kit, all deliberate: agents are chosen nearest first
+//! with ties broken by track id (l5kit takes a Python set's order), crosswalks nearest first
+//! (l5kit: map order), and lanes are the map's centerlines (l5kit: the mean of its boundaries).
+
+use harness::kinematics::{to_local, EgoPose};
+use harness::EgoView;
+use rayon::prelude::*;
+use scenarios::geometry::resample;
+use scenarios::{AgentKind, AgentState, LaneLight, LightState, Map, Scene, TrafficControl};
+
+/// Elements per observation: ego, agents, lanes, crosswalks.
+pub const ELEMENTS: usize = 1 + AGENTS + LANES + CROSSWALKS;
+/// Points per element.
+pub const POINTS: usize = 20;
+/// Features per point: x, y, yaw (or 0 for map elements).
+pub const FEATURES: usize = 3;
+/// Other agents kept.
+pub const AGENTS: usize = 30;
+/// Frames of agent history, the current one included.
+pub const AGENT_FRAMES: usize = 4;
+/// Frames of ego history, the current one included (Urban Driver: `history_num_frames_ego` 1).
+pub const EGO_FRAMES: usize = 2;
+/// Lanes kept.
+pub const LANES: usize = 30;
+/// Crosswalks kept.
+pub const CROSSWALKS: usize = 20;
+/// Retrieval radius for agents, lanes and crosswalks, m.
+pub const RADIUS_M: f64 = 35.0;
+/// Number of type indices ([`type_index`]).
+pub const TYPES: i64 = 11;
+
+/// First element index of each group.
+pub const FIRST_AGENT: usize = 1;
+/// First lane element.
+pub const FIRST_LANE: usize = FIRST_AGENT + AGENTS;
+/// First crosswalk element.
+pub const FIRST_CROSSWALK: usize = FIRST_LANE + LANES;
+
+/// A pose in the world: position and heading.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WorldPose {
+    /// Position, m.
+    pub x: f64,
+    /// Position, m.
+    pub y: f64,
+    /// Heading, rad.
+    pub yaw_rad: f64,
+}
+
+impl WorldPose {
+    fn ego_pose(self) -> EgoPose {
+        EgoPose { position: scenarios::Point::new(self.x, self.y), yaw_rad: self.yaw_rad, speed_mps: 0.0 }
+    }
+}
+
+/// Everything an observation is built from, at one frame of one scene.
+pub struct ObsInput<'a> {
+    /// The ego now.
+    pub ego: WorldPose,
+    /// The ego one frame earlier, if the scene has it.
+    pub ego_prev: Option<WorldPose>,
+    /// The ego's current speed, m/s.
+    pub speed_mps: f64,
+    /// Other agents at frames t, t−1, t−2, t−3 (`None` before the scene starts).
+    pub agents: [Option<&'a [AgentState]>; AGENT_FRAMES],
+    /// Traffic lights now.
+    pub lights: &'a [LaneLight],
+    /// The map.
+    pub map: &'a Map,
+}
+
+impl<'a> ObsInput<'a> {
+    /// What a planner sees in closed loop: its own simulated ego and the logged agents.
+    pub fn from_view(view: &'a EgoView<'a>) -> Self {
+        let h = view.ego_history();
+        let pose = |p: &EgoPose| WorldPose { x: p.position.x, y: p.position.y, yaw_rad: p.yaw_rad };
+        let t = view.frame_index();
+        ObsInput {
+            ego: pose(view.ego()),
+            ego_prev: (h.len() >= 2).then(|| pose(&h[h.len() - 2])),
+            speed_mps: view.ego().speed_mps,
+            agents: std::array::from_fn(|k| t.checked_sub(k).and_then(|f| view.agents_at(f))),
+            lights: view.traffic_lights(),
+            map: view.map(),
+        }
+    }
+
+    /// The logged scene at frame `t`, the logged ego included (training samples).
+    pub fn from_log(scene: &'a Scene, t: usize) -> Self {
+        let pose = |k: usize| {
+            let e = &scene.frames[k].ego;
+            WorldPose { x: e.position.x, y: e.position.y, yaw_rad: e.yaw_rad }
+        };
+        ObsInput {
+            ego: pose(t),
+            ego_prev: t.checked_sub(1).map(pose),
+            speed_mps: scene.frames[t].ego.speed_mps,
+            agents: std::array::from_fn(|k| t.checked_sub(k).map(|f| scene.frames[f].agents.as_slice())),
+            lights: &scene.frames[t].traffic_lights,
+            map: &scene.map,
+        }
+    }
+}
+
+/// The type index of an agent kind.
+pub fn agent_type(kind: AgentKind) -> i64 {
+    match kind {
+        AgentKind::Car => 2,
+        AgentKind::Cyclist => 3,
+        AgentKind::Pedestrian => 4,
+        AgentKind::Bus | AgentKind::Truck | AgentKind::Other => 1,
+    }
+}
+
+/// The light feature of a lane: 0 unknown, 1 green, 2 yellow, 3 red, 4 not signalised.
+pub fn light_feature(control: TrafficControl, light: Option<LightState>) -> i64 {
+    if control != TrafficControl::Signal {
+        return 4;
+    }
+    match light {
+        Some(LightState::Green) => 1,
+        Some(LightState::Yellow) => 2,
+        Some(LightState::Red) => 3,
+        Some(LightState::Unknown) | None => 0,
+    }
+}
+
+/// The type index of an element of a group: see the module documentation.
+pub fn type_index(element: usize, agent_kind: Option<AgentKind>, lane_light: i64) -> i64 {
+    if element == 0 {
+        0
+    } else if element < FIRST_LANE {
+        agent_kind.map(agent_type).unwrap_or(1)
+    } else if element < FIRST_CROSSWALK {
+        5 + lane_light
+    } else {
+        10
+    }
+}
+
+/// A batch of observations, flat and row-major, ready to become tensors.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ObservationBatch {
+    /// Number of observations.
+    pub len: usize,
+    /// `[len, ELEMENTS, POINTS, FEATURES]` f32: x, y (m) and yaw (rad) in the ego frame.
+    pub points: Vec<f32>,
+    /// `[len, ELEMENTS, POINTS]` f32: 1 where the point exists.
+    pub avail: Vec<f32>,
+    /// `[len, ELEMENTS]` i64: the type index of each element.
+    pub types: Vec<i64>,
+    /// `[len]` f32: the ego's current speed, m/s.
+    pub speed_mps: Vec<f32>,
+}
+
+/// Values per observation of each field.
+const POINT_LEN: usize = ELEMENTS * POINTS * FEATURES;
+const AVAIL_LEN: usize = ELEMENTS * POINTS;
+
+impl ObservationBatch {
+    /// A batch of `len` empty observations (nothing available).
+    pub fn zeros(len: usize) -> Self {
+        ObservationBatch {
+            len,
+            points: vec![0.0; len * POINT_LEN],
+            avail: vec![0.0; len * AVAIL_LEN],
+            types: vec![0; len * ELEMENTS],
+            speed_mps: vec![0.0; len],
+        }
+    }
+
+    /// Builds one observation per input, in parallel; the result does not depend on the
+    /// thread count.
+    pub fn build(inputs: &[ObsInput<'_>]) -> Self {
+        let mut b = Self::zeros(inputs.len());
+        b.points
+            .par_chunks_mut(POINT_LEN)
+            .zip(b.avail.par_chunks_mut(AVAIL_LEN))
+            .zip(b.types.par_chunks_mut(ELEMENTS))
+            .zip(b.speed_mps.par_iter_mut())
+            .zip(inputs.par_iter())
+            .for_each(|((((p, a), t), s), input)| fill(input, p, a, t, s));
+        b
+    }
+
+    /// The point (x, y, yaw) of observation `i`, element `e`, point `p`.
+    pub fn point(&self, i: usize, e: usize, p: usize) -> [f32; 3] {
+        let at = ((i * ELEMENTS + e) * POINTS + p) * FEATURES;
+        [self.points[at], self.points[at + 1], self.points[at + 2]]
+    }
+
+    /// Whether point `p` of element `e` of observation `i` is available.
+    pub fn available(&self, i: usize, e: usize, p: usize) -> bool {
+        self.avail[(i * ELEMENTS + e) * POINTS + p] > 0.5
+    }
+
+    /// The type index of element `e` of observation `i`.
+    pub fn element_type(&self, i: usize, e: usize) -> i64 {
+        self.types[i * ELEMENTS + e]
+    }
+}
+
+/// The other agents an observation holds, nearest first: track ids and kinds of up to
+/// [`AGENTS`] agents seen within [`RADIUS_M`] of `ego` in any of the frames of `agents`.
+pub fn select_agents(ego: WorldPose, agents: &[Option<&[AgentState]>]) -> Vec<(u64, AgentKind)> {
+    let centre = scenarios::Point::new(ego.x, ego.y);
+    let mut seen: Vec<(f64, usize, u64, AgentKind)> = Vec::new();
+    for (age, frame) in agents.iter().enumerate() {
+        for a in frame.iter().flat_map(|f| f.iter()) {
+            let d = a.centroid.distance(centre);
+            if d < RADIUS_M {
+                seen.push((d, age, a.track_id, a.kind));
+            }
+        }
+    }
+    seen.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
+    let mut out: Vec<(u64, AgentKind)> = Vec::with_capacity(AGENTS);
+    for (_, _, id, kind) in seen {
+        if out.len() == AGENTS {
+            break;
+        }
+        if !out.iter().any(|(i, _)| *i == id) {
+            out.push((id, kind));
+        }
+    }
+    out
+}
+
+/// The lanes an observation holds, nearest first, with their light feature.
+pub fn select_lanes(ego: WorldPose, map: &Map, lights: &[LaneLight]) -> Vec<(scenarios::LaneId, i64)> {
+    map.nearest_lanes(scenarios::Point::new(ego.x, ego.y), RADIUS_M, LANES)
+        .into_iter()
+        .map(|(id, _)| {
+            let light = lights.iter().find(|l| l.lane == id).map(|l| l.state);
+            (id, light_feature(map.lane(id).traffic_control, light))
+        })
+        .collect()
+}
+
+fn fill(input: &ObsInput<'_>, points: &mut [f32], avail: &mut [f32], types: &mut [i64], speed: &mut f32) {
+    let ego = input.ego.ego_pose();
+    *speed = input.speed_mps as f32;
+    let mut put = |e: usize, p: usize, xyz: [f64; 3]| {
+        let at = (e * POINTS + p) * FEATURES;
+        for (k, v) in xyz.iter().enumerate() {
+            points[at + k] = *v as f32;
+        }
+        avail[e * POINTS + p] = 1.0;
+    };
+    // The ego: now (the origin of the frame) and the frame before.
+    put(0, 0, [0.0, 0.0, 0.0]);
+    if let Some(prev) = input.ego_prev {
+        let l = to_local(&ego, scenarios::Point::new(prev.x, prev.y), prev.yaw_rad);
+        put(0, 1, [l.x, l.y, l.yaw_rad]);
+    }
+    types[0] = 0;
+    // Other agents over the last frames, newest first. Empty slots are type 1, as l5kit pads.
+    types[FIRST_AGENT..FIRST_LANE].fill(1);
+    for (j, (id, kind)) in select_agents(input.ego, &input.agents).into_iter().enumerate() {
+        let e = FIRST_AGENT + j;
+        types[e] = agent_type(kind);
+        for (age, frame) in input.agents.iter().enumerate() {
+            if let Some(a) = frame.and_then(|f| f.iter().find(|a| a.track_id == id)) {
+                let l = to_local(&ego, a.centroid, a.yaw_rad);
+                put(e, age, [l.x, l.y, l.yaw_rad]);
+            }
+        }
+    }
+    // Lanes: the centerline at 20 evenly spaced points, with the lane's light as its type.
+    types[FIRST_LANE..FIRST_CROSSWALK].fill(5);
+    for (j, (id, light)) in select_lanes(input.ego, input.map, input.lights).into_iter().enumerate() {
+        let e = FIRST_LANE + j;
+        types[e] = 5 + light;
+        for (p, q) in resample(&input.map.lane(id).centerline, POINTS).into_iter().enumerate() {
+            let l = to_local(&ego, q, 0.0);
+            if l.x.hypot(l.y) < RADIUS_M {
+                put(e, p, [l.x, l.y, 0.0]);
+            }
+        }
+    }
+    // Crosswalks: their vertices.
+    types[FIRST_CROSSWALK..ELEMENTS].fill(10);
+    let near =
+        input.map.nearest_crosswalks(scenarios::Point::new(ego.position.x, ego.position.y), RADIUS_M, CROSSWALKS);
+    for (j, (index, _)) in near.into_iter().enumerate() {
+        let e = FIRST_CROSSWALK + j;
+        for (p, q) in input.map.crosswalks()[index].polygon.iter().take(POINTS).enumerate() {
+            let l = to_local(&ego, *q, 0.0);
+            put(e, p, [l.x, l.y, 0.0]);
+        }
+    }
+}

@@ -1,0 +1,103 @@
+//! The learned planners in closed loop: one forward pass per lockstep frame for every active scene.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+
+use harness::kinematics::LocalPose;
+use harness::{EgoView, Plan, Planner, PlannerError, SceneInfo};
+use tch::{Device, Tensor};
+
+use crate::checkpoint::{self, Loaded};
+use crate::model::observation_tensors;
+use crate::observation::{ObsInput, ObservationBatch};
+use crate::profile::{Method, Profile};
+use crate::train::{decode_open_loop, decode_unroll_step};
+
+/// A trained BC-perturb or BPTT network; each seed of a run uses the checkpoint of that seed.
+pub struct LearnedPlanner {
+    method: Method,
+    models: PathBuf,
+    profile: String,
+    device: Device,
+    loaded: HashMap<u64, Loaded>,
+    current: Option<u64>,
+}
+
+impl LearnedPlanner {
+    /// The planner `method` with checkpoints of `profile` from `models`, run on `device`.
+    /// Checkpoints are loaded when a seed starts ([`Planner::reset`]).
+    pub fn new(method: Method, models: PathBuf, profile: String, device: Device) -> Self {
+        LearnedPlanner { method, models, profile, device, loaded: HashMap::new(), current: None }
+    }
+
+    fn fail(&self, reason: impl std::fmt::Display) -> PlannerError {
+        PlannerError::Failed { name: self.method.name().into(), reason: reason.to_string() }
+    }
+}
+
+/// Turns decoded network output `[B, T, 3]` (x, y, yaw in the ego frame) into trajectory plans.
+pub fn trajectories(decoded: &Tensor) -> Result<Vec<Plan>, String> {
+    let size = decoded.size();
+    let (b, t) = (size[0] as usize, size[1] as usize);
+    let flat: Vec<f32> =
+        Vec::<f32>::try_from(decoded.to_device(Device::Cpu).contiguous().view([-1])).map_err(|e| e.to_string())?;
+    if let Some(bad) = flat.iter().find(|v| !v.is_finite()) {
+        return Err(format!("the network returned a non-finite value ({bad})"));
+    }
+    Ok((0..b)
+        .map(|i| {
+            Plan::Trajectory(
+                (0..t)
+                    .map(|k| {
+                        let at = (i * t + k) * 3;
+                        LocalPose { x: flat[at] as f64, y: flat[at + 1] as f64, yaw_rad: flat[at + 2] as f64 }
+                    })
+                    .collect(),
+            )
+        })
+        .collect())
+}
+
+impl Planner for LearnedPlanner {
+    fn name(&self) -> &str {
+        self.method.name()
+    }
+
+    fn reset(&mut self, _scenes: &[SceneInfo], seed: u64) -> Result<(), PlannerError> {
+        if !self.loaded.contains_key(&seed) {
+            let unavailable = |reason: String| PlannerError::Unavailable { name: self.method.name().into(), reason };
+            let profile = Profile::named(&self.profile).map_err(|e| unavailable(e.to_string()))?;
+            checkpoint::status(&self.models, self.method, &profile, seed).map_err(|why| {
+                unavailable(format!(
+                    "checkpoint for seed {seed}, profile {}, in {}: {why}; run `bench train --planner {} --seeds {seed} --profile {} --models {}`",
+                    self.profile,
+                    self.models.display(),
+                    self.method.name(),
+                    self.profile,
+                    self.models.display()
+                ))
+            })?;
+            let l = checkpoint::load(&self.models, self.method.name(), &self.profile, seed, self.device)
+                .map_err(|e| unavailable(e.to_string()))?;
+            self.loaded.insert(seed, l);
+        }
+        self.current = Some(seed);
+        Ok(())
+    }
+
+    fn plan(&mut self, views: &[EgoView<'_>]) -> Result<Vec<Plan>, PlannerError> {
+        let seed = self.current.ok_or_else(|| self.fail("plan before reset"))?;
+        let net = &self.loaded[&seed].net;
+        let inputs: Vec<ObsInput<'_>> = views.iter().map(ObsInput::from_view).collect();
+        let obs = ObservationBatch::build(&inputs);
+        let (p, a, t) = observation_tensors(&obs, self.device);
+        let decoded = tch::no_grad(|| {
+            let out = net.forward(&p, &a, &t);
+            match self.method {
+                Method::BcPerturb => decode_open_loop(&out),
+                Method::Bptt => decode_unroll_step(&out),
+            }
+        });
+        trajectories(&decoded).map_err(|e| self.fail(e))
+    }
+}

@@ -1,0 +1,320 @@
+//! Training loops of BC-perturb and BPTT, and the loss each one minimises.
+
+use std::time::Instant;
+
+use scenarios::rng::{mix_seed, Rng};
+use scenarios::Scene;
+use serde::{Deserialize, Serialize};
+use tch::nn::{self, OptimizerConfig};
+use tch::{Device, Kind, Tensor};
+
+use crate::model::{observation_tensors, xy_scale, xy_scales, Backbone};
+use crate::observation::{AGENTS, AGENT_FRAMES, ELEMENTS, FEATURES, POINTS};
+use crate::profile::{Method, Profile};
+use crate::samples::{
+    open_loop_batch, sample_refs, unroll_batch, SampleRef, UnrollBatch, FIRST_STATIC, STATIC_ELEMENTS,
+};
+use crate::TrainError;
+
+/// Bound of the per-step yaw of the unroll model, rad (Urban Driver's `0.3·tanh`).
+pub const UNROLL_MAX_YAW_RAD: f64 = 0.3;
+
+/// One point of a loss curve.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CurvePoint {
+    /// Optimiser steps done.
+    pub step: usize,
+    /// Mean training loss over the steps since the previous point (none at step 0).
+    pub train_loss: Option<f64>,
+    /// Loss on the fixed validation batch.
+    pub val_loss: f64,
+    /// Training samples per second since the previous point.
+    pub samples_per_s: f64,
+}
+
+/// What a training run reports as it goes.
+pub enum TrainEvent<'a> {
+    /// An optimiser step finished.
+    Step {
+        /// Steps done.
+        done: usize,
+        /// Its loss.
+        loss: f64,
+    },
+    /// A validation point.
+    Curve(&'a CurvePoint),
+}
+
+/// A trained network with its curve.
+pub struct Trained {
+    /// The parameters.
+    pub vs: nn::VarStore,
+    /// The network.
+    pub net: Backbone,
+    /// Loss curve.
+    pub curve: Vec<CurvePoint>,
+    /// Training samples per second over the whole run.
+    pub samples_per_s: f64,
+    /// Wall time, s.
+    pub seconds: f64,
+}
+
+/// The open-loop L1 loss of Urban Driver: mean over B·T·3 of |out − target|, with target positions
+/// divided by the per-step scales. `out` `[B, T, 3]`, `targets` `[B, T, 3]` in metres and radians.
+pub fn open_loop_loss(out: &Tensor, targets: &Tensor) -> Tensor {
+    let t = out.size()[1] as usize;
+    let scales = xy_scales(t, out.device());
+    let xy = targets.narrow(2, 0, 2) / scales.unsqueeze(0);
+    let target = Tensor::cat(&[xy, targets.narrow(2, 2, 1)], 2);
+    (out - target).abs().mean(Kind::Float)
+}
+
+/// Decodes the open-loop head: `[B, T, 3]` normalised → positions (m) and yaws (rad).
+pub fn decode_open_loop(out: &Tensor) -> Tensor {
+    decode_open_loop_with(out, &xy_scales(out.size()[1] as usize, out.device()))
+}
+
+/// [`decode_open_loop`] with the scales ([`xy_scales`]) given: a traced module must see them
+/// made before tracing starts, as its parameters are, or the trace keeps no copy of them.
+pub fn decode_open_loop_with(out: &Tensor, scales: &Tensor) -> Tensor {
+    Tensor::cat(&[out.narrow(2, 0, 2) * scales.unsqueeze(0), out.narrow(2, 2, 1)], 2)
+}
+
+/// Decodes one unroll step `[B, 1, 3]` → the step (x, y in m, yaw bounded to ±0.3 rad).
+pub fn decode_unroll_step(out: &Tensor) -> Tensor {
+    let (sx, sy) = xy_scale(0);
+    let x = out.narrow(2, 0, 1) * sx;
+    let y = out.narrow(2, 1, 1) * sy;
+    let yaw = out.narrow(2, 2, 1).tanh() * UNROLL_MAX_YAW_RAD;
+    Tensor::cat(&[x, y, yaw], 2)
+}
+
+fn tensor(v: &[f32], shape: &[i64], device: Device) -> Tensor {
+    Tensor::from_slice(v).view(shape).to_device(device)
+}
+
+/// Moves points `[.., 2+]` (x, y first) from the t0 frame into the frame of the ego at
+/// (px, py, yaw) in t0, all `[B]`; `rotate_yaw` subtracts the ego yaw from feature 2.
+fn to_ego_frame(points: &Tensor, px: &Tensor, py: &Tensor, yaw: &Tensor, rotate_yaw: bool) -> Tensor {
+    let extra = points.dim() - 1;
+    let shape: Vec<i64> = std::iter::once(-1).chain(std::iter::repeat_n(1, extra - 1)).collect();
+    let (px, py, yaw) = (px.view(&shape[..]), py.view(&shape[..]), yaw.view(&shape[..]));
+    let (c, s) = (yaw.cos(), yaw.sin());
+    let x = points.select(-1, 0) - &px;
+    let y = points.select(-1, 1) - &py;
+    let nx = &c * &x + &s * &y;
+    let ny = -&s * &x + &c * &y;
+    let f = if rotate_yaw { points.select(-1, 2) - &yaw } else { points.select(-1, 2) };
+    Tensor::stack(&[nx, ny, f], -1)
+}
+
+fn wrap(a: &Tensor) -> Tensor {
+    a.sin().atan2(&a.cos())
+}
+
+/// The BPTT loss of a batch: the network unrolled `future` steps from t0, each step seeing the
+/// scene from where its own previous steps put the ego (agents at their logged poses of that
+/// frame, the map as at t0), with the loss of step s (L1 against the log in that step's frame,
+/// positions normalised) weighted by `discount^s`. Gradients flow through the whole unroll.
+pub fn unroll_loss(net: &Backbone, batch: &UnrollBatch, discount: f64, device: Device) -> Tensor {
+    let n = batch.obs.len as i64;
+    let future = batch.future;
+    let (points, avail, types) = observation_tensors(&batch.obs, device);
+    let statics = points.narrow(1, FIRST_STATIC as i64, STATIC_ELEMENTS as i64);
+    let statics_avail = avail.narrow(1, FIRST_STATIC as i64, STATIC_ELEMENTS as i64);
+    let frames = (AGENT_FRAMES - 1 + future) as i64;
+    let agents = tensor(&batch.agents, &[n, AGENTS as i64, frames, 3], device);
+    let agents_avail = tensor(&batch.agents_avail, &[n, AGENTS as i64, frames], device);
+    let prev = tensor(&batch.ego_prev, &[n, 3], device);
+    let prev_avail = tensor(&batch.ego_prev_avail, &[n, 1], device);
+    let targets = tensor(&batch.targets, &[n, future as i64, 3], device);
+    let (sx, sy) = xy_scale(0);
+    let pad_agents = Tensor::zeros([n, AGENTS as i64, (POINTS - AGENT_FRAMES) as i64, 3], (Kind::Float, device));
+    let pad_agents_avail = Tensor::zeros([n, AGENTS as i64, (POINTS - AGENT_FRAMES) as i64], (Kind::Float, device));
+    let pad_ego = Tensor::zeros([n, 1, (POINTS - 2) as i64, 3], (Kind::Float, device));
+    let pad_ego_avail = Tensor::zeros([n, 1, (POINTS - 2) as i64], (Kind::Float, device));
+    let ones = Tensor::ones([n, 1], (Kind::Float, device));
+
+    // The ego pose in the t0 frame, and the pose one step before it.
+    let zeros = Tensor::zeros([n], (Kind::Float, device));
+    let (mut px, mut py, mut pyaw) = (zeros.shallow_clone(), zeros.shallow_clone(), zeros.shallow_clone());
+    let mut prev_pose = prev;
+    let mut prev_ok = prev_avail;
+    let mut total = Tensor::zeros([], (Kind::Float, device));
+    for s in 0..future as i64 {
+        let idx = Tensor::from_slice(&[3 + s, 2 + s, 1 + s, s]).to_device(device);
+        let window = agents.index_select(2, &idx);
+        let window_avail = agents_avail.index_select(2, &idx);
+        let window = to_ego_frame(&window, &px, &py, &pyaw, true) * window_avail.unsqueeze(-1);
+        let prev_local = to_ego_frame(&prev_pose, &px, &py, &pyaw, true) * &prev_ok;
+        let ego = Tensor::cat(&[Tensor::zeros([n, 1, 3], (Kind::Float, device)), prev_local.view([n, 1, 3])], 1)
+            .view([n, 1, 2, 3]);
+        let ego = Tensor::cat(&[ego, pad_ego.shallow_clone()], 2);
+        let ego_avail = Tensor::cat(&[ones.view([n, 1, 1]), prev_ok.view([n, 1, 1]), pad_ego_avail.shallow_clone()], 2);
+        let stat = to_ego_frame(&statics, &px, &py, &pyaw, false) * statics_avail.unsqueeze(-1);
+        let step_points = Tensor::cat(&[ego, Tensor::cat(&[window, pad_agents.shallow_clone()], 2), stat], 1);
+        let step_avail = Tensor::cat(
+            &[
+                ego_avail,
+                Tensor::cat(&[window_avail, pad_agents_avail.shallow_clone()], 2),
+                statics_avail.shallow_clone(),
+            ],
+            1,
+        );
+        debug_assert_eq!(step_points.size(), [n, ELEMENTS as i64, POINTS as i64, FEATURES as i64]);
+        let out = net.forward(&step_points, &step_avail, &types); // [n, 1, 3]
+        let xn = out.select(2, 0).squeeze_dim(1);
+        let yn = out.select(2, 1).squeeze_dim(1);
+        let dyaw = (out.select(2, 2).squeeze_dim(1)).tanh() * UNROLL_MAX_YAW_RAD;
+        // The logged pose of this step, seen from the current ego.
+        let gt = to_ego_frame(&targets.select(1, s), &px, &py, &pyaw, true);
+        let err = (&xn - gt.select(1, 0) / sx).abs()
+            + (&yn - gt.select(1, 1) / sy).abs()
+            + (&dyaw - wrap(&gt.select(1, 2))).abs();
+        total += err.mean(Kind::Float) * (discount.powi(s as i32) / 3.0);
+        // Step the ego by the prediction.
+        let (dx, dy) = (&xn * sx, &yn * sy);
+        let (c, si) = (pyaw.cos(), pyaw.sin());
+        prev_pose = Tensor::stack(&[px.shallow_clone(), py.shallow_clone(), pyaw.shallow_clone()], 1);
+        prev_ok = ones.shallow_clone();
+        px = &px + &c * &dx - &si * &dy;
+        py = &py + &si * &dx + &c * &dy;
+        pyaw = &pyaw + dyaw;
+    }
+    total / future as f64
+}
+
+fn lr_at(step: usize, steps: usize, lr: f64, lr_end: f64) -> f64 {
+    if steps <= 1 {
+        return lr;
+    }
+    lr + (lr_end - lr) * step as f64 / (steps - 1) as f64
+}
+
+fn draw_refs(rng: &mut Rng, refs: &[SampleRef], n: usize) -> Vec<SampleRef> {
+    (0..n).map(|_| refs[rng.below(refs.len())]).collect()
+}
+
+/// The loss of `method` on `refs` (offsets for BC-perturb drawn from `rng`).
+fn batch_loss(
+    method: Method,
+    profile: &Profile,
+    net: &Backbone,
+    scenes: &[Scene],
+    refs: &[SampleRef],
+    perturb: Option<&mut Rng>,
+    device: Device,
+) -> Tensor {
+    match method {
+        Method::BcPerturb => {
+            let offsets: Vec<(f64, f64, f64)> = match perturb {
+                Some(rng) => refs.iter().map(|_| profile.perturbation.draw(rng)).collect(),
+                None => vec![(0.0, 0.0, 0.0); refs.len()],
+            };
+            let b = open_loop_batch(scenes, refs, profile.horizon, &offsets);
+            let (p, a, t) = observation_tensors(&b.obs, device);
+            let targets = tensor(&b.targets, &[b.obs.len as i64, profile.horizon as i64, 3], device);
+            open_loop_loss(&net.forward(&p, &a, &t), &targets)
+        }
+        Method::Bptt => {
+            let b = unroll_batch(scenes, refs, profile.horizon);
+            unroll_loss(net, &b, profile.discount, device)
+        }
+    }
+}
+
+/// Copies the parameters of a BC-perturb network into a BPTT one: every parameter of the same
+/// shape, and of the head's last layer the rows of the first future step (x, y, yaw), the yaw row
+/// divided by the unroll's yaw bound so that 0.3·tanh(raw) starts out ≈ BC's yaw.
+pub fn init_from_bc(bptt: &mut nn::VarStore, bc: &nn::VarStore) -> Result<(), TrainError> {
+    let from = bc.variables();
+    tch::no_grad(|| {
+        for (name, mut var) in bptt.variables() {
+            let src = from.get(&name).ok_or_else(|| TrainError::Torch(format!("BC checkpoint lacks `{name}`")))?;
+            if src.size() == var.size() {
+                var.copy_(src);
+            } else if name.starts_with("head.2.") && src.size()[0] >= 3 && src.size()[1..] == var.size()[1..] {
+                let rows = src.narrow(0, 0, 3).copy();
+                let _ = rows.narrow(0, 2, 1).g_mul_scalar_(1.0 / UNROLL_MAX_YAW_RAD);
+                var.copy_(&rows);
+            } else {
+                return Err(TrainError::Torch(format!("`{name}`: BC shape {:?}, BPTT {:?}", src.size(), var.size())));
+            }
+        }
+        Ok(())
+    })
+}
+
+/// Trains `method` under `profile` with `seed` on `train` scenes, validating on `val` scenes;
+/// `init` gives starting parameters (BPTT from BC-perturb, [`init_from_bc`]).
+#[allow(clippy::too_many_arguments)]
+pub fn train(
+    method: Method,
+    profile: &Profile,
+    seed: u64,
+    train: &[Scene],
+    val: &[Scene],
+    device: Device,
+    init: Option<&nn::VarStore>,
+    mut on_event: impl FnMut(TrainEvent<'_>),
+) -> Result<Trained, TrainError> {
+    let settings = profile.settings(method).clone();
+    tch::manual_seed(mix_seed(&[seed, 0x7472_6169_6e]) as i64);
+    let mut vs = nn::VarStore::new(device);
+    let net = Backbone::new(&vs.root(), profile.backbone_for(method));
+    if let Some(bc) = init {
+        init_from_bc(&mut vs, bc)?;
+    }
+    let mut opt = nn::Adam::default().build(&vs, settings.lr).map_err(|e| TrainError::Torch(e.to_string()))?;
+    let refs = sample_refs(train, profile.horizon);
+    let val_refs_all = sample_refs(val, profile.horizon);
+    if refs.is_empty() || val_refs_all.is_empty() {
+        return Err(TrainError::Data("no training or validation frames with a full horizon".into()));
+    }
+    let mut rng = Rng::new(mix_seed(&[seed, method as u64]));
+    let mut val_rng = Rng::new(mix_seed(&[seed, 0x76_616c]));
+    let val_refs = draw_refs(&mut val_rng, &val_refs_all, profile.val_samples);
+    let validate = |net: &Backbone| -> f64 {
+        tch::no_grad(|| {
+            let mut sum = 0.0;
+            let mut n = 0;
+            for chunk in val_refs.chunks(64) {
+                sum +=
+                    batch_loss(method, profile, net, val, chunk, None, device).double_value(&[]) * chunk.len() as f64;
+                n += chunk.len();
+            }
+            sum / n as f64
+        })
+    };
+    let started = Instant::now();
+    let first = CurvePoint { step: 0, train_loss: None, val_loss: validate(&net), samples_per_s: 0.0 };
+    on_event(TrainEvent::Curve(&first));
+    let mut curve = vec![first];
+    let (mut since_loss, mut since_steps, mut since) = (0.0, 0usize, Instant::now());
+    for step in 0..settings.steps {
+        opt.set_lr(lr_at(step, settings.steps, settings.lr, settings.lr_end));
+        let batch = draw_refs(&mut rng, &refs, settings.batch);
+        let loss = batch_loss(method, profile, &net, train, &batch, Some(&mut rng), device);
+        opt.backward_step(&loss);
+        let l = loss.double_value(&[]);
+        if !l.is_finite() {
+            return Err(TrainError::Diverged { step, loss: l });
+        }
+        since_loss += l;
+        since_steps += 1;
+        on_event(TrainEvent::Step { done: step + 1, loss: l });
+        if (step + 1) % profile.eval_every == 0 || step + 1 == settings.steps {
+            let p = CurvePoint {
+                step: step + 1,
+                train_loss: Some(since_loss / since_steps as f64),
+                val_loss: validate(&net),
+                samples_per_s: (since_steps * settings.batch) as f64 / since.elapsed().as_secs_f64(),
+            };
+            on_event(TrainEvent::Curve(&p));
+            curve.push(p);
+            (since_loss, since_steps, since) = (0.0, 0, Instant::now());
+        }
+    }
+    let seconds = started.elapsed().as_secs_f64();
+    Ok(Trained { vs, net, curve, samples_per_s: (settings.steps * settings.batch) as f64 / seconds.max(1e-9), seconds })
+}

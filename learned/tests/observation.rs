@@ -1,0 +1,180 @@
+//! The vectorized observation of a hand-built scene: agents and lanes land at the ego-frame
+//! coordinates worked out by hand, with the right masks and types.
+
+use std::f64::consts::FRAC_PI_2;
+use std::sync::Arc;
+
+use learned::observation::*;
+use scenarios::{
+    AgentKind, AgentState, Crosswalk, EgoState, Extent, Frame, Lane, LaneId, LaneLight, LightState, Map, MapData,
+    Point, Scene, SceneOrigin, TrafficControl,
+};
+
+fn lane(id: u32, from: Point, to: Point, control: TrafficControl) -> Lane {
+    let n = Point::new(-(to.y - from.y), to.x - from.x) * (1.75 / from.distance(to));
+    Lane {
+        id: LaneId(id),
+        source_id: format!("lane{id}"),
+        centerline: vec![from, to],
+        left_boundary: vec![from + n, to + n],
+        right_boundary: vec![from - n, to - n],
+        successors: vec![],
+        predecessors: vec![],
+        left_neighbours: vec![],
+        right_neighbours: vec![],
+        traffic_control: control,
+        in_junction: false,
+        speed_limit_mps: None,
+    }
+}
+
+fn agent(id: u64, kind: AgentKind, x: f64, y: f64, yaw: f64) -> AgentState {
+    AgentState {
+        track_id: id,
+        kind,
+        centroid: Point::new(x, y),
+        yaw_rad: yaw,
+        extent: Extent { length_m: 4.5, width_m: 1.8 },
+        velocity_mps: Point::new(0.0, 0.0),
+    }
+}
+
+/// The ego drives north (yaw π/2) along x = 10 at 1 m per frame; frame 3 has it at (10, 5).
+fn scene() -> Scene {
+    let map = Map::new(MapData {
+        id: "m".into(),
+        lanes: vec![
+            // Along the ego's path, signalised; 80 m long so its far end is beyond 35 m.
+            lane(0, Point::new(10.0, -20.0), Point::new(10.0, 60.0), TrafficControl::Signal),
+            // A crossing road 20 m ahead, not signalised.
+            lane(1, Point::new(-10.0, 25.0), Point::new(30.0, 25.0), TrafficControl::None),
+            // Far away: not retrieved.
+            lane(2, Point::new(200.0, 0.0), Point::new(210.0, 0.0), TrafficControl::None),
+        ],
+        crosswalks: vec![Crosswalk {
+            polygon: vec![Point::new(8.0, 15.0), Point::new(12.0, 15.0), Point::new(12.0, 18.0), Point::new(8.0, 18.0)],
+        }],
+        stop_lines: vec![],
+    });
+    let frames = (0..6)
+        .map(|t| {
+            let mut agents = vec![
+                // 10 m ahead of the ego, same heading, present in every frame.
+                agent(7, AgentKind::Car, 10.0, 15.0 + t as f64 - 3.0, FRAC_PI_2),
+                // Far: never within 35 m.
+                agent(8, AgentKind::Car, 300.0, 0.0, 0.0),
+            ];
+            // A pedestrian 3 m to the ego's left, facing east, seen only from frame 2 on.
+            if t >= 2 {
+                agents.push(agent(9, AgentKind::Pedestrian, 7.0, 5.0, 0.0));
+            }
+            Frame {
+                timestamp_s: t as f64 * 0.1,
+                ego: EgoState { position: Point::new(10.0, 2.0 + t as f64), yaw_rad: FRAC_PI_2, speed_mps: 10.0 },
+                agents,
+                traffic_lights: vec![LaneLight { lane: LaneId(0), state: LightState::Red }],
+            }
+        })
+        .collect();
+    Scene {
+        id: "hand".into(),
+        origin: SceneOrigin::Log { dataset: "test".into(), file: String::new() },
+        dt_s: 0.1,
+        ego_extent: Extent::L5KIT_EGO,
+        ego_track_id: None,
+        map: Arc::new(map),
+        frames,
+    }
+}
+
+fn close(a: [f32; 3], b: [f64; 3]) -> bool {
+    a.iter().zip(b).all(|(x, y)| (*x as f64 - y).abs() < 1e-4)
+}
+
+#[test]
+fn agents_lanes_and_crosswalks_land_in_the_ego_frame() {
+    let s = scene();
+    let b = ObservationBatch::build(&[ObsInput::from_log(&s, 3)]);
+    assert_eq!(b.len, 1);
+    assert_eq!(b.points.len(), ELEMENTS * POINTS * FEATURES);
+
+    // Ego: the origin now, 1 m behind one frame ago; nothing else.
+    assert!(close(b.point(0, 0, 0), [0.0, 0.0, 0.0]) && b.available(0, 0, 0));
+    assert!(close(b.point(0, 0, 1), [-1.0, 0.0, 0.0]) && b.available(0, 0, 1));
+    assert!((2..POINTS).all(|p| !b.available(0, 0, p)));
+    assert_eq!(b.element_type(0, 0), 0);
+    assert!((b.speed_mps[0] - 10.0).abs() < 1e-6);
+
+    // Nearest agent first: the pedestrian (3 m to the left, facing east = −π/2 relative), then the
+    // car 10 m ahead. The far car is absent.
+    let (ped, car) = (FIRST_AGENT, FIRST_AGENT + 1);
+    assert_eq!(b.element_type(0, ped), 4);
+    assert!(close(b.point(0, ped, 0), [0.0, 3.0, -FRAC_PI_2]));
+    assert!(b.available(0, ped, 1) && !b.available(0, ped, 2) && !b.available(0, ped, 3), "seen from frame 2 on");
+    assert_eq!(b.element_type(0, car), 2);
+    // The car moves with the ego, so it is 10 m ahead in every frame; frame t−k in the current
+    // ego frame is 10 − k m ahead.
+    for k in 0..AGENT_FRAMES {
+        assert!(close(b.point(0, car, k), [10.0 - k as f64, 0.0, 0.0]), "frame t-{k}: {:?}", b.point(0, car, k));
+        assert!(b.available(0, car, k));
+    }
+    assert!((AGENT_FRAMES..POINTS).all(|p| !b.available(0, car, p)));
+    for j in 2..AGENTS {
+        let e = FIRST_AGENT + j;
+        assert!((0..POINTS).all(|p| !b.available(0, e, p)), "agent slot {j} is empty");
+        assert_eq!(b.element_type(0, e), 1);
+    }
+
+    // Lanes: the ego's own (distance 0, red light → 5 + 3) before the crossing road (20 m ahead,
+    // not signalised → 5 + 4); the far lane is absent.
+    let (own, cross) = (FIRST_LANE, FIRST_LANE + 1);
+    assert_eq!(b.element_type(0, own), 8);
+    assert_eq!(b.element_type(0, cross), 9);
+    // The own lane's 20 points run from (−25, 0) to (55, 0) every 80/19 m; only those within 35 m
+    // of the ego are available (unavailable points are all zero, as every padding).
+    for p in 0..POINTS {
+        let x = -25.0 + 80.0 * p as f64 / 19.0;
+        let within = x.abs() < 35.0;
+        let want = if within { [x, 0.0, 0.0] } else { [0.0; 3] };
+        assert!(close(b.point(0, own, p), want), "point {p}: {:?}", b.point(0, own, p));
+        assert_eq!(b.available(0, own, p), within, "point {p} at x = {x}");
+    }
+    assert_eq!((0..POINTS).filter(|&p| b.available(0, own, p)).count(), 15);
+    // The crossing road is 20 m ahead, running from the ego's left (y = 20) to its right (y = −20).
+    assert!(close(b.point(0, cross, 0), [20.0, 20.0, 0.0]));
+    assert!(close(b.point(0, cross, 19), [20.0, -20.0, 0.0]));
+    assert!((FIRST_LANE + 2..FIRST_CROSSWALK).all(|e| (0..POINTS).all(|p| !b.available(0, e, p))));
+
+    // The crosswalk: its four vertices, 10–13 m ahead.
+    let cw = FIRST_CROSSWALK;
+    assert_eq!(b.element_type(0, cw), 10);
+    assert!(close(b.point(0, cw, 0), [10.0, 2.0, 0.0]));
+    assert!(close(b.point(0, cw, 2), [13.0, -2.0, 0.0]));
+    assert!((0..4).all(|p| b.available(0, cw, p)) && (4..POINTS).all(|p| !b.available(0, cw, p)));
+}
+
+#[test]
+fn the_first_frame_has_no_history_and_a_green_light_changes_the_lane_type() {
+    let mut s = scene();
+    s.frames[0].traffic_lights[0].state = LightState::Green;
+    let b = ObservationBatch::build(&[ObsInput::from_log(&s, 0), ObsInput::from_log(&s, 3)]);
+    assert_eq!(b.len, 2);
+    assert!(!b.available(0, 0, 1), "no frame before the first");
+    assert!((1..AGENT_FRAMES).all(|k| !b.available(0, FIRST_AGENT, k)));
+    assert_eq!(b.element_type(0, FIRST_LANE), 6, "green");
+    assert_eq!(b.element_type(1, FIRST_LANE), 8, "the second observation is at frame 3: red");
+}
+
+#[test]
+fn batches_do_not_depend_on_the_thread_count() {
+    let scenes = scenarios::set::generate_range(scenarios::generated::Split::Heldout, 0, 2).unwrap();
+    let inputs: Vec<ObsInput<'_>> =
+        scenes.iter().flat_map(|s| (0..s.frames.len()).step_by(20).map(move |t| ObsInput::from_log(s, t))).collect();
+    let one =
+        rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap().install(|| ObservationBatch::build(&inputs));
+    let two =
+        rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap().install(|| ObservationBatch::build(&inputs));
+    assert_eq!(one, two);
+    // Real scenes fill the observation: agents and lanes are present.
+    assert!(one.avail.iter().filter(|a| **a > 0.5).count() > inputs.len() * 100);
+}
