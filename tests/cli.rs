@@ -37,6 +37,8 @@ fn every_subcommand_has_help() {
         vec!["run", "--help"],
         vec!["score", "--help"],
         vec!["report", "--help"],
+        vec!["train", "--help"],
+        vec!["export", "--help"],
     ] {
         let text = ok(&args, cache.path());
         assert!(text.contains("Usage"), "{args:?}: {text}");
@@ -501,4 +503,129 @@ fn a_python_planner_runs_through_exec() {
         summary["planner_failures"]
     );
     assert!(summary["planners"][&name]["ade_m"]["mean"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn learned_planners_train_first_then_run_report_and_export() {
+    let dir = tempfile::tempdir().unwrap();
+    let (models, out) = (dir.path().join("models"), dir.path().join("run"));
+    let (models_s, out_s) = (models.to_str().unwrap(), out.to_str().unwrap());
+    let run = |out: &str| {
+        ok(
+            &[
+                "run",
+                "--planners",
+                "idm,bc-perturb,bptt",
+                "--profile",
+                "smoke",
+                "--models",
+                models_s,
+                "--seeds",
+                "2",
+                "--count",
+                "2",
+                "--out",
+                out,
+            ],
+            dir.path(),
+        )
+    };
+    let text = run(out_s);
+    for planner in ["bc-perturb", "bptt"] {
+        for seed in 0..2 {
+            let said = format!("{planner} seed {seed} (smoke profile): no checkpoint yet; training it first");
+            assert!(text.contains(&said), "{text}");
+            assert!(models.join(format!("{planner}-smoke-seed{seed}.safetensors")).exists());
+            assert!(out.join(format!("training/{planner}-smoke-seed{seed}.json")).exists());
+        }
+    }
+    let tables = std::fs::read_to_string(out.join("tables.md")).unwrap();
+    assert!(
+        tables.lines().any(|l| l.starts_with("| bc-perturb")) && tables.lines().any(|l| l.starts_with("| bptt")),
+        "{tables}"
+    );
+    assert!(out.join("plots/training.svg").exists() && out.join("plots/training.png").exists());
+    let manifest: Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    let sha = manifest["checkpoints"]["bc-perturb"]["1"]["weights_sha256"].as_str().unwrap();
+    assert_eq!(sha.len(), 64);
+    let summary = std::fs::read_to_string(out.join("summary.json")).unwrap();
+
+    // Again: the checkpoints are reused (nothing trained) and the results are the same.
+    let again_dir = dir.path().join("again");
+    let text = run(again_dir.to_str().unwrap());
+    assert!(!text.contains("training it first"), "{text}");
+    let again: Value = serde_json::from_str(&std::fs::read_to_string(again_dir.join("summary.json")).unwrap()).unwrap();
+    let first: Value = serde_json::from_str(&summary).unwrap();
+    assert_eq!(first["planners"], again["planners"]);
+    let text = ok(
+        &["train", "--planner", "bc-perturb", "--seeds", "0", "--profile", "smoke", "--models", models_s],
+        dir.path(),
+    );
+    assert!(text.contains("a matching checkpoint exists; skipped"), "{text}");
+
+    // The checkpoint as TorchScript runs as a planner.
+    let pt = dir.path().join("bc0.pt");
+    ok(
+        &[
+            "export",
+            "--planner",
+            "bc-perturb",
+            "--seed",
+            "0",
+            "--profile",
+            "smoke",
+            "--models",
+            models_s,
+            "--out",
+            pt.to_str().unwrap(),
+        ],
+        dir.path(),
+    );
+    let ts = dir.path().join("ts");
+    let name = format!("torchscript:{}", pt.display());
+    ok(&["run", "--planners", &name, "--seeds", "1", "--count", "1", "--out", ts.to_str().unwrap()], dir.path());
+    let tables = std::fs::read_to_string(ts.join("tables.md")).unwrap();
+    assert!(tables.contains("| torchscript:"), "{tables}");
+
+    // A damaged weights file no longer matches its manifest: it is trained again, to the same
+    // weights (training is deterministic for a seed and thread count).
+    let w = models.join("bc-perturb-smoke-seed0.safetensors");
+    let mut bytes = std::fs::read(&w).unwrap();
+    let n = bytes.len();
+    bytes[n - 1] ^= 1;
+    std::fs::write(&w, &bytes).unwrap();
+    let text = ok(
+        &["train", "--planner", "bc-perturb", "--seeds", "0", "--profile", "smoke", "--models", models_s],
+        dir.path(),
+    );
+    assert!(!text.contains("skipped"), "{text}");
+    let m: Value =
+        serde_json::from_str(&std::fs::read_to_string(models.join("bc-perturb-smoke-seed0.json")).unwrap()).unwrap();
+    assert_eq!(m["weights_sha256"], manifest["checkpoints"]["bc-perturb"]["0"]["weights_sha256"]);
+
+    // A run directory that ran other weights for a (planner, seed) refuses to mix them in.
+    let mut old = manifest.clone();
+    old["checkpoints"]["bc-perturb"]["0"]["weights_sha256"] = Value::from("0".repeat(64));
+    std::fs::write(out.join("manifest.json"), serde_json::to_string(&old).unwrap()).unwrap();
+    let refused = bench(
+        &[
+            "run",
+            "--planners",
+            "bc-perturb",
+            "--profile",
+            "smoke",
+            "--models",
+            models_s,
+            "--seeds",
+            "1",
+            "--count",
+            "2",
+            "--out",
+            out_s,
+        ],
+        dir.path(),
+    );
+    assert!(!refused.status.success());
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(stderr.contains("bc-perturb seed 0 from another checkpoint"), "{stderr}");
 }
