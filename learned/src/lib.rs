@@ -12,6 +12,7 @@ pub mod model;
 pub mod observation;
 pub mod planner;
 pub mod profile;
+pub mod rl_losses;
 pub mod samples;
 pub mod torchscript;
 pub mod train;
@@ -25,7 +26,7 @@ use std::path::{Path, PathBuf};
 
 /// Version of the training code: part of every config hash, so a change that alters training
 /// results makes old checkpoints stale. Bump it with such a change.
-pub const TRAINING_CODE_VERSION: u32 = 1;
+pub const TRAINING_CODE_VERSION: u32 = 2;
 
 /// Errors of training and checkpoints.
 #[derive(Debug, thiserror::Error)]

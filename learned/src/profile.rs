@@ -131,8 +131,8 @@ impl Profile {
                     "cpu",
                     BackboneConfig { d_model: 32, subgraph_layers: 2, heads: 4, head_hidden: 256, future_steps: 12 },
                     800,
-                    settings(2500, 64, 1e-3, 1e-4),
-                    settings(200, 32, 1e-4, 1e-5),
+                    settings(3500, 64, 1e-3, 1e-4),
+                    settings(150, 32, 1e-4, 1e-5),
                 );
                 p.bptt_from_bc = true;
                 p.eval_every = 100;

@@ -91,10 +91,51 @@ fn offset_pose(p: WorldPose, (lon, lat, dyaw): (f64, f64, f64)) -> WorldPose {
     WorldPose { x: p.x + c * lon - s * lat, y: p.y + s * lon + c * lat, yaw_rad: p.yaw_rad + dyaw }
 }
 
-/// Builds the open-loop batch of `refs`. A perturbed sample moves the current ego pose by its
-/// offset and the targets recover to the log: the offset shrinks linearly to zero over the
-/// horizon (future pose k gets (1 − k/future) of it). l5kit fits an Ackermann trajectory by bounded
-/// least squares instead; both end on the log with a smooth recovery.
+/// Steps of the logged path ahead that the recovery of a perturbed sample steers toward.
+const RECOVERY_LOOKAHEAD: usize = 5;
+/// Largest heading change per step of the recovery, rad (45°/s at 10 Hz, the simulator's limit).
+const RECOVERY_MAX_YAW_STEP_RAD: f64 = std::f64::consts::FRAC_PI_4 * 0.1;
+
+/// The recovery targets of a perturbed sample: a unicycle from the perturbed pose, at the logged
+/// speed of each step, steering (at most 45°/s) toward the logged path `RECOVERY_LOOKAHEAD`
+/// steps ahead: kinematically consistent, and back on the logged path within the horizon for
+/// the usual offsets.
+fn recovery(scene: &Scene, t: usize, start: WorldPose, future: usize) -> Vec<WorldPose> {
+    let last = scene.frames.len() - 1;
+    let mut pose = start;
+    let mut out = Vec::with_capacity(future);
+    for k in 1..=future {
+        let (a, b) = (log_pose(scene, t + k - 1), log_pose(scene, t + k));
+        let step = (b.x - a.x).hypot(b.y - a.y);
+        let aim = log_pose(scene, (t + k + RECOVERY_LOOKAHEAD).min(last));
+        let want = (aim.y - pose.y).atan2(aim.x - pose.x);
+        let turn = scenarios::geometry::wrap_angle(want - pose.yaw_rad)
+            .clamp(-RECOVERY_MAX_YAW_STEP_RAD, RECOVERY_MAX_YAW_STEP_RAD);
+        // Where the ego is already at its aim (stopped), it keeps its heading.
+        let turn = if step < 1e-3 { 0.0 } else { turn };
+        pose.yaw_rad += turn;
+        pose.x += step * pose.yaw_rad.cos();
+        pose.y += step * pose.yaw_rad.sin();
+        out.push(pose);
+    }
+    out
+}
+
+/// Moves `p` by the rigid motion that takes `from` to `to` (rotation about `from`, then the
+/// translation), so that `p` keeps its pose relative to `from`.
+fn carry_along(p: WorldPose, from: WorldPose, to: WorldPose) -> WorldPose {
+    let dyaw = to.yaw_rad - from.yaw_rad;
+    let (s, c) = dyaw.sin_cos();
+    let (dx, dy) = (p.x - from.x, p.y - from.y);
+    WorldPose { x: to.x + c * dx - s * dy, y: to.y + s * dx + c * dy, yaw_rad: p.yaw_rad + dyaw }
+}
+
+/// Builds the open-loop batch of `refs`. A perturbed sample moves the ego's current pose by its
+/// offset (longitudinal, lateral, yaw in the ego frame) and carries the previous pose along
+/// rigidly, so the ego history still shows the logged speed and heading change; its targets are
+/// the [`recovery`] from there back to the logged path. l5kit fits an Ackermann trajectory by
+/// bounded least squares instead and perturbs only the current frame, which leaves the speed
+/// the history shows wrong by up to metres per step; here the history stays a true speed signal.
 pub fn open_loop_batch(
     scenes: &[Scene],
     refs: &[SampleRef],
@@ -108,18 +149,24 @@ pub fn open_loop_batch(
         .map(|(r, off)| {
             let scene = &scenes[r.scene];
             let mut input = ObsInput::from_log(scene, r.frame);
-            input.ego = offset_pose(input.ego, *off);
+            let moved = offset_pose(input.ego, *off);
+            input.ego_prev = input.ego_prev.map(|p| carry_along(p, input.ego, moved));
+            input.ego = moved;
             input
         })
         .collect();
     let obs = ObservationBatch::build(&inputs);
     let mut targets = Vec::with_capacity(refs.len() * future * 3);
-    for (r, &(lon, lat, dyaw)) in refs.iter().zip(offsets) {
+    for (r, &off) in refs.iter().zip(offsets) {
         let scene = &scenes[r.scene];
-        let now = ego(offset_pose(log_pose(scene, r.frame), (lon, lat, dyaw)));
-        for k in 1..=future {
-            let w = 1.0 - k as f64 / future as f64;
-            let p = offset_pose(log_pose(scene, r.frame + k), (lon * w, lat * w, dyaw * w));
+        let start = offset_pose(log_pose(scene, r.frame), off);
+        let now = ego(start);
+        let poses: Vec<WorldPose> = if off == (0.0, 0.0, 0.0) {
+            (1..=future).map(|k| log_pose(scene, r.frame + k)).collect()
+        } else {
+            recovery(scene, r.frame, start, future)
+        };
+        for p in poses {
             let l = to_local(&now, Point::new(p.x, p.y), p.yaw_rad);
             targets.extend([l.x as f32, l.y as f32, l.yaw_rad as f32]);
         }
@@ -191,3 +238,71 @@ pub const STATIC_ELEMENTS: usize = LANES + CROSSWALKS;
 /// First static element.
 pub const FIRST_STATIC: usize = FIRST_LANE;
 const _: () = assert!(POINTS >= AGENT_FRAMES && FEATURES == 3);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::observation::FIRST_AGENT;
+
+    fn moving_frame(scene: &Scene) -> usize {
+        (1..scene.frames.len() - 30).find(|&t| scene.frames[t].ego.speed_mps > 5.0).expect("a moving frame")
+    }
+
+    #[test]
+    fn unperturbed_targets_are_the_log_and_perturbed_ones_recover_to_it() {
+        let scenes = scenarios::set::generate_range(scenarios::generated::Split::Train, 0, 1).unwrap();
+        let s = &scenes[0];
+        let t = moving_frame(s);
+        let refs = [SampleRef { scene: 0, frame: t }; 3];
+        let offsets = [(0.0, 0.0, 0.0), (0.0, 1.0, 0.0), (1.5, -0.5, 0.4)];
+        let b = open_loop_batch(&scenes, &refs, 12, &offsets);
+        // Unperturbed: the logged future in the logged ego frame.
+        let now = ego(log_pose(s, t));
+        for k in 1..=12 {
+            let p = log_pose(s, t + k);
+            let l = to_local(&now, Point::new(p.x, p.y), p.yaw_rad);
+            let at = (k - 1) * 3;
+            assert!((b.targets[at] as f64 - l.x).abs() < 1e-4 && (b.targets[at + 1] as f64 - l.y).abs() < 1e-4);
+        }
+        // Perturbed: the history moved with the ego, so it shows the same previous step.
+        let prev = |i: usize| b.obs.point(i, 0, 1);
+        for i in 1..3 {
+            for c in 0..3 {
+                assert!((prev(i)[c] - prev(0)[c]).abs() < 1e-4, "sample {i}: {:?} vs {:?}", prev(i), prev(0));
+            }
+        }
+        // ... and the targets end closer to the logged path than they start, each step as long
+        // as the logged one.
+        let path: Vec<Point> = (t..=t + 12).map(|k| s.frames[k].ego.position).collect();
+        for (i, off) in offsets.iter().enumerate().skip(1) {
+            let start = ego(offset_pose(log_pose(s, t), *off));
+            let world = |k: usize| {
+                let at = (i * 12 + k) * 3;
+                harness::kinematics::to_world(
+                    &start,
+                    harness::kinematics::LocalPose {
+                        x: b.targets[at] as f64,
+                        y: b.targets[at + 1] as f64,
+                        yaw_rad: b.targets[at + 2] as f64,
+                    },
+                )
+                .0
+            };
+            if off.2 == 0.0 {
+                let d0 = scenarios::geometry::point_polyline_distance(start.position, &path);
+                let d12 = scenarios::geometry::point_polyline_distance(world(11), &path);
+                assert!(d12 < 0.5 * d0, "offset {off:?}: {d0} m from the path at first, {d12} m at the end");
+            } else {
+                // A heading offset is turned back at the simulator's 45°/s at most.
+                let at = (i * 12 + 11) * 3 + 2;
+                let end_yaw = start.yaw_rad + b.targets[at] as f64;
+                let err = scenarios::geometry::wrap_angle(end_yaw - log_pose(s, t + 12).yaw_rad).abs();
+                assert!(err < 0.5 * off.2.abs(), "offset {off:?}: heading error {err} rad at the end");
+            }
+            let step = world(0).distance(start.position);
+            let logged = s.frames[t + 1].ego.position.distance(s.frames[t].ego.position);
+            assert!((step - logged).abs() < 1e-3, "{step} vs {logged}");
+        }
+        assert_eq!(b.obs.element_type(0, FIRST_AGENT), b.obs.element_type(1, FIRST_AGENT));
+    }
+}

@@ -124,7 +124,9 @@ pub fn export(
     let mut f = |inputs: &[Tensor]| {
         let out = net.forward(&inputs[0], &inputs[1], &inputs[2]);
         let decoded = match method {
-            crate::Method::BcPerturb => crate::train::decode_open_loop_with(&out, &scales),
+            crate::Method::BcPerturb => {
+                crate::planner::bc_execution(&crate::train::decode_open_loop_with(&out, &scales))
+            }
             crate::Method::Bptt => crate::train::decode_unroll_step(&out),
         };
         vec![decoded]
