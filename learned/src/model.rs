@@ -41,12 +41,27 @@ pub struct BackboneConfig {
     pub head_hidden: i64,
     /// Future poses predicted (x, y, yaw each).
     pub future_steps: i64,
+    /// Whether the network sees the ego one frame ago (l5kit's `history_num_frames_ego` 1) or
+    /// only the ego now (0: l5kit's "Open Loop Planner" row, which cannot copy its own speed).
+    #[serde(default = "yes")]
+    pub ego_history: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl BackboneConfig {
     /// Urban Driver's sizes (about 2.2 M parameters with 12 future steps).
     pub fn paper(future_steps: i64) -> Self {
-        BackboneConfig { d_model: 256, subgraph_layers: 3, heads: 8, head_hidden: 1024, future_steps }
+        BackboneConfig {
+            d_model: 256,
+            subgraph_layers: 3,
+            heads: 8,
+            head_hidden: 1024,
+            future_steps,
+            ego_history: true,
+        }
     }
 }
 
@@ -71,6 +86,7 @@ pub struct Backbone {
     head: nn::Sequential,
     positional: Tensor,
     scale: Tensor,
+    ego_mask: Tensor,
 }
 
 /// Sinusoidal embedding of the point index: PE[p, 2i] = sin(p·ω_i), PE[p, 2i+1] = cos(p·ω_i).
@@ -126,12 +142,25 @@ impl Backbone {
             head,
             positional: positional_embedding(POINTS as i64, d, vs.device()),
             scale: Tensor::from_slice(&scale).view([1, ELEMENTS as i64, 1, FEATURES as i64]).to_device(vs.device()),
+            ego_mask: {
+                let mut m = vec![1f32; ELEMENTS * POINTS];
+                m[1..POINTS].fill(0.0);
+                Tensor::from_slice(&m).view([1, ELEMENTS as i64, POINTS as i64]).to_device(vs.device())
+            },
         }
     }
 
     /// The attended ego feature `[B, d_model]`: what every head (trajectory, actor, critic) reads.
     pub fn features(&self, points: &Tensor, avail: &Tensor, types: &Tensor) -> Tensor {
         let d = self.config.d_model;
+        // Without ego history, every ego point but the current one is masked out.
+        let masked;
+        let avail = if self.config.ego_history {
+            avail
+        } else {
+            masked = avail * &self.ego_mask;
+            &masked
+        };
         let invalid_point = avail.lt(0.5).unsqueeze(-1); // [B, E, P, 1]
         let element_valid = avail.gt(0.5).any_dim(-1, false); // [B, E]
                                                               // The ego element is always valid.

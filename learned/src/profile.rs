@@ -117,7 +117,14 @@ impl Profile {
             "smoke" => {
                 let mut p = base(
                     "smoke",
-                    BackboneConfig { d_model: 32, subgraph_layers: 1, heads: 2, head_hidden: 64, future_steps: 12 },
+                    BackboneConfig {
+                        d_model: 32,
+                        subgraph_layers: 1,
+                        heads: 2,
+                        head_hidden: 64,
+                        future_steps: 12,
+                        ego_history: true,
+                    },
                     4,
                     settings(60, 16, 1e-3, 1e-3),
                     settings(80, 8, 1e-3, 1e-3),
@@ -129,7 +136,14 @@ impl Profile {
             "cpu" => {
                 let mut p = base(
                     "cpu",
-                    BackboneConfig { d_model: 32, subgraph_layers: 2, heads: 4, head_hidden: 256, future_steps: 12 },
+                    BackboneConfig {
+                        d_model: 32,
+                        subgraph_layers: 2,
+                        heads: 4,
+                        head_hidden: 256,
+                        future_steps: 12,
+                        ego_history: false,
+                    },
                     800,
                     settings(3500, 64, 1e-3, 1e-4),
                     settings(150, 32, 1e-4, 1e-5),
