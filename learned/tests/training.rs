@@ -116,10 +116,7 @@ fn bptt_smoke_trains_and_plans_one_bounded_step() {
     let mut planner = LearnedPlanner::new(Method::Bptt, dir.path().into(), "smoke".into(), Device::Cpu);
     planner.reset(&[], 0).unwrap();
     let s = &scenes[0];
-    let history: Vec<EgoPose> = s.frames[..=5]
-        .iter()
-        .map(|f| EgoPose { position: f.ego.position, yaw_rad: f.ego.yaw_rad, speed_mps: f.ego.speed_mps })
-        .collect();
+    let history = view_inputs(s);
     let plans = planner.plan(&[EgoView::new(s, 0, 5, &history)]).unwrap();
     match &plans[0] {
         Plan::Trajectory(t) => {
@@ -132,7 +129,7 @@ fn bptt_smoke_trains_and_plans_one_bounded_step() {
     assert_eq!(runs[0].error, None);
 }
 
-/// The scene of `EgoView`s for the hand-made modules: a held-out scene at frame 5.
+/// The logged ego history of `s` up to frame 5, for views at frame 5.
 fn view_inputs(s: &Scene) -> Vec<EgoPose> {
     s.frames[..=5]
         .iter()
