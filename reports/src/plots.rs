@@ -99,6 +99,23 @@ fn e2s<E: std::fmt::Display>(e: E) -> String {
     e.to_string()
 }
 
+/// The series legend of a chart, in plotters' default place, on a translucent white box.
+fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    font_size: u32,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, font_size))
+        .draw()
+        .map_err(e2s)
+}
+
 /// The failures figure.
 fn draw_failures<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, agg: &Aggregate) -> Result<(), String>
 where
@@ -256,13 +273,7 @@ where
                 .label(name)
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3)));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 14))
-            .draw()
-            .map_err(e2s)?;
+        draw_legend(&mut chart, 14)?;
     }
     Ok(())
 }
@@ -323,13 +334,7 @@ where
                 chart.draw_series(DashedLineSeries::new(pts, 6, 4, colour.stroke_width(1))).map_err(e2s)?;
             }
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 13))
-            .draw()
-            .map_err(e2s)?;
+        draw_legend(&mut chart, 13)?;
     }
     Ok(())
 }
@@ -395,13 +400,7 @@ where
                 .label(format!("seed {}", c.1))
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3)));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 13))
-            .draw()
-            .map_err(e2s)?;
+        draw_legend(&mut chart, 13)?;
     }
     Ok(())
 }
