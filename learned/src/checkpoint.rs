@@ -201,14 +201,13 @@ pub fn train_and_save(
     on_event: impl FnMut(crate::train::TrainEvent<'_>),
 ) -> Result<Manifest, TrainError> {
     let init = if method == Method::Bptt && profile.bptt_from_bc {
-        status(dir, Method::BcPerturb, profile, seed).map_err(|why| TrainError::Checkpoint {
+        Some(load_usable(dir, Method::BcPerturb, profile, seed, device).map_err(|why| TrainError::Checkpoint {
             path: paths(dir, "bc-perturb", &profile.name, seed).1,
             reason: format!(
                 "BPTT of the {} profile starts from bc-perturb seed {seed}, which is not ready: {why}",
                 profile.name
             ),
-        })?;
-        Some(load(dir, "bc-perturb", &profile.name, seed, device)?)
+        })?)
     } else {
         None
     };
@@ -243,28 +242,42 @@ pub fn train_and_save(
     save(dir, &t.vs, manifest)
 }
 
+/// Why the checkpoint whose manifest is `m` does not serve (`method`, `profile`), judged on the
+/// manifests alone (the weights' hash is checked by [`status`] and [`load`]).
+fn manifest_problem(dir: &Path, m: &Manifest, method: Method, profile: &Profile) -> Option<String> {
+    if let Some(why) = mismatch(m, method, profile, &data_description(profile)) {
+        return Some(why);
+    }
+    let from = m.initialised_from.as_ref()?;
+    match read_manifest(dir, "bc-perturb", &profile.name, m.seed) {
+        Ok(Some(bc)) if &bc.weights_sha256 == from => None,
+        _ => Some("the bc-perturb checkpoint it started from has changed or is gone".into()),
+    }
+}
+
 /// Whether the checkpoint of (`method`, `profile`, `seed`) in `dir` can be used; the reason
 /// when it cannot (missing, stale, damaged).
 pub fn status(dir: &Path, method: Method, profile: &Profile, seed: u64) -> Result<(), String> {
-    match read_manifest(dir, method.name(), &profile.name, seed) {
-        Ok(None) => Err("no checkpoint yet".into()),
-        Ok(Some(m)) => match mismatch(&m, method, profile, &data_description(profile)) {
-            Some(why) => Err(why),
-            None => {
-                let (weights, _) = paths(dir, method.name(), &profile.name, seed);
-                if let Some(from) = &m.initialised_from {
-                    match read_manifest(dir, "bc-perturb", &profile.name, seed) {
-                        Ok(Some(bc)) if &bc.weights_sha256 == from => {}
-                        _ => return Err("the bc-perturb checkpoint it started from has changed or is gone".into()),
-                    }
-                }
-                match sha256_file(&weights) {
-                    Ok(sha) if sha == m.weights_sha256 => Ok(()),
-                    Ok(_) => Err("its weights file does not match its manifest".into()),
-                    Err(e) => Err(e.to_string()),
-                }
-            }
-        },
+    let m = read_manifest(dir, method.name(), &profile.name, seed)
+        .map_err(|e| e.to_string())?
+        .ok_or_else(|| "no checkpoint yet".to_string())?;
+    if let Some(why) = manifest_problem(dir, &m, method, profile) {
+        return Err(why);
+    }
+    let (weights, _) = paths(dir, method.name(), &profile.name, seed);
+    match sha256_file(&weights) {
+        Ok(sha) if sha == m.weights_sha256 => Ok(()),
+        Ok(_) => Err("its weights file does not match its manifest".into()),
         Err(e) => Err(e.to_string()),
+    }
+}
+
+/// Loads the checkpoint of (`method`, `profile`, `seed`) if it can be used (as [`status`] says),
+/// reading and hashing its weights once.
+pub fn load_usable(dir: &Path, method: Method, profile: &Profile, seed: u64, device: Device) -> Result<Loaded, String> {
+    let loaded = load(dir, method.name(), &profile.name, seed, device).map_err(|e| e.to_string())?;
+    match manifest_problem(dir, &loaded.manifest, method, profile) {
+        Some(why) => Err(why),
+        None => Ok(loaded),
     }
 }

@@ -65,7 +65,14 @@ pub struct WorldPose {
 }
 
 impl WorldPose {
-    fn ego_pose(self) -> EgoPose {
+    /// The logged ego of `scene` at frame `t`.
+    pub fn of_log(scene: &Scene, t: usize) -> Self {
+        let e = &scene.frames[t].ego;
+        WorldPose { x: e.position.x, y: e.position.y, yaw_rad: e.yaw_rad }
+    }
+
+    /// The pose as the harness's [`EgoPose`] (speed 0), for its frame transforms.
+    pub fn ego_pose(self) -> EgoPose {
         EgoPose { position: scenarios::Point::new(self.x, self.y), yaw_rad: self.yaw_rad, speed_mps: 0.0 }
     }
 }
@@ -104,13 +111,9 @@ impl<'a> ObsInput<'a> {
 
     /// The logged scene at frame `t`, the logged ego included (training samples).
     pub fn from_log(scene: &'a Scene, t: usize) -> Self {
-        let pose = |k: usize| {
-            let e = &scene.frames[k].ego;
-            WorldPose { x: e.position.x, y: e.position.y, yaw_rad: e.yaw_rad }
-        };
         ObsInput {
-            ego: pose(t),
-            ego_prev: t.checked_sub(1).map(pose),
+            ego: WorldPose::of_log(scene, t),
+            ego_prev: t.checked_sub(1).map(|k| WorldPose::of_log(scene, k)),
             speed_mps: scene.frames[t].ego.speed_mps,
             agents: std::array::from_fn(|k| t.checked_sub(k).map(|f| scene.frames[f].agents.as_slice())),
             lights: &scene.frames[t].traffic_lights,

@@ -83,7 +83,7 @@ impl Planner for LearnedPlanner {
         if !self.loaded.contains_key(&seed) {
             let unavailable = |reason: String| PlannerError::Unavailable { name: self.method.name().into(), reason };
             let profile = Profile::named(&self.profile).map_err(|e| unavailable(e.to_string()))?;
-            checkpoint::status(&self.models, self.method, &profile, seed).map_err(|why| {
+            let l = checkpoint::load_usable(&self.models, self.method, &profile, seed, self.device).map_err(|why| {
                 unavailable(format!(
                     "checkpoint for seed {seed}, profile {}, in {}: {why}; run `bench train --planner {} --seeds {seed} --profile {} --models {}`",
                     self.profile,
@@ -93,8 +93,6 @@ impl Planner for LearnedPlanner {
                     self.models.display()
                 ))
             })?;
-            let l = checkpoint::load(&self.models, self.method.name(), &self.profile, seed, self.device)
-                .map_err(|e| unavailable(e.to_string()))?;
             self.loaded.insert(seed, l);
         }
         self.current = Some(seed);

@@ -2,7 +2,7 @@
 //! in that frame (open-loop targets), ChauffeurNet-style perturbation, and the timelines that the
 //! BPTT unroll re-expresses in each new ego frame.
 
-use harness::kinematics::{to_local, EgoPose};
+use harness::kinematics::to_local;
 use scenarios::rng::Rng;
 use scenarios::{Point, Scene};
 
@@ -66,15 +66,6 @@ impl Perturbation {
     }
 }
 
-fn log_pose(scene: &Scene, t: usize) -> WorldPose {
-    let e = &scene.frames[t].ego;
-    WorldPose { x: e.position.x, y: e.position.y, yaw_rad: e.yaw_rad }
-}
-
-fn ego(p: WorldPose) -> EgoPose {
-    EgoPose { position: Point::new(p.x, p.y), yaw_rad: p.yaw_rad, speed_mps: 0.0 }
-}
-
 /// Open-loop samples: observations and the ego's future (x, y, yaw) in the ego frame.
 pub struct OpenLoopBatch {
     /// The observations.
@@ -105,9 +96,9 @@ fn recovery(scene: &Scene, t: usize, start: WorldPose, future: usize) -> Vec<Wor
     let mut pose = start;
     let mut out = Vec::with_capacity(future);
     for k in 1..=future {
-        let (a, b) = (log_pose(scene, t + k - 1), log_pose(scene, t + k));
+        let (a, b) = (WorldPose::of_log(scene, t + k - 1), WorldPose::of_log(scene, t + k));
         let step = (b.x - a.x).hypot(b.y - a.y);
-        let aim = log_pose(scene, (t + k + RECOVERY_LOOKAHEAD).min(last));
+        let aim = WorldPose::of_log(scene, (t + k + RECOVERY_LOOKAHEAD).min(last));
         let want = (aim.y - pose.y).atan2(aim.x - pose.x);
         let turn = scenarios::geometry::wrap_angle(want - pose.yaw_rad)
             .clamp(-RECOVERY_MAX_YAW_STEP_RAD, RECOVERY_MAX_YAW_STEP_RAD);
@@ -159,10 +150,10 @@ pub fn open_loop_batch(
     let mut targets = Vec::with_capacity(refs.len() * future * 3);
     for (r, &off) in refs.iter().zip(offsets) {
         let scene = &scenes[r.scene];
-        let start = offset_pose(log_pose(scene, r.frame), off);
-        let now = ego(start);
+        let start = offset_pose(WorldPose::of_log(scene, r.frame), off);
+        let now = start.ego_pose();
         let poses: Vec<WorldPose> = if off == (0.0, 0.0, 0.0) {
-            (1..=future).map(|k| log_pose(scene, r.frame + k)).collect()
+            (1..=future).map(|k| WorldPose::of_log(scene, r.frame + k)).collect()
         } else {
             recovery(scene, r.frame, start, future)
         };
@@ -204,7 +195,7 @@ pub fn unroll_batch(scenes: &[Scene], refs: &[SampleRef], future: usize) -> Unro
     let mut targets = Vec::with_capacity(refs.len() * future * 3);
     for (i, (r, input)) in refs.iter().zip(&inputs).enumerate() {
         let scene = &scenes[r.scene];
-        let now = ego(input.ego);
+        let now = input.ego.ego_pose();
         let chosen = select_agents(input.ego, &input.agents);
         for (j, (id, _)) in chosen.iter().enumerate() {
             for k in 0..frames {
@@ -225,7 +216,7 @@ pub fn unroll_batch(scenes: &[Scene], refs: &[SampleRef], future: usize) -> Unro
             ego_prev_avail[i] = 1.0;
         }
         for k in 1..=future {
-            let p = log_pose(scene, r.frame + k);
+            let p = WorldPose::of_log(scene, r.frame + k);
             let l = to_local(&now, Point::new(p.x, p.y), p.yaw_rad);
             targets.extend([l.x as f32, l.y as f32, l.yaw_rad as f32]);
         }
@@ -257,9 +248,9 @@ mod tests {
         let offsets = [(0.0, 0.0, 0.0), (0.0, 1.0, 0.0), (1.5, -0.5, 0.4)];
         let b = open_loop_batch(&scenes, &refs, 12, &offsets);
         // Unperturbed: the logged future in the logged ego frame.
-        let now = ego(log_pose(s, t));
+        let now = WorldPose::of_log(s, t).ego_pose();
         for k in 1..=12 {
-            let p = log_pose(s, t + k);
+            let p = WorldPose::of_log(s, t + k);
             let l = to_local(&now, Point::new(p.x, p.y), p.yaw_rad);
             let at = (k - 1) * 3;
             assert!((b.targets[at] as f64 - l.x).abs() < 1e-4 && (b.targets[at + 1] as f64 - l.y).abs() < 1e-4);
@@ -275,7 +266,7 @@ mod tests {
         // as the logged one.
         let path: Vec<Point> = (t..=t + 12).map(|k| s.frames[k].ego.position).collect();
         for (i, off) in offsets.iter().enumerate().skip(1) {
-            let start = ego(offset_pose(log_pose(s, t), *off));
+            let start = offset_pose(WorldPose::of_log(s, t), *off).ego_pose();
             let world = |k: usize| {
                 let at = (i * 12 + k) * 3;
                 harness::kinematics::to_world(
@@ -296,7 +287,7 @@ mod tests {
                 // A heading offset is turned back at the simulator's 45°/s at most.
                 let at = (i * 12 + 11) * 3 + 2;
                 let end_yaw = start.yaw_rad + b.targets[at] as f64;
-                let err = scenarios::geometry::wrap_angle(end_yaw - log_pose(s, t + 12).yaw_rad).abs();
+                let err = scenarios::geometry::wrap_angle(end_yaw - WorldPose::of_log(s, t + 12).yaw_rad).abs();
                 assert!(err < 0.5 * off.2.abs(), "offset {off:?}: heading error {err} rad at the end");
             }
             let step = world(0).distance(start.position);
