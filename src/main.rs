@@ -40,10 +40,57 @@ enum Command {
     Replay(ReplayArgs),
     /// Combine run directories (the shards of a run) into one, then report it.
     Merge(MergeArgs),
-    /// Train learned planners (BC-perturb, BPTT) and write their checkpoints.
+    /// Train learned planners (BC-perturb, BPTT, PPO, SAC, SAC-ExKL, SAC-ImKL) and write their checkpoints.
     Train(TrainArgs),
     /// Write a checkpoint as a TorchScript module (runs again as `--planners torchscript:FILE`).
     Export(ExportModelArgs),
+    /// Sweep an RL coefficient: train and run each point on a scene set; `bench report DIR` plots it.
+    Sweep(SweepArgs),
+    /// Measure closed-loop throughput on the held-out set: simulation, + observations, + backbone.
+    Perf(PerfArgs),
+}
+
+#[derive(Args, Debug)]
+struct PerfArgs {
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+    /// Scene set (the workload): `heldout` by default.
+    #[arg(long, default_value = "heldout")]
+    scenes: String,
+    /// Use only the first N scenes of the set.
+    #[arg(long)]
+    count: Option<usize>,
+}
+
+#[derive(Args, Debug)]
+struct SweepArgs {
+    /// The planner: `sac-imkl` (coefficients --w-kl, --w-entropy) or `sac-exkl` (--kl).
+    #[arg(long)]
+    planner: String,
+    /// SAC-ImKL's w_KL values, separated by commas.
+    #[arg(long, value_delimiter = ',')]
+    w_kl: Vec<f64>,
+    /// SAC-ImKL's w_H (entropy) values, separated by commas.
+    #[arg(long, value_delimiter = ',')]
+    w_entropy: Vec<f64>,
+    /// SAC-ExKL's KL weights α, separated by commas.
+    #[arg(long, value_delimiter = ',')]
+    kl: Vec<f64>,
+    /// Number of seeds (0, 1, …, N−1).
+    #[arg(long, default_value_t = 3)]
+    seeds: u64,
+    /// Scene set each point is evaluated on.
+    #[arg(long, default_value = "heldout")]
+    scenes: String,
+    /// Use only the first N scenes of the set.
+    #[arg(long)]
+    count: Option<usize>,
+    /// Sweep directory: `points/` (one run per point), `sweep.json`, then the report.
+    #[arg(long)]
+    out: PathBuf,
+    #[command(flatten)]
+    model: ModelArgs,
 }
 
 #[derive(Args, Debug)]
@@ -77,7 +124,8 @@ struct ModelArgs {
 
 #[derive(Args, Debug)]
 struct TrainArgs {
-    /// Planners to train, separated by commas: `bc-perturb`, `bptt` (or `all` for both).
+    /// Planners to train, separated by commas: `bc-perturb`, `bptt`, `ppo`, `sac`, `sac-exkl`,
+    /// `sac-imkl` (or `all` for the six).
     #[arg(long)]
     planner: String,
     /// Seeds, separated by commas (e.g. `0,1,2`).
@@ -282,6 +330,8 @@ fn main() -> Result<()> {
         Command::Merge(args) => merge(args),
         Command::Train(args) => train(args, cache),
         Command::Export(args) => export_model(args),
+        Command::Sweep(args) => sweep(args, cache),
+        Command::Perf(args) => perf(args, cache),
     }
 }
 
@@ -342,11 +392,11 @@ fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
                 }
             }
         }
-        // A BPTT that starts from BC-perturb goes stale when that BC-perturb is trained again.
-        if profile.bptt_from_bc && learned.contains(&learned::Method::Bptt) {
-            for seed in jobs.iter().filter(|j| j.0 == learned::Method::BcPerturb).map(|j| j.1).collect::<Vec<_>>() {
-                if !jobs.contains(&(learned::Method::Bptt, seed)) {
-                    jobs.push((learned::Method::Bptt, seed));
+        // A planner that starts from BC-perturb goes stale when that BC-perturb is trained again.
+        for seed in jobs.iter().filter(|j| j.0 == learned::Method::BcPerturb).map(|j| j.1).collect::<Vec<_>>() {
+            for &m in learned.iter().filter(|m| m.starts_from_bc(&profile)) {
+                if !jobs.contains(&(m, seed)) {
+                    jobs.push((m, seed));
                 }
             }
         }
@@ -467,13 +517,14 @@ fn export_model(a: ExportModelArgs) -> Result<()> {
 fn train(a: TrainArgs, cache: PathBuf) -> Result<()> {
     let profile = learned::Profile::named(&a.model.profile)?;
     let methods: Vec<learned::Method> = if a.planner == "all" {
-        vec![learned::Method::BcPerturb, learned::Method::Bptt]
+        learned::METHODS.to_vec()
     } else {
         a.planner
             .split(',')
             .map(|n| {
-                learned::Method::from_name(n.trim())
-                    .with_context(|| format!("--planner {n}: `bench train` trains bc-perturb and bptt"))
+                learned::Method::from_name(n.trim()).with_context(|| {
+                    format!("--planner {n}: `bench train` trains {}", learned::METHODS.map(|m| m.name()).join(", "))
+                })
             })
             .collect::<Result<_>>()?
     };
@@ -506,21 +557,23 @@ fn train_jobs(jobs: &[(learned::Method, u64)], profile: &learned::Profile, m: &M
         return Ok(());
     }
     let device = learned::parse_device(&m.device).map_err(anyhow::Error::msg)?;
-    // BPTT may start from BC-perturb of its seed: train that first when it is not ready.
+    // BPTT and the RL planners may start from BC-perturb of their seed: train that first when
+    // it is not ready.
     let mut jobs = jobs.to_vec();
-    if profile.bptt_from_bc {
-        for &(method, seed) in jobs.clone().iter() {
-            let bc = (learned::Method::BcPerturb, seed);
-            if method == learned::Method::Bptt
-                && !jobs.contains(&bc)
-                && learned::checkpoint::status(&m.models, learned::Method::BcPerturb, profile, seed).is_err()
-            {
-                println!("bptt seed {seed} starts from bc-perturb seed {seed}, which is not ready; training it first");
-                jobs.push(bc);
-            }
+    for &(method, seed) in jobs.clone().iter() {
+        let bc = (learned::Method::BcPerturb, seed);
+        if method.starts_from_bc(profile)
+            && !jobs.contains(&bc)
+            && learned::checkpoint::status(&m.models, learned::Method::BcPerturb, profile, seed).is_err()
+        {
+            println!(
+                "{} seed {seed} starts from bc-perturb seed {seed}, which is not ready; training it first",
+                method.name()
+            );
+            jobs.push(bc);
         }
-        jobs.sort_by_key(|&(method, seed)| (method == learned::Method::Bptt, seed));
     }
+    jobs.sort_by_key(|&(method, seed)| (method.starts_from_bc(profile), seed));
     eprintln!(
         "loading {} training scenes ({}) ...",
         profile.train_scenes + profile.val_scenes,
@@ -548,15 +601,121 @@ fn train_jobs(jobs: &[(learned::Method, u64)], profile: &learned::Profile, m: &M
             })?;
         bar.finish_and_clear();
         let curve = &manifest.curve;
+        let (first, last) = (curve.first(), curve.last());
+        let progress = match (first.and_then(|p| p.closed_loop.as_ref()), last.and_then(|p| p.closed_loop.as_ref())) {
+            (Some(a), Some(b)) => format!(
+                "validation ({} scenes, closed loop): failures {} -> {}, colliding frames {} -> {}, mean return {:.0} -> {:.0}",
+                b.scenes, a.failures, b.failures, a.collision_frames, b.collision_frames, a.mean_return, b.mean_return
+            ),
+            _ => format!(
+                "validation loss {:.4} -> {:.4}",
+                first.map_or(f64::NAN, |p| p.val_loss),
+                last.map_or(f64::NAN, |p| p.val_loss)
+            ),
+        };
         println!(
-            "{} seed {seed}: {} steps in {:.0} s, {:.0} samples/s; validation loss {:.4} -> {:.4}; {}",
+            "{} seed {seed}: {} steps in {:.0} s, {:.0} samples/s; {progress}; {}",
             method.name(),
             manifest.steps,
             manifest.train_seconds,
             manifest.samples_per_s,
-            curve.first().map_or(f64::NAN, |p| p.val_loss),
-            curve.last().map_or(f64::NAN, |p| p.val_loss),
             learned::checkpoint::paths(&m.models, method.name(), &profile.name, seed).0.display()
+        );
+    }
+    Ok(())
+}
+
+/// `bench sweep`: each point is a profile with overrides (`cpu+w_entropy=0.7+w_kl=0.3`), whose
+/// checkpoints `bench run` trains first, run into `DIR/points/{point}`; then `DIR/sweep.json`
+/// and the sweep's report.
+fn sweep(a: SweepArgs, cache: PathBuf) -> Result<()> {
+    let base = learned::Profile::named(&a.model.profile)?;
+    if base.name.contains('+') {
+        bail!("--profile {}: give the base profile; the sweep adds the overrides", base.name);
+    }
+    let (axes, x): (Vec<(&str, &[f64])>, &str) = match a.planner.as_str() {
+        "sac-imkl" => {
+            if !a.kl.is_empty() {
+                bail!("--kl is SAC-ExKL's; sac-imkl sweeps --w-kl and --w-entropy");
+            }
+            let x = if a.w_kl.len() > 1 || a.w_entropy.len() <= 1 { "w_kl" } else { "w_entropy" };
+            (vec![("w_entropy", &a.w_entropy[..]), ("w_kl", &a.w_kl[..])], x)
+        }
+        "sac-exkl" => {
+            if !a.w_kl.is_empty() || !a.w_entropy.is_empty() {
+                bail!("--w-kl and --w-entropy are SAC-ImKL's; sac-exkl sweeps --kl");
+            }
+            (vec![("kl", &a.kl[..])], "kl")
+        }
+        other => bail!("--planner {other}: `bench sweep` sweeps sac-imkl or sac-exkl"),
+    };
+    // The grid: every combination of the given values (an axis left out keeps the profile's).
+    let mut points: Vec<Vec<(&str, f64)>> = vec![vec![]];
+    for (key, values) in axes.iter().filter(|(_, v)| !v.is_empty()) {
+        points = points
+            .into_iter()
+            .flat_map(|p| values.iter().map(move |v| [p.clone(), vec![(*key, *v)]].concat()))
+            .collect();
+    }
+    if points.iter().all(Vec::is_empty) {
+        bail!("no values to sweep: give e.g. --w-kl 0,0.1,0.3 (sac-imkl) or --kl 0,0.3,1 (sac-exkl)");
+    }
+    let mut index = reports::sweep::Sweep { planner: a.planner.clone(), x: x.to_string(), points: Vec::new() };
+    for (k, point) in points.iter().enumerate() {
+        let label: Vec<String> = point.iter().map(|(key, v)| format!("{key}={v}")).collect();
+        let profile = format!("{}+{}", base.name, label.join("+"));
+        let run_dir = PathBuf::from("points").join(label.join(","));
+        println!("== point {}/{}: {} ({profile})", k + 1, points.len(), label.join(", "));
+        run(
+            RunArgs {
+                planners: a.planner.clone(),
+                seeds: a.seeds,
+                scenes: a.scenes.clone(),
+                count: a.count,
+                out: a.out.join(&run_dir),
+                kinematics: "default".into(),
+                step_budget_s: 10.0,
+                scene_block: harness::shard::DEFAULT_SCENE_BLOCK,
+                shard: None,
+                shards: None,
+                model: ModelArgs { profile: profile.clone(), ..a.model.clone() },
+            },
+            cache.clone(),
+        )?;
+        index.points.push(reports::sweep::SweepPoint {
+            params: point.iter().map(|(key, v)| (key.to_string(), *v)).collect(),
+            profile,
+            run: run_dir,
+        });
+    }
+    let path = a.out.join("sweep.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&index)?)
+        .with_context(|| format!("writing {}", path.display()))?;
+    report(&a.out)
+}
+
+/// `bench perf`: the three throughput layers of [`learned::perf`] at the current thread count.
+fn perf(a: PerfArgs, cache: PathBuf) -> Result<()> {
+    let set = named_set(&a.scenes, a.count, Some(cache))?;
+    let scenes = set.load_all()?;
+    if scenes.is_empty() {
+        bail!("the scene set {} is empty", set.name());
+    }
+    let r = learned::perf::measure(&scenes);
+    if a.json {
+        println!("{}", serde_json::to_string(&r)?);
+    } else {
+        println!(
+            "{} scenes, {} scene-steps, {} thread(s) of {} core(s):\n  simulation        {:>12.0} steps/s ({:.0} per thread)\n  + observations    {:>12.0} steps/s ({:.0} per thread)\n  + cpu backbone    {:>12.0} steps/s",
+            r.scenes,
+            r.scene_steps,
+            r.threads,
+            r.cores,
+            r.sim_steps_per_s,
+            r.sim_steps_per_s_per_thread,
+            r.obs_steps_per_s,
+            r.obs_steps_per_s_per_thread,
+            r.inference_steps_per_s
         );
     }
     Ok(())

@@ -39,6 +39,7 @@ fn every_subcommand_has_help() {
         vec!["report", "--help"],
         vec!["train", "--help"],
         vec!["export", "--help"],
+        vec!["sweep", "--help"],
     ] {
         let text = ok(&args, cache.path());
         assert!(text.contains("Usage"), "{args:?}: {text}");
@@ -47,10 +48,10 @@ fn every_subcommand_has_help() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--set heldout|train"));
     // A planner that is not available fails at once and leaves no run directory behind.
-    let run_dir = cache.path().join("all");
-    let out = bench(&["run", "--planners", "all", "--out", run_dir.to_str().unwrap()], cache.path());
+    let run_dir = cache.path().join("nosuch");
+    let out = bench(&["run", "--planners", "idm,nosuch", "--out", run_dir.to_str().unwrap()], cache.path());
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("not in this build yet"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown planner"));
     assert!(!run_dir.exists());
 }
 
@@ -515,7 +516,7 @@ fn learned_planners_train_first_then_run_report_and_export() {
             &[
                 "run",
                 "--planners",
-                "idm,bc-perturb,bptt",
+                "idm,all",
                 "--profile",
                 "smoke",
                 "--models",
@@ -531,7 +532,7 @@ fn learned_planners_train_first_then_run_report_and_export() {
         )
     };
     let text = run(out_s);
-    for planner in ["bc-perturb", "bptt"] {
+    for planner in ["bc-perturb", "bptt", "ppo", "sac", "sac-exkl", "sac-imkl"] {
         for seed in 0..2 {
             let said = format!("{planner} seed {seed} (smoke profile): no checkpoint yet; training it first");
             assert!(text.contains(&said), "{text}");
@@ -540,10 +541,9 @@ fn learned_planners_train_first_then_run_report_and_export() {
         }
     }
     let tables = std::fs::read_to_string(out.join("tables.md")).unwrap();
-    assert!(
-        tables.lines().any(|l| l.starts_with("| bc-perturb")) && tables.lines().any(|l| l.starts_with("| bptt")),
-        "{tables}"
-    );
+    for planner in ["bc-perturb", "bptt", "ppo", "sac", "sac-exkl", "sac-imkl"] {
+        assert!(tables.lines().any(|l| l.starts_with(&format!("| {planner} "))), "{planner} row missing: {tables}");
+    }
     assert!(out.join("plots/training.svg").exists() && out.join("plots/training.png").exists());
     let manifest: Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
     let sha = manifest["checkpoints"]["bc-perturb"]["1"]["weights_sha256"].as_str().unwrap();
@@ -628,4 +628,47 @@ fn learned_planners_train_first_then_run_report_and_export() {
     assert!(!refused.status.success());
     let stderr = String::from_utf8_lossy(&refused.stderr);
     assert!(stderr.contains("bc-perturb seed 0 from another checkpoint"), "{stderr}");
+}
+
+#[test]
+fn a_sweep_trains_and_runs_each_point_then_reports_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let (models, out) = (dir.path().join("models"), dir.path().join("sweep"));
+    let args = |extra: &[&'static str]| {
+        let mut v: Vec<String> =
+            ["sweep", "--planner", "sac-exkl", "--seeds", "2", "--count", "1", "--profile", "smoke"]
+                .iter()
+                .map(|s| s.to_string())
+                .collect();
+        v.extend(["--models".into(), models.to_str().unwrap().into(), "--out".into(), out.to_str().unwrap().into()]);
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+    let wrong = args(&["--w-kl", "0.3"]);
+    let refused = bench(&wrong.iter().map(String::as_str).collect::<Vec<_>>(), dir.path());
+    assert!(!refused.status.success());
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("sac-exkl sweeps --kl"));
+    let good = args(&["--kl", "0,1"]);
+    ok(&good.iter().map(String::as_str).collect::<Vec<_>>(), dir.path());
+    for kl in ["0", "1"] {
+        for seed in 0..2 {
+            assert!(models.join(format!("sac-exkl-smoke+kl={kl}-seed{seed}.safetensors")).exists());
+        }
+        let manifest = std::fs::read_to_string(models.join(format!("sac-exkl-smoke+kl={kl}-seed0.json"))).unwrap();
+        let m: Value = serde_json::from_str(&manifest).unwrap();
+        assert_eq!(m["config"]["rl"]["exkl_alpha"].as_f64(), Some(kl.parse().unwrap()));
+        assert!(out.join(format!("points/kl={kl}/summary.json")).exists());
+    }
+    // Both points started from the same BC-perturb checkpoints (trained once, under the base name).
+    assert!(models.join("bc-perturb-smoke-seed0.safetensors").exists());
+    let index: Value = serde_json::from_str(&std::fs::read_to_string(out.join("sweep.json")).unwrap()).unwrap();
+    assert_eq!(index["points"].as_array().unwrap().len(), 2);
+    assert_eq!(index["x"], "kl");
+    let table = std::fs::read_to_string(out.join("sweep.md")).unwrap();
+    assert_eq!(table.lines().filter(|l| l.starts_with("| 0 |") || l.starts_with("| 1 |")).count(), 2, "{table}");
+    assert!(out.join("plots/sweep.svg").exists() && out.join("plots/sweep.png").exists());
+    // `bench report` on the sweep directory writes the sweep's report again.
+    std::fs::remove_file(out.join("sweep.md")).unwrap();
+    ok(&["report", out.to_str().unwrap()], dir.path());
+    assert!(out.join("sweep.md").exists());
 }

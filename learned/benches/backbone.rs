@@ -1,4 +1,4 @@
-//! Backbone forward passes at batch 1 and 100 (the cpu profile's sizes and the paper's), and
+//! Backbone forward passes at batch 1, 16 and 100 (the cpu profile's sizes and the paper's), and
 //! observation building, on held-out scenes. `cargo bench -p learned --bench backbone`.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
@@ -27,7 +27,7 @@ fn bench(c: &mut Criterion) {
     for (name, config) in configs {
         let vs = nn::VarStore::new(Device::Cpu);
         let net = Backbone::new(&vs.root(), config);
-        for n in [1usize, 100] {
+        for n in [1usize, 16, 100] {
             let batch = ObservationBatch::build(&inputs(&scenes, n));
             let (p, a, t) = observation_tensors(&batch, Device::Cpu);
             g.bench_function(BenchmarkId::new(name, n), |b| {

@@ -65,8 +65,11 @@ pub fn stem(planner: &str, profile: &str, seed: u64) -> String {
     format!("{planner}-{profile}-seed{seed}")
 }
 
-/// Paths of the weights and the manifest of a checkpoint in `dir`.
+/// Paths of the weights and the manifest of a checkpoint in `dir`. Imitation planners use the
+/// base profile's name (`cpu` for `cpu+w_kl=0.3`): overrides change only the RL planners.
 pub fn paths(dir: &Path, planner: &str, profile: &str, seed: u64) -> (PathBuf, PathBuf) {
+    let imitation = Method::from_name(planner).is_some_and(|m| !m.is_rl());
+    let profile = if imitation { profile.split('+').next().unwrap_or(profile) } else { profile };
     let s = stem(planner, profile, seed);
     (dir.join(format!("{s}.safetensors")), dir.join(format!("{s}.json")))
 }
@@ -78,11 +81,24 @@ fn sha256_file(path: &Path) -> Result<String, TrainError> {
 
 /// Writes weights and manifest (each atomically: a temporary file, then a rename). The
 /// manifest's `weights_sha256` is filled in here.
-pub fn save(dir: &Path, vs: &nn::VarStore, mut manifest: Manifest) -> Result<Manifest, TrainError> {
+pub fn save(dir: &Path, vs: &nn::VarStore, manifest: Manifest) -> Result<Manifest, TrainError> {
+    save_with(dir, manifest, |tmp| vs.save(tmp))
+}
+
+/// [`save`] for named tensors (the RL planners keep several parameter stores in one file).
+pub fn save_tensors(dir: &Path, tensors: &[(String, tch::Tensor)], manifest: Manifest) -> Result<Manifest, TrainError> {
+    save_with(dir, manifest, |tmp| tch::Tensor::write_safetensors(tensors, tmp))
+}
+
+fn save_with(
+    dir: &Path,
+    mut manifest: Manifest,
+    write: impl FnOnce(&Path) -> Result<(), tch::TchError>,
+) -> Result<Manifest, TrainError> {
     std::fs::create_dir_all(dir).map_err(|e| TrainError::io(dir, e))?;
     let (weights, json) = paths(dir, &manifest.planner, &manifest.profile, manifest.seed);
     let tmp = weights.with_extension("tmp.safetensors");
-    vs.save(&tmp).map_err(|e| TrainError::Torch(format!("{}: {e}", tmp.display())))?;
+    write(&tmp).map_err(|e| TrainError::Torch(format!("{}: {e}", tmp.display())))?;
     manifest.weights_sha256 = sha256_file(&tmp)?;
     std::fs::rename(&tmp, &weights).map_err(|e| TrainError::io(&weights, e))?;
     let tmp = json.with_extension("json.tmp");
@@ -149,6 +165,12 @@ pub fn load(dir: &Path, planner: &str, profile: &str, seed: u64, device: Device)
     }
     let method = Method::from_name(planner)
         .ok_or_else(|| TrainError::Checkpoint { path: json.clone(), reason: format!("unknown planner {planner}") })?;
+    if method.is_rl() {
+        return Err(TrainError::Checkpoint {
+            path: json,
+            reason: format!("{planner} is an RL planner (backbone and actor): load it with rl::RlPolicy"),
+        });
+    }
     let mut vs = nn::VarStore::new(device);
     let net = Backbone::new(&vs.root(), manifest.config.backbone_for(method));
     vs.load(&weights).map_err(|e| TrainError::Checkpoint { path: weights.clone(), reason: e.to_string() })?;
@@ -200,17 +222,42 @@ pub fn train_and_save(
     device: Device,
     on_event: impl FnMut(crate::train::TrainEvent<'_>),
 ) -> Result<Manifest, TrainError> {
-    let init = if method == Method::Bptt && profile.bptt_from_bc {
+    let init = if method.starts_from_bc(profile) {
         Some(load_usable(dir, Method::BcPerturb, profile, seed, device).map_err(|why| TrainError::Checkpoint {
             path: paths(dir, "bc-perturb", &profile.name, seed).1,
             reason: format!(
-                "BPTT of the {} profile starts from bc-perturb seed {seed}, which is not ready: {why}",
+                "{} of the {} profile starts from bc-perturb seed {seed}, which is not ready: {why}",
+                method.name(),
                 profile.name
             ),
         })?)
     } else {
         None
     };
+    let mut manifest = Manifest {
+        planner: method.name().into(),
+        profile: if method.is_rl() { profile.name.clone() } else { profile.base_name().to_string() },
+        seed,
+        steps: profile.settings(method).steps,
+        data: data.description.clone(),
+        data_hash: data.hash.clone(),
+        config_hash: profile.config_hash(method),
+        config: profile.clone(),
+        differences_from_paper: profile.differences(),
+        code_version: code_version(),
+        weights_sha256: String::new(),
+        train_seconds: 0.0,
+        samples_per_s: 0.0,
+        device: format!("{device:?}"),
+        curve: Vec::new(),
+        initialised_from: init.as_ref().map(|l| l.manifest.weights_sha256.clone()),
+    };
+    if method.is_rl() {
+        let bc = init.as_ref().expect("RL planners start from BC-perturb");
+        let t = crate::rl::train(method, profile, seed, &data.train, &data.val, device, bc, on_event)?;
+        (manifest.train_seconds, manifest.samples_per_s, manifest.curve) = (t.seconds, t.samples_per_s, t.curve);
+        return save_tensors(dir, &t.tensors, manifest);
+    }
     let t = crate::train::train(
         method,
         profile,
@@ -221,24 +268,7 @@ pub fn train_and_save(
         init.as_ref().map(|l| &l.vs),
         on_event,
     )?;
-    let manifest = Manifest {
-        planner: method.name().into(),
-        profile: profile.name.clone(),
-        seed,
-        steps: profile.settings(method).steps,
-        data: data.description.clone(),
-        data_hash: data.hash.clone(),
-        config_hash: profile.config_hash(method),
-        config: profile.clone(),
-        differences_from_paper: profile.differences(),
-        code_version: code_version(),
-        weights_sha256: String::new(),
-        train_seconds: t.seconds,
-        samples_per_s: t.samples_per_s,
-        device: format!("{device:?}"),
-        curve: t.curve,
-        initialised_from: init.map(|l| l.manifest.weights_sha256),
-    };
+    (manifest.train_seconds, manifest.samples_per_s, manifest.curve) = (t.seconds, t.samples_per_s, t.curve);
     save(dir, &t.vs, manifest)
 }
 
@@ -258,6 +288,12 @@ fn manifest_problem(dir: &Path, m: &Manifest, method: Method, profile: &Profile)
 /// Whether the checkpoint of (`method`, `profile`, `seed`) in `dir` can be used; the reason
 /// when it cannot (missing, stale, damaged).
 pub fn status(dir: &Path, method: Method, profile: &Profile, seed: u64) -> Result<(), String> {
+    read_checked(dir, method, profile, seed).map(|_| ())
+}
+
+/// The weights file and manifest of (`method`, `profile`, `seed`) if the checkpoint can be used
+/// (as [`status`] says); the weights are hashed here, so read them right after.
+pub fn read_checked(dir: &Path, method: Method, profile: &Profile, seed: u64) -> Result<(PathBuf, Manifest), String> {
     let m = read_manifest(dir, method.name(), &profile.name, seed)
         .map_err(|e| e.to_string())?
         .ok_or_else(|| "no checkpoint yet".to_string())?;
@@ -266,7 +302,7 @@ pub fn status(dir: &Path, method: Method, profile: &Profile, seed: u64) -> Resul
     }
     let (weights, _) = paths(dir, method.name(), &profile.name, seed);
     match sha256_file(&weights) {
-        Ok(sha) if sha == m.weights_sha256 => Ok(()),
+        Ok(sha) if sha == m.weights_sha256 => Ok((weights, m)),
         Ok(_) => Err("its weights file does not match its manifest".into()),
         Err(e) => Err(e.to_string()),
     }

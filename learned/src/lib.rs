@@ -10,15 +10,17 @@
 pub mod checkpoint;
 pub mod model;
 pub mod observation;
+pub mod perf;
 pub mod planner;
 pub mod profile;
+pub mod rl;
 pub mod rl_losses;
 pub mod samples;
 pub mod torchscript;
 pub mod train;
 
 pub use planner::LearnedPlanner;
-pub use profile::{Method, Profile};
+pub use profile::{Method, Profile, METHODS};
 pub use tch;
 pub use torchscript::TorchScriptPlanner;
 

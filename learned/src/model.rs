@@ -205,8 +205,13 @@ impl Backbone {
 
     /// The raw head output `[B, future_steps, 3]`: normalised x, y and yaw per future step.
     pub fn forward(&self, points: &Tensor, avail: &Tensor, types: &Tensor) -> Tensor {
-        let f = self.features(points, avail, types);
-        self.head.forward(&f).view([-1, self.config.future_steps, 3])
+        self.head_output(&self.features(points, avail, types))
+    }
+
+    /// The trajectory head on features from [`Backbone::features`]: `[B, future_steps, 3]`.
+    /// The RL planners read the features and BC-perturb's plan from one pass of the backbone.
+    pub fn head_output(&self, features: &Tensor) -> Tensor {
+        self.head.forward(features).view([-1, self.config.future_steps, 3])
     }
 }
 

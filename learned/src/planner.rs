@@ -13,13 +13,22 @@ use crate::observation::{ObsInput, ObservationBatch};
 use crate::profile::{Method, Profile};
 use crate::train::{decode_open_loop, decode_unroll_step};
 
-/// A trained BC-perturb or BPTT network; each seed of a run uses the checkpoint of that seed.
+/// A checkpoint loaded for planning.
+enum Net {
+    /// BC-perturb or BPTT: a trajectory network.
+    Imitation(Box<Loaded>),
+    /// An RL planner: frozen backbone and actor.
+    Rl(Box<crate::rl::RlPolicy>),
+}
+
+/// A trained planner of this crate (any [`Method`]); each seed of a run uses the checkpoint of
+/// that seed.
 pub struct LearnedPlanner {
     method: Method,
     models: PathBuf,
     profile: String,
     device: Device,
-    loaded: HashMap<u64, Loaded>,
+    loaded: HashMap<u64, Net>,
     current: Option<u64>,
 }
 
@@ -83,7 +92,14 @@ impl Planner for LearnedPlanner {
         if !self.loaded.contains_key(&seed) {
             let unavailable = |reason: String| PlannerError::Unavailable { name: self.method.name().into(), reason };
             let profile = Profile::named(&self.profile).map_err(|e| unavailable(e.to_string()))?;
-            let l = checkpoint::load_usable(&self.models, self.method, &profile, seed, self.device).map_err(|why| {
+            let loaded = if self.method.is_rl() {
+                crate::rl::RlPolicy::load_usable(&self.models, self.method, &profile, seed, self.device)
+                    .map(|(p, _)| Net::Rl(Box::new(p)))
+            } else {
+                checkpoint::load_usable(&self.models, self.method, &profile, seed, self.device)
+                    .map(|l| Net::Imitation(Box::new(l)))
+            };
+            let l = loaded.map_err(|why| {
                 unavailable(format!(
                     "checkpoint for seed {seed}, profile {}, in {}: {why}; run `bench train --planner {} --seeds {seed} --profile {} --models {}`",
                     self.profile,
@@ -101,7 +117,11 @@ impl Planner for LearnedPlanner {
 
     fn plan(&mut self, views: &[EgoView<'_>]) -> Result<Vec<Plan>, PlannerError> {
         let seed = self.current.ok_or_else(|| self.fail("plan before reset"))?;
-        let net = &self.loaded[&seed].net;
+        let net = match self.loaded.get_mut(&seed) {
+            Some(Net::Imitation(l)) => &l.net,
+            Some(Net::Rl(policy)) => return policy.plan(views),
+            None => return Err(self.fail("plan before reset")),
+        };
         let inputs: Vec<ObsInput<'_>> = views.iter().map(ObsInput::from_view).collect();
         let obs = ObservationBatch::build(&inputs);
         let (p, a, t) = observation_tensors(&obs, self.device);
@@ -110,6 +130,7 @@ impl Planner for LearnedPlanner {
             match self.method {
                 Method::BcPerturb => bc_execution(&decode_open_loop(&out)),
                 Method::Bptt => decode_unroll_step(&out),
+                rl => unreachable!("{} plans through its policy", rl.name()),
             }
         });
         trajectories(&decoded).map_err(|e| self.fail(e))

@@ -13,8 +13,8 @@ use crate::model::BackboneConfig;
 use crate::samples::Perturbation;
 use crate::TrainError;
 
-/// The imitation planners this crate trains.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// The planners this crate trains: two by imitation, four by reinforcement learning.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Method {
     /// Open-loop behaviour cloning of 12 future poses with a perturbed ego history.
@@ -22,7 +22,19 @@ pub enum Method {
     /// Urban Driver's closed-loop imitation: unrolled through the step model, back-propagated
     /// through time.
     Bptt,
+    /// PPO: on-policy, clipped surrogate, GAE.
+    Ppo,
+    /// Soft actor-critic with automatic entropy tuning.
+    Sac,
+    /// SAC with the explicit KL to π0 subtracted from the reward.
+    SacExkl,
+    /// SAC with the implicit entropy-KL control of the SoftCTRL paper (in the critic target).
+    SacImkl,
 }
+
+/// Every method, in table order.
+pub const METHODS: [Method; 6] =
+    [Method::BcPerturb, Method::Bptt, Method::Ppo, Method::Sac, Method::SacExkl, Method::SacImkl];
 
 impl Method {
     /// The registry name.
@@ -30,23 +42,36 @@ impl Method {
         match self {
             Method::BcPerturb => "bc-perturb",
             Method::Bptt => "bptt",
+            Method::Ppo => "ppo",
+            Method::Sac => "sac",
+            Method::SacExkl => "sac-exkl",
+            Method::SacImkl => "sac-imkl",
         }
     }
 
     /// The method of a registry name.
     pub fn from_name(name: &str) -> Option<Self> {
-        match name {
-            "bc-perturb" => Some(Method::BcPerturb),
-            "bptt" => Some(Method::Bptt),
-            _ => None,
-        }
+        METHODS.into_iter().find(|m| m.name() == name)
     }
 
-    /// Future poses the network outputs: 12 for BC (the paper's T), 1 per unroll step for BPTT.
+    /// Whether it is one of the RL planners.
+    pub fn is_rl(self) -> bool {
+        !matches!(self, Method::BcPerturb | Method::Bptt)
+    }
+
+    /// Whether its training starts from the BC-perturb checkpoint of its seed under `profile`
+    /// (every RL planner; BPTT where [`Profile::bptt_from_bc`]). Such a checkpoint goes stale
+    /// when that BC-perturb is trained again.
+    pub fn starts_from_bc(self, profile: &Profile) -> bool {
+        self.is_rl() || (self == Method::Bptt && profile.bptt_from_bc)
+    }
+
+    /// Future poses the network outputs: 12 for BC (the paper's T), 1 per unroll step for BPTT;
+    /// the RL planners read BC-perturb's network.
     pub fn head_steps(self, horizon: usize) -> i64 {
         match self {
-            Method::BcPerturb => horizon as i64,
             Method::Bptt => 1,
+            _ => horizon as i64,
         }
     }
 }
@@ -62,6 +87,125 @@ pub struct MethodSettings {
     pub lr: f64,
     /// Learning rate at the last step.
     pub lr_end: f64,
+}
+
+/// How the RL planners are trained (DriverGym-style episodes on the harness's simulator).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RlConfig {
+    /// Episodes stepped together.
+    pub envs: usize,
+    /// Steps per episode (DriverGym's 32).
+    pub episode_steps: usize,
+    /// Discount γ (the paper's 0.8).
+    pub gamma: f64,
+    /// Width of the two hidden layers of actor and critic heads.
+    pub hidden: i64,
+    /// ln σ0 of π0 on both action axes (the paper's −1.5).
+    pub log_std0: f64,
+    /// The actor's mean is π0's plus a learned correction that starts at zero (and its ln σ
+    /// starts at ln σ0), so that training starts from BC-perturb's behaviour; otherwise the
+    /// actor head starts from random weights on the BC backbone, as in the paper.
+    pub residual_actor: bool,
+    /// Replay buffer capacity, transitions.
+    pub buffer: usize,
+    /// Transitions collected before the first update.
+    pub learning_starts: usize,
+    /// Transitions sampled for training per transition collected (RLlib's training intensity).
+    pub training_intensity: usize,
+    /// Samples per SAC update.
+    pub batch: usize,
+    /// Target-network averaging ρ: t ← ρ·t + (1 − ρ)·online (the paper's 0.995).
+    pub polyak: f64,
+    /// Target entropy of automatic entropy tuning (−|A| = −2).
+    pub target_entropy: f64,
+    /// Initial entropy temperature of SAC and SAC-ExKL.
+    pub initial_temperature: f64,
+    /// SAC-ExKL's weight α of KL(π ‖ π0) in the reward (the paper's 0.3).
+    pub exkl_alpha: f64,
+    /// SAC-ImKL's total temperature τ (the paper's 1.2).
+    pub imkl_tau: f64,
+    /// SAC-ImKL's KL share α (the paper's 0.4): w_KL = α·τ, w_H = (1 − α)·τ.
+    pub imkl_alpha: f64,
+    /// Lower bound l0 of ln π0 in SAC-ImKL's target, bounded to [l0, 0] as Munchausen RL and the
+    /// authors' code do; `None` for the paper's formula as written.
+    pub imkl_log_pi0_clip: Option<f64>,
+    /// PPO: passes over each rollout.
+    pub ppo_epochs: usize,
+    /// PPO: samples per minibatch.
+    pub ppo_minibatch: usize,
+    /// PPO: clip ε of the ratio.
+    pub ppo_clip: f64,
+    /// PPO: GAE's λ.
+    pub gae_lambda: f64,
+    /// PPO: weight of the value loss.
+    pub value_weight: f64,
+    /// Environment steps between closed-loop validation points of the training curve.
+    pub eval_every: usize,
+    /// Validation scenes (the profile's, training distribution) simulated whole at each point.
+    pub eval_scenes: usize,
+    /// PPO's training (steps = environment transitions).
+    pub ppo: MethodSettings,
+    /// SAC's.
+    pub sac: MethodSettings,
+    /// SAC-ExKL's.
+    pub sac_exkl: MethodSettings,
+    /// SAC-ImKL's.
+    pub sac_imkl: MethodSettings,
+}
+
+impl RlConfig {
+    /// The paper's hyper-parameters, with `steps` transitions for the KL variants, 1.5× for SAC
+    /// and 30× for PPO, and learning rate `lr` decaying linearly to lr/10.
+    fn with_steps(kl_steps: usize, lr: f64) -> Self {
+        let s = |steps| MethodSettings { steps, batch: 256, lr, lr_end: lr / 10.0 };
+        RlConfig {
+            envs: 16,
+            episode_steps: 32,
+            gamma: 0.8,
+            hidden: 256,
+            log_std0: -1.5,
+            residual_actor: false,
+            buffer: 100_000,
+            learning_starts: 1024,
+            training_intensity: 32,
+            batch: 256,
+            polyak: 0.995,
+            target_entropy: -2.0,
+            initial_temperature: 1.0,
+            exkl_alpha: 0.3,
+            imkl_tau: 1.2,
+            imkl_alpha: 0.4,
+            imkl_log_pi0_clip: None,
+            ppo_epochs: 4,
+            ppo_minibatch: 256,
+            ppo_clip: 0.1,
+            gae_lambda: 0.95,
+            value_weight: 0.5,
+            eval_every: kl_steps / 8,
+            eval_scenes: 10,
+            ppo: s(kl_steps * 30),
+            sac: s(kl_steps * 3 / 2),
+            sac_exkl: s(kl_steps),
+            sac_imkl: s(kl_steps),
+        }
+    }
+
+    /// The `cpu` profile's: the paper's settings but for the lengths and learning rate (see
+    /// [`Profile::differences`]).
+    pub fn cpu() -> Self {
+        let mut c = RlConfig::with_steps(60_000, 3e-4);
+        c.residual_actor = true;
+        c.ppo.steps = 300_000;
+        c.eval_every = 10_000;
+        c
+    }
+}
+
+impl Default for RlConfig {
+    /// The `cpu` profile's (for manifests written before the RL planners existed).
+    fn default() -> Self {
+        RlConfig::cpu()
+    }
 }
 
 /// A training profile.
@@ -93,11 +237,49 @@ pub struct Profile {
     /// first future step) instead of from scratch: closed-loop fine-tuning, so that a short CPU
     /// budget trains a usable BPTT. Urban Driver trains from scratch (`paper` does).
     pub bptt_from_bc: bool,
+    /// The RL planners.
+    #[serde(default)]
+    pub rl: RlConfig,
 }
 
 impl Profile {
-    /// The profile called `name`.
+    /// The profile called `name`: `smoke`, `cpu` or `paper`, optionally followed by overrides of
+    /// the RL coefficients, each `+key=value` (the points of `bench sweep`):
+    /// `w_entropy` and `w_kl` (SAC-ImKL's w_H and w_KL; the other keeps the base's), `kl`
+    /// (SAC-ExKL's α). E.g. `cpu+w_entropy=0.7+w_kl=0.3`. Imitation checkpoints are shared with
+    /// the base profile (the overrides do not touch them).
     pub fn named(name: &str) -> Result<Self, TrainError> {
+        let Some((base, overrides)) = name.split_once('+') else { return Self::base_named(name) };
+        let mut p = Self::base_named(base)?;
+        let (mut w_entropy, mut w_kl) = ((1.0 - p.rl.imkl_alpha) * p.rl.imkl_tau, p.rl.imkl_alpha * p.rl.imkl_tau);
+        for kv in overrides.split('+') {
+            let bad = || {
+                TrainError::Profile(format!("profile `{name}`: `{kv}` is not KEY=NUMBER (keys: w_entropy, w_kl, kl)"))
+            };
+            let (key, value) = kv.split_once('=').ok_or_else(bad)?;
+            let value: f64 = value.parse().map_err(|_| bad())?;
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(TrainError::Profile(format!("profile `{name}`: {key} must be a number ≥ 0")));
+            }
+            match key {
+                "w_entropy" => w_entropy = value,
+                "w_kl" => w_kl = value,
+                "kl" => p.rl.exkl_alpha = value,
+                _ => return Err(bad()),
+            }
+        }
+        p.rl.imkl_tau = w_entropy + w_kl;
+        p.rl.imkl_alpha = if p.rl.imkl_tau > 0.0 { w_kl / p.rl.imkl_tau } else { 0.0 };
+        p.name = name.to_string();
+        Ok(p)
+    }
+
+    /// The base profile's name: `name` up to its first `+` override.
+    pub fn base_name(&self) -> &str {
+        self.name.split('+').next().unwrap_or(&self.name)
+    }
+
+    fn base_named(name: &str) -> Result<Self, TrainError> {
         let base = |name: &str, backbone, train_scenes, bc, bptt| Profile {
             name: name.into(),
             backbone,
@@ -111,6 +293,7 @@ impl Profile {
             bc,
             bptt,
             bptt_from_bc: false,
+            rl: RlConfig::cpu(),
         };
         let settings = |steps, batch, lr, lr_end| MethodSettings { steps, batch, lr, lr_end };
         match name {
@@ -131,6 +314,21 @@ impl Profile {
                 );
                 p.val_samples = 64;
                 p.eval_every = 20;
+                let rl = &mut p.rl;
+                rl.envs = 4;
+                rl.episode_steps = 8;
+                rl.hidden = 32;
+                rl.buffer = 2_000;
+                rl.learning_starts = 64;
+                rl.batch = 32;
+                rl.ppo_minibatch = 32;
+                rl.eval_every = 150;
+                rl.eval_scenes = 1;
+                for (m, steps) in
+                    [(&mut rl.ppo, 512), (&mut rl.sac, 300), (&mut rl.sac_exkl, 300), (&mut rl.sac_imkl, 300)]
+                {
+                    *m = MethodSettings { steps, batch: 32, lr: 1e-3, lr_end: 1e-3 };
+                }
                 Ok(p)
             }
             "cpu" => {
@@ -152,13 +350,20 @@ impl Profile {
                 p.eval_every = 100;
                 Ok(p)
             }
-            "paper" => Ok(base(
-                "paper",
-                BackboneConfig::paper(12),
-                16_000,
-                settings(100_000, 64, 1e-3, 1e-4),
-                settings(100_000, 32, 1e-3, 1e-4),
-            )),
+            "paper" => {
+                let mut p = base(
+                    "paper",
+                    BackboneConfig::paper(12),
+                    16_000,
+                    settings(100_000, 64, 1e-3, 1e-4),
+                    settings(100_000, 32, 1e-3, 1e-4),
+                );
+                p.rl = RlConfig::with_steps(200_000, 3e-5);
+                p.rl.ppo.steps = 6_000_000;
+                p.rl.sac.steps = 300_000;
+                p.rl.eval_every = 10_000;
+                Ok(p)
+            }
             other => Err(TrainError::Profile(format!("unknown profile `{other}`; known: smoke, cpu, paper"))),
         }
     }
@@ -168,6 +373,10 @@ impl Profile {
         match method {
             Method::BcPerturb => &self.bc,
             Method::Bptt => &self.bptt,
+            Method::Ppo => &self.rl.ppo,
+            Method::Sac => &self.rl.sac,
+            Method::SacExkl => &self.rl.sac_exkl,
+            Method::SacImkl => &self.rl.sac_imkl,
         }
     }
 
@@ -178,7 +387,7 @@ impl Profile {
 
     /// SHA-256 of what decides the weights of `method`: the profile's sizes, data and settings.
     pub fn config_hash(&self, method: Method) -> String {
-        let v = serde_json::json!({
+        let mut v = serde_json::json!({
             "method": method,
             "backbone": self.backbone_for(method),
             "train_scenes": self.train_scenes,
@@ -189,14 +398,21 @@ impl Profile {
             "from_bc": method == Method::Bptt && self.bptt_from_bc,
             "code": crate::TRAINING_CODE_VERSION,
         });
+        if method.is_rl() {
+            v["rl"] = serde_json::to_value(&self.rl).expect("RL settings serialise");
+            v["rl_code"] = crate::rl::RL_CODE_VERSION.into();
+        }
         let digest = Sha256::digest(v.to_string().as_bytes());
         digest.iter().take(8).map(|b| format!("{b:02x}")).collect()
     }
 
     /// How this profile differs from the paper's setup, in words (printed into manifests).
     pub fn differences(&self) -> Vec<String> {
-        if self.name == "paper" {
-            return vec!["none in sizes; generated urban scenes instead of Lyft Level 5".into()];
+        if self.base_name() == "paper" {
+            return vec![
+                "none in sizes; generated urban scenes instead of Lyft Level 5".into(),
+                "RL planners: the BC-perturb backbone is frozen and shared by actor and critics (paper: SAC's actor and critics fine-tune their own copies)".into(),
+            ];
         }
         vec![
             format!(
@@ -215,6 +431,61 @@ impl Profile {
                 "BPTT starts from the BC-perturb checkpoint of its seed (Urban Driver: from scratch)".to_string()
             }),
         )
+        .chain([
+            format!(
+                "RL planners: {} environment steps for SAC-ExKL and SAC-ImKL, {} for SAC, {} for PPO (paper: 200K, 200K, 300K, 6M)",
+                self.rl.sac_exkl.steps, self.rl.sac.steps, self.rl.ppo.steps
+            ),
+            format!(
+                "RL planners: learning rate {:.0e} -> {:.0e} linear (paper: 3e-5 -> 3e-6)",
+                self.rl.sac.lr, self.rl.sac.lr_end
+            ),
+            "RL planners: the BC-perturb backbone of the seed is frozen and its features are shared by actor and critics (paper: SAC's actor and critics fine-tune their own copies)".into(),
+        ])
+        .chain(self.rl.residual_actor.then(|| {
+            "RL planners: the actor's mean is π0's plus a learned correction starting at zero, so training starts from BC-perturb's behaviour (paper: a fresh actor head)".to_string()
+        }))
         .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overrides_set_the_rl_coefficients_and_only_the_rl_hashes() {
+        let base = Profile::named("cpu").unwrap();
+        let p = Profile::named("cpu+w_entropy=0.7+w_kl=0.3").unwrap();
+        assert_eq!(p.name, "cpu+w_entropy=0.7+w_kl=0.3");
+        assert_eq!(p.base_name(), "cpu");
+        assert!((p.rl.imkl_tau - 1.0).abs() < 1e-12 && (p.rl.imkl_alpha - 0.3).abs() < 1e-12);
+        // One weight alone keeps the base's other weight (w_H = 0.6·1.2 = 0.72).
+        let q = Profile::named("cpu+w_kl=0").unwrap();
+        assert!((q.rl.imkl_tau - 0.72).abs() < 1e-12 && q.rl.imkl_alpha == 0.0);
+        assert_eq!(Profile::named("cpu+kl=1").unwrap().rl.exkl_alpha, 1.0);
+        for m in [Method::BcPerturb, Method::Bptt] {
+            assert_eq!(p.config_hash(m), base.config_hash(m), "{}", m.name());
+        }
+        assert_ne!(p.config_hash(Method::SacImkl), base.config_hash(Method::SacImkl));
+        for bad in ["cpu+w_kl", "cpu+w_kl=x", "cpu+tau=1", "cpu+kl=-1", "gpu+kl=1"] {
+            assert!(Profile::named(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn the_paper_profile_has_the_papers_rl_settings() {
+        let p = Profile::named("paper").unwrap().rl;
+        assert_eq!(
+            (p.sac_exkl.steps, p.sac_imkl.steps, p.sac.steps, p.ppo.steps),
+            (200_000, 200_000, 300_000, 6_000_000)
+        );
+        assert_eq!((p.gamma, p.batch, p.buffer, p.polyak), (0.8, 256, 100_000, 0.995));
+        assert_eq!((p.sac.lr, p.sac.lr_end), (3e-5, 3e-6));
+        assert_eq!((p.exkl_alpha, p.imkl_tau, p.imkl_alpha, p.log_std0), (0.3, 1.2, 0.4, -1.5));
+        assert!(!p.residual_actor);
+        for m in crate::METHODS {
+            assert_eq!(Method::from_name(m.name()), Some(m));
+        }
     }
 }

@@ -128,6 +128,7 @@ pub fn export(
                 crate::planner::bc_execution(&crate::train::decode_open_loop_with(&out, &scales))
             }
             crate::Method::Bptt => crate::train::decode_unroll_step(&out),
+            rl => unreachable!("{} is not exported (an RL planner outputs controls)", rl.name()),
         };
         vec![decoded]
     };

@@ -28,8 +28,12 @@ pub struct CurvePoint {
     pub train_loss: Option<f64>,
     /// Loss on the fixed validation batch.
     pub val_loss: f64,
-    /// Training samples per second since the previous point.
+    /// Training samples per second since the previous point (RL: environment transitions).
     pub samples_per_s: f64,
+    /// RL planners: the deterministic policy driving whole validation scenes in closed loop
+    /// (their `val_loss` is minus its mean return).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub closed_loop: Option<crate::rl::policy::ClosedLoopPoint>,
 }
 
 /// What a training run reports as it goes.
@@ -184,7 +188,7 @@ pub fn unroll_loss(net: &Backbone, batch: &UnrollBatch, discount: f64, device: D
     total / future as f64
 }
 
-fn lr_at(step: usize, steps: usize, lr: f64, lr_end: f64) -> f64 {
+pub(crate) fn lr_at(step: usize, steps: usize, lr: f64, lr_end: f64) -> f64 {
     if steps <= 1 {
         return lr;
     }
@@ -220,6 +224,7 @@ fn batch_loss(
             let b = unroll_batch(scenes, refs, profile.horizon);
             unroll_loss(net, &b, profile.discount, device)
         }
+        rl => unreachable!("{} trains in crate::rl", rl.name()),
     }
 }
 
@@ -259,7 +264,7 @@ pub fn train(
     mut on_event: impl FnMut(TrainEvent<'_>),
 ) -> Result<Trained, TrainError> {
     let settings = profile.settings(method).clone();
-    tch::manual_seed(mix_seed(&[seed, 0x7472_6169_6e]) as i64);
+    tch::manual_seed(mix_seed(&[seed, 0x0074_7261_696e]) as i64);
     let mut vs = nn::VarStore::new(device);
     let net = Backbone::new(&vs.root(), profile.backbone_for(method));
     if let Some(bc) = init {
@@ -287,7 +292,8 @@ pub fn train(
         })
     };
     let started = Instant::now();
-    let first = CurvePoint { step: 0, train_loss: None, val_loss: validate(&net), samples_per_s: 0.0 };
+    let first =
+        CurvePoint { step: 0, train_loss: None, val_loss: validate(&net), samples_per_s: 0.0, closed_loop: None };
     on_event(TrainEvent::Curve(&first));
     let mut curve = vec![first];
     let (mut since_loss, mut since_steps, mut since) = (0.0, 0usize, Instant::now());
@@ -309,6 +315,7 @@ pub fn train(
                 train_loss: Some(since_loss / since_steps as f64),
                 val_loss: validate(&net),
                 samples_per_s: (since_steps * settings.batch) as f64 / since.elapsed().as_secs_f64(),
+                closed_loop: None,
             };
             on_event(TrainEvent::Curve(&p));
             curve.push(p);

@@ -4,8 +4,8 @@
 //! Today: the rule baselines — `log-replay` (the calibration row: the log itself),
 //! `constant-velocity`, and `idm` (lane following with a leader, stopping for red lights); and
 //! `exec:COMMAND`, a planner in another process in any language ([`exec`]); the learned planners
-//! of the SoftCTRL paper (`all` = `bc-perturb`, `bptt`, `ppo`, `sac`, `sac-exkl`, `sac-imkl`), of
-//! which `bc-perturb` and `bptt` exist today (crate `learned`, checkpoints from `bench train`);
+//! of the SoftCTRL paper (`all` = `bc-perturb`, `bptt`, `ppo`, `sac`, `sac-exkl`, `sac-imkl`;
+//! crate `learned`, checkpoints from `bench train`);
 //! and `torchscript:PATH`, a TorchScript module over the vectorized observation.
 //!
 //! ```
@@ -108,10 +108,6 @@ impl Registry {
                     self.profile.clone(),
                     self.device,
                 ))),
-                None if LEARNED.contains(&n) => Err(PlannerError::Unavailable {
-                    name: n.to_string(),
-                    reason: "the RL planners (ppo, sac, sac-exkl, sac-imkl) are not in this build yet".into(),
-                }),
                 None => Err(PlannerError::Unavailable { name: n.to_string(), reason: "unknown planner".into() }),
             },
         }

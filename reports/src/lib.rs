@@ -7,6 +7,7 @@
 //!   speed and acceleration, as SVG and PNG under `DIR/plots/`.
 //! - [`replay()`]: `bench replay DIR --worst K` — the worst units as Rerun recordings in one
 //!   `.rrd` ([`replay`] module) and, with `--mcap`, as MCAP for Foxglove ([`foxglove`]).
+//! - [`sweep`]: `bench sweep` directories: the table and plot of a coefficient sweep.
 //! - [`scene_svg`]: a top view of a scene as SVG: lanes, crosswalks, stop lines, the agents of one
 //!   frame coloured by kind, and the logged ego path.
 pub mod aggregate;
@@ -14,6 +15,7 @@ pub mod foxglove;
 pub mod plots;
 pub mod replay;
 mod scene_svg;
+pub mod sweep;
 pub mod tables;
 
 use std::path::{Path, PathBuf};
@@ -53,6 +55,9 @@ fn write(path: PathBuf, text: &str, wrote: &mut Vec<PathBuf>) -> Result<(), Repo
 /// Writes the report of the finished run in `dir`: `summary.json`, `tables.md`, `tables.tex`
 /// (with `tables-standalone.tex`), `tables.csv`, and the plots. Returns the files written, in order.
 pub fn report(dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
+    if dir.join("sweep.json").exists() {
+        return sweep::report(dir);
+    }
     harness::experiment::summarise_dir(dir).map_err(|e| ReportError::Run(e.to_string()))?;
     let mut wrote = vec![dir.join("summary.json")];
     let agg = aggregate::aggregate(dir)?;

@@ -5,7 +5,10 @@
 //!   simulated frame of every seed, against the logs' (the `log-replay` rows), like the SoftCTRL
 //!   paper's Fig. 3;
 //! - `worst-speed`: speed and acceleration over time of the three worst units (see
-//!   [`crate::replay`]), each against its logged speed where the run has log replay.
+//!   [`crate::replay`]), each against its logged speed where the run has log replay;
+//! - `training`: the validation loss of the imitation checkpoints the run used, against steps;
+//! - `rl-training`: the RL checkpoints' closed-loop validation (failures, colliding frames, mean
+//!   return) against environment steps, like the SoftCTRL paper's Fig. 4–5.
 //!
 //! Text needs a TrueType font: the first of [`FONT_DIRS`] that holds a `.ttf` (DejaVu Sans
 //! preferred) is used. Where none is installed the plots are skipped with that reason.
@@ -79,16 +82,27 @@ type PngDrawer<'a> = dyn Fn(&DrawingArea<BitMapBackend, Shift>) -> Result<(), St
 
 /// Draws one figure as `{stem}.svg` and `{stem}.png`.
 fn both(dir: &Path, stem: &str, svg: &Drawer<'_>, png: &PngDrawer<'_>) -> Result<Vec<PathBuf>, ReportError> {
+    both_sized(dir, stem, SIZE, svg, png)
+}
+
+/// [`both`] at `size` pixels.
+fn both_sized(
+    dir: &Path,
+    stem: &str,
+    size: (u32, u32),
+    svg: &Drawer<'_>,
+    png: &PngDrawer<'_>,
+) -> Result<Vec<PathBuf>, ReportError> {
     let fail = |path: &Path, what: String| ReportError::Invalid { path: path.to_path_buf(), what };
     let svg_path = dir.join(format!("{stem}.svg"));
     {
-        let root = SVGBackend::new(&svg_path, SIZE).into_drawing_area();
+        let root = SVGBackend::new(&svg_path, size).into_drawing_area();
         svg(&root).map_err(|e| fail(&svg_path, e))?;
         root.present().map_err(|e| fail(&svg_path, e.to_string()))?;
     }
     let png_path = dir.join(format!("{stem}.png"));
     {
-        let root = BitMapBackend::new(&png_path, SIZE).into_drawing_area();
+        let root = BitMapBackend::new(&png_path, size).into_drawing_area();
         png(&root).map_err(|e| fail(&png_path, e))?;
         root.present().map_err(|e| fail(&png_path, e.to_string()))?;
     }
@@ -339,11 +353,23 @@ where
     Ok(())
 }
 
-/// One training curve: (planner, seed, (step, validation loss) points).
-type TrainingCurve = (String, u64, Vec<(f64, f64)>);
+/// One point of a training curve.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainingPoint {
+    /// Training steps done (RL planners: environment transitions).
+    pub step: f64,
+    /// Validation loss (RL planners: minus the mean closed-loop return).
+    pub val_loss: f64,
+    /// RL planners: failures, colliding frames and mean return of the closed-loop validation.
+    pub closed_loop: Option<[f64; 3]>,
+}
+
+/// One training curve: (planner, seed, points).
+type TrainingCurve = (String, u64, Vec<TrainingPoint>);
 
 /// The training curves of the checkpoints a run used: `DIR/training/*.json`, the manifests
-/// `bench run` copies there (`planner`, `seed`, `curve[].step`, `curve[].val_loss`).
+/// `bench run` copies there (`planner`, `seed`, `curve[].step`, `curve[].val_loss`, and for the
+/// RL planners `curve[].closed_loop`).
 pub fn training_curves(dir: &Path) -> Result<Vec<TrainingCurve>, ReportError> {
     let folder = dir.join("training");
     let Ok(entries) = std::fs::read_dir(&folder) else { return Ok(Vec::new()) };
@@ -362,7 +388,15 @@ pub fn training_curves(dir: &Path) -> Result<Vec<TrainingCurve>, ReportError> {
             .ok_or_else(|| bad("no `curve`".into()))?
             .iter()
             .map(|p| match (p["step"].as_f64(), p["val_loss"].as_f64()) {
-                (Some(s), Some(l)) => Ok((s, l)),
+                (Some(step), Some(val_loss)) => {
+                    let c = &p["closed_loop"];
+                    let closed_loop =
+                        match (c["failures"].as_f64(), c["collision_frames"].as_f64(), c["mean_return"].as_f64()) {
+                            (Some(f), Some(k), Some(r)) => Some([f, k, r]),
+                            _ => None,
+                        };
+                    Ok(TrainingPoint { step, val_loss, closed_loop })
+                }
                 _ => Err(bad(format!("curve point {p} lacks `step` or `val_loss`"))),
             })
             .collect::<Result<Vec<_>, _>>()?;
@@ -371,38 +405,76 @@ pub fn training_curves(dir: &Path) -> Result<Vec<TrainingCurve>, ReportError> {
     Ok(out)
 }
 
-fn draw_training<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, curves: &[TrainingCurve]) -> Result<(), String>
+/// A quantity drawn against training steps: caption, axis name, value of a point.
+type Metric<'a> = (&'a str, &'a str, &'a dyn Fn(&TrainingPoint) -> Option<f64>);
+
+/// One row of panels per metric, one column per planner, one line per seed.
+fn draw_curves<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    curves: &[&TrainingCurve],
+    metrics: &[Metric<'_>],
+    x_desc: &str,
+) -> Result<(), String>
 where
     DB::ErrorType: 'static,
 {
     root.fill(&WHITE).map_err(e2s)?;
     let mut planners: Vec<&str> = curves.iter().map(|c| c.0.as_str()).collect();
     planners.dedup();
-    let panels = root.split_evenly((1, planners.len().max(1)));
-    for (area, planner) in panels.iter().zip(&planners) {
-        let mine: Vec<&TrainingCurve> = curves.iter().filter(|c| c.0 == *planner).collect();
-        let pts = mine.iter().flat_map(|c| c.2.iter());
-        let x_max = pts.clone().map(|p| p.0).fold(1.0, f64::max);
-        let y_max = pts.map(|p| p.1).fold(1e-6, f64::max) * 1.08;
-        let mut chart = ChartBuilder::on(area)
-            .caption(format!("{planner}: validation loss"), (FONT, 20))
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(55)
-            .build_cartesian_2d(0f64..x_max, 0f64..y_max)
-            .map_err(e2s)?;
-        chart.configure_mesh().x_desc("training step").y_desc("loss").label_style((FONT, 14)).draw().map_err(e2s)?;
-        for (i, c) in mine.iter().enumerate() {
-            let colour = PALETTE[(i + 1) % PALETTE.len()];
-            chart
-                .draw_series(LineSeries::new(c.2.clone(), colour.stroke_width(2)))
-                .map_err(e2s)?
-                .label(format!("seed {}", c.1))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3)));
+    let panels = root.split_evenly((metrics.len(), planners.len().max(1)));
+    for (row, (caption, y_desc, value)) in metrics.iter().enumerate() {
+        for (col, planner) in planners.iter().enumerate() {
+            let area = &panels[row * planners.len() + col];
+            let mine: Vec<(u64, Vec<(f64, f64)>)> = curves
+                .iter()
+                .filter(|c| c.0 == *planner)
+                .map(|c| (c.1, c.2.iter().filter_map(|p| value(p).map(|v| (p.step, v))).collect()))
+                .collect();
+            let pts = mine.iter().flat_map(|c| c.1.iter());
+            let x_max = pts.clone().map(|p| p.0).fold(1.0, f64::max);
+            let y_max = pts.clone().map(|p| p.1).fold(1e-6, f64::max);
+            let y_min = pts.map(|p| p.1).fold(0.0, f64::min);
+            let pad = (y_max - y_min) * 0.08;
+            let mut chart = ChartBuilder::on(area)
+                .caption(format!("{planner}: {caption}"), (FONT, 18))
+                .margin(12)
+                .x_label_area_size(40)
+                .y_label_area_size(60)
+                .build_cartesian_2d(0f64..x_max, (y_min - if y_min < 0.0 { pad } else { 0.0 })..(y_max + pad))
+                .map_err(e2s)?;
+            chart.configure_mesh().x_desc(x_desc).y_desc(*y_desc).label_style((FONT, 13)).draw().map_err(e2s)?;
+            for (i, (seed, line)) in mine.iter().enumerate() {
+                let colour = PALETTE[(i + 1) % PALETTE.len()];
+                chart
+                    .draw_series(LineSeries::new(line.clone(), colour.stroke_width(2)))
+                    .map_err(e2s)?
+                    .label(format!("seed {seed}"))
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3)));
+            }
+            draw_legend(&mut chart, 12)?;
         }
-        draw_legend(&mut chart, 13)?;
     }
     Ok(())
+}
+
+fn draw_training<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, curves: &[&TrainingCurve]) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    draw_curves(root, curves, &[("validation loss", "loss", &|p| Some(p.val_loss))], "training step")
+}
+
+/// The RL planners' closed-loop validation against environment steps (the paper's Fig. 4–5).
+fn draw_rl_training<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, curves: &[&TrainingCurve]) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let metrics: [Metric<'_>; 3] = [
+        ("validation failures", "Failure", &|p| p.closed_loop.map(|c| c[0])),
+        ("colliding frames", "frames", &|p| p.closed_loop.map(|c| c[1])),
+        ("mean return", "return", &|p| p.closed_loop.map(|c| c[2])),
+    ];
+    draw_curves(root, curves, &metrics, "environment steps")
 }
 
 /// Writes every plot of the run in `dir` under `DIR/plots/`; returns the files written, or the
@@ -448,8 +520,79 @@ pub fn write_plots(dir: &Path, agg: &Aggregate) -> Result<Result<Vec<PathBuf>, S
         wrote.extend(both(&out, "worst-speed", &|r| draw_worst(r, &series), &|r| draw_worst(r, &series))?);
     }
     let curves = training_curves(dir)?;
-    if !curves.is_empty() {
-        wrote.extend(both(&out, "training", &|r| draw_training(r, &curves), &|r| draw_training(r, &curves))?);
+    let is_rl = |c: &&TrainingCurve| c.2.iter().any(|p| p.closed_loop.is_some());
+    let imitation: Vec<&TrainingCurve> = curves.iter().filter(|c| !is_rl(c)).collect();
+    if !imitation.is_empty() {
+        wrote.extend(both(&out, "training", &|r| draw_training(r, &imitation), &|r| draw_training(r, &imitation))?);
+    }
+    let rl: Vec<&TrainingCurve> = curves.iter().filter(is_rl).collect();
+    if !rl.is_empty() {
+        let size = (360 * rl.iter().map(|c| &c.0).collect::<std::collections::BTreeSet<_>>().len() as u32 + 120, 900);
+        wrote.extend(both_sized(&out, "rl-training", size, &|r| draw_rl_training(r, &rl), &|r| {
+            draw_rl_training(r, &rl)
+        })?);
     }
     Ok(Ok(wrote))
+}
+
+/// Writes `DIR/plots/sweep.{svg,png}`: one panel per metric of [`crate::sweep::SWEEP_METRICS`]
+/// against the swept coefficient, mean ± std over seeds, one line per `series` entry.
+pub fn write_sweep_plot(
+    dir: &Path,
+    sweep: &crate::sweep::Sweep,
+    series: &[crate::sweep::SweepLine],
+) -> Result<Result<Vec<PathBuf>, String>, ReportError> {
+    if let Err(why) = ensure_font() {
+        return Ok(Err(why));
+    }
+    let out = dir.join("plots");
+    std::fs::create_dir_all(&out).map_err(|source| ReportError::Io { path: out.clone(), source })?;
+    Ok(Ok(both_sized(&out, "sweep", (1500, 420), &|r| draw_sweep(r, sweep, series), &|r| {
+        draw_sweep(r, sweep, series)
+    })?))
+}
+
+fn draw_sweep<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    sweep: &crate::sweep::Sweep,
+    series: &[crate::sweep::SweepLine],
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(e2s)?;
+    let metrics = crate::sweep::SWEEP_METRICS;
+    let panels = root.split_evenly((1, metrics.len()));
+    for (j, ((_, heading), area)) in metrics.iter().zip(panels.iter()).enumerate() {
+        let pts = series.iter().flat_map(|s| s.1.iter().map(move |p| (p.0, p.1[j])));
+        let x_min = pts.clone().map(|p| p.0).fold(f64::INFINITY, f64::min).min(0.0);
+        let x_max = pts.clone().map(|p| p.0).fold(1e-6, f64::max);
+        let y_max = pts.map(|p| p.1 .0 + p.1 .1).fold(1e-6, f64::max) * 1.12;
+        let mut chart = ChartBuilder::on(area)
+            .caption(format!("{}: {heading}", sweep.planner), (FONT, 17))
+            .margin(10)
+            .x_label_area_size(38)
+            .y_label_area_size(50)
+            .build_cartesian_2d(x_min..x_max * 1.05, 0f64..y_max)
+            .map_err(e2s)?;
+        chart.configure_mesh().x_labels(6).x_desc(sweep.x.as_str()).label_style((FONT, 13)).draw().map_err(e2s)?;
+        for (i, (label, line)) in series.iter().enumerate() {
+            let colour = PALETTE[(i + 1) % PALETTE.len()];
+            let xy: Vec<(f64, f64)> = line.iter().map(|p| (p.0, p.1[j].0)).collect();
+            chart
+                .draw_series(LineSeries::new(xy.clone(), colour.stroke_width(2)))
+                .map_err(e2s)?
+                .label(if label.is_empty() { sweep.planner.clone() } else { label.clone() })
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3)));
+            chart.draw_series(xy.iter().map(|p| Circle::new(*p, 4, colour.filled()))).map_err(e2s)?;
+            chart
+                .draw_series(line.iter().filter(|p| p.1[j].1 > 0.0).map(|p| {
+                    let (m, s) = p.1[j];
+                    PathElement::new(vec![(p.0, m - s), (p.0, m + s)], colour.stroke_width(1))
+                }))
+                .map_err(e2s)?;
+        }
+        draw_legend(&mut chart, 12)?;
+    }
+    Ok(())
 }

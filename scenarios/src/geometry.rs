@@ -113,8 +113,25 @@ pub fn resample(pts: &[Point], n: usize) -> Vec<Point> {
     if pts.len() < 2 || n < 2 {
         return vec![pts.first().copied().unwrap_or_default(); n];
     }
-    let path = Path::new(pts.to_vec());
-    (0..n).map(|i| path.pose_at(path.length() * i as f64 / (n - 1) as f64, 0).position).collect()
+    // One walk along the polyline (the samples' arc lengths only grow), with the arithmetic of
+    // `Path::pose_at` (cumulative lengths summed segment by segment), so the points are the same
+    // to the bit, without building a `Path` (vertex headings, three vectors) per call.
+    let length = pts.windows(2).fold(0.0, |s, w| s + w[0].distance(w[1]));
+    let mut out = Vec::with_capacity(n);
+    let (mut i, mut start) = (0usize, 0.0f64);
+    let mut end = pts[0].distance(pts[1]);
+    for k in 0..n {
+        let s = (length * k as f64 / (n - 1) as f64).clamp(0.0, length);
+        while i + 2 < pts.len() && end < s {
+            i += 1;
+            start = end;
+            end = start + pts[i].distance(pts[i + 1]);
+        }
+        let seg = end - start;
+        let t = if seg > 0.0 { (s - start) / seg } else { 0.0 };
+        out.push(pts[i] + (pts[i + 1] - pts[i]) * t);
+    }
+    out
 }
 
 /// Whether `p` lies inside the simple polygon `poly` (even-odd rule; the closing edge is implied).
@@ -316,5 +333,27 @@ mod tests {
         let sq = [Point::new(0.0, 0.0), Point::new(2.0, 0.0), Point::new(2.0, 2.0), Point::new(0.0, 2.0)];
         assert!(point_in_polygon(Point::new(1.0, 1.0), &sq));
         assert!(!point_in_polygon(Point::new(3.0, 1.0), &sq));
+    }
+
+    #[test]
+    fn resample_gives_the_points_of_path_pose_at_to_the_bit() {
+        let mut rng = crate::rng::Rng::new(3);
+        for _ in 0..200 {
+            let m = 2 + rng.below(30);
+            let mut p = Point::new(rng.uniform(-500.0, 500.0), rng.uniform(-500.0, 500.0));
+            let mut pts = vec![p];
+            for _ in 1..m {
+                // Some repeated vertices (zero-length segments) among them.
+                if !rng.chance(0.1) {
+                    p = p + Point::new(rng.uniform(-7.0, 7.0), rng.uniform(-7.0, 7.0));
+                }
+                pts.push(p);
+            }
+            let n = 2 + rng.below(40);
+            let path = Path::new(pts.clone());
+            let want: Vec<Point> =
+                (0..n).map(|i| path.pose_at(path.length() * i as f64 / (n - 1) as f64, 0).position).collect();
+            assert_eq!(resample(&pts, n), want);
+        }
     }
 }

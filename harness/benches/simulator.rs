@@ -1,0 +1,43 @@
+//! The simulator's own cost, without a planner: one step (the unicycle, the collision test of the
+//! ego against the frame's agents) and the scoring of a whole scene (every metric of every frame).
+//! `cargo bench -p harness --bench simulator`.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use harness::collision::first_collision;
+use harness::kinematics::{unicycle_step, Action, KinematicLimits};
+use harness::metrics::{logged_poses, score};
+use scenarios::generated::Split;
+use scenarios::OrientedBox;
+
+fn bench(c: &mut Criterion) {
+    let scenes = scenarios::set::generate_range(Split::Heldout, 0, 4).unwrap();
+    let poses: Vec<_> = scenes.iter().map(logged_poses).collect();
+    let mut g = c.benchmark_group("simulator");
+    g.bench_function("step (unicycle + collision test), per scene-step", |b| {
+        let limits = KinematicLimits::DEFAULT;
+        let mut k = 0usize;
+        b.iter(|| {
+            k = (k + 1) % 200;
+            let (s, p) = (&scenes[k % 4], &poses[k % 4]);
+            let next = unicycle_step(p[k], Action { yaw_rate_radps: 0.1, accel_mps2: 0.5 }, &limits, s.dt_s);
+            let ego = OrientedBox {
+                center: next.position,
+                yaw: next.yaw_rad,
+                length: s.ego_extent.length_m,
+                width: s.ego_extent.width_m,
+            };
+            std::hint::black_box(first_collision(&ego, &s.frames[k + 1].agents))
+        })
+    });
+    g.bench_function("score a whole scene (all metrics)", |b| {
+        let mut k = 0usize;
+        b.iter(|| {
+            k = (k + 1) % 4;
+            std::hint::black_box(score(&scenes[k], &poses[k]))
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,111 @@
+//! `bench perf`: the closed loop's throughput on a fixed workload, split by what each layer adds.
+//!
+//! All scenes of the set are stepped in one lockstep batch by the harness's own `simulate`, three
+//! times, with a planner that does ever more of a learned planner's work and then returns a zero
+//! control (so every pass simulates the same poses):
+//! - `sim`: nothing — kinematics, then collisions and all metrics when the scenes are scored;
+//! - `obs`: plus the vectorized observation of every active scene, every frame;
+//! - `inference`: plus the cpu profile's backbone forward pass over the batch.
+
+use std::time::Instant;
+
+use harness::kinematics::Action;
+use harness::runner::{simulate, SimConfig};
+use harness::{EgoView, Plan, Planner, PlannerError, SceneInfo};
+use scenarios::Scene;
+use serde::Serialize;
+use tch::{nn, Device};
+
+use crate::model::{observation_tensors, Backbone};
+use crate::observation::{ObsInput, ObservationBatch};
+use crate::profile::{Method, Profile};
+
+/// Throughput of the three layers, in simulated scene-steps per second.
+#[derive(Clone, Debug, Serialize)]
+pub struct PerfReport {
+    /// Scenes in the batch.
+    pub scenes: usize,
+    /// Scene-steps per pass (frames simulated after frame 0, summed over scenes).
+    pub scene_steps: usize,
+    /// Worker threads (rayon) and libtorch threads.
+    pub threads: usize,
+    /// Cores the machine offers.
+    pub cores: usize,
+    /// Simulation only: kinematics, collisions, metrics.
+    pub sim_steps_per_s: f64,
+    /// Plus observation building.
+    pub obs_steps_per_s: f64,
+    /// Plus the cpu-profile backbone.
+    pub inference_steps_per_s: f64,
+    /// `sim_steps_per_s` per thread.
+    pub sim_steps_per_s_per_thread: f64,
+    /// `obs_steps_per_s` per thread.
+    pub obs_steps_per_s_per_thread: f64,
+}
+
+/// What a pass does beyond simulating.
+enum Layer {
+    Sim,
+    Obs,
+    Inference(Box<Backbone>),
+}
+
+struct Workload {
+    layer: Layer,
+}
+
+impl Planner for Workload {
+    fn name(&self) -> &str {
+        "perf"
+    }
+    fn reset(&mut self, _scenes: &[SceneInfo], _seed: u64) -> Result<(), PlannerError> {
+        Ok(())
+    }
+    fn plan(&mut self, views: &[EgoView<'_>]) -> Result<Vec<Plan>, PlannerError> {
+        match &self.layer {
+            Layer::Sim => {}
+            Layer::Obs => {
+                let inputs: Vec<ObsInput<'_>> = views.iter().map(ObsInput::from_view).collect();
+                std::hint::black_box(ObservationBatch::build(&inputs));
+            }
+            Layer::Inference(net) => {
+                let inputs: Vec<ObsInput<'_>> = views.iter().map(ObsInput::from_view).collect();
+                let (p, a, t) = observation_tensors(&ObservationBatch::build(&inputs), Device::Cpu);
+                let _ = std::hint::black_box(tch::no_grad(|| net.forward(&p, &a, &t)));
+            }
+        }
+        Ok(vec![Plan::Action(Action { yaw_rate_radps: 0.0, accel_mps2: 0.0 }); views.len()])
+    }
+}
+
+/// Measures the three layers on `scenes` with the current rayon and libtorch thread counts.
+pub fn measure(scenes: &[Scene]) -> PerfReport {
+    let indexed: Vec<(usize, &Scene)> = scenes.iter().enumerate().collect();
+    let steps: usize = scenes.iter().map(|s| s.frames.len().saturating_sub(1)).sum();
+    let rate = |layer: Layer| {
+        let mut w = Workload { layer };
+        let started = Instant::now();
+        let runs = simulate(&mut w, &indexed, 0, &SimConfig::default(), |_| {});
+        assert!(runs.iter().all(|r| r.error.is_none()), "the perf workload does not fail");
+        steps as f64 / started.elapsed().as_secs_f64().max(1e-9)
+    };
+    tch::manual_seed(0);
+    let vs = nn::VarStore::new(Device::Cpu);
+    let profile = Profile::named("cpu").expect("the cpu profile exists");
+    let net = Backbone::new(&vs.root(), profile.backbone_for(Method::BcPerturb));
+    let threads = rayon::current_num_threads();
+    let sim = rate(Layer::Sim);
+    let obs = rate(Layer::Obs);
+    let inference = rate(Layer::Inference(Box::new(net)));
+    PerfReport {
+        scenes: scenes.len(),
+        scene_steps: steps,
+        threads,
+        cores: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+        sim_steps_per_s: sim,
+        obs_steps_per_s: obs,
+        inference_steps_per_s: inference,
+        sim_steps_per_s_per_thread: sim / threads as f64,
+        obs_steps_per_s_per_thread: obs / threads as f64,
+    }
+}

@@ -1,0 +1,283 @@
+//! The RL training environment: the harness's own simulator (the same unicycle, limits,
+//! collision typing and log-replayed agents as evaluation), stepped over many training scenes at
+//! once. Episodes are short windows of a scene from random start frames, as DriverGym's.
+
+use harness::collision::first_collision;
+use harness::kinematics::{unicycle_step, Action, EgoPose, KinematicLimits};
+use scenarios::geometry::wrap_angle;
+use scenarios::rng::Rng;
+use scenarios::{OrientedBox, Scene};
+
+use crate::observation::{ObsInput, WorldPose, AGENT_FRAMES};
+
+/// Distance beyond which the reward's distance term stops growing, m (the paper's 20).
+pub const DISTANCE_CLIP_M: f64 = 20.0;
+/// Weight of each collision in the reward (the paper's 20 for front, side and rear).
+pub const COLLISION_WEIGHT: f64 = 20.0;
+
+/// An action of the policy, both parts in [-1, 1]: (steer, accel), scaled by the kinematic limits.
+pub type NormalisedAction = [f64; 2];
+
+/// The SI control of a normalised action under `limits`.
+pub fn to_control(a: NormalisedAction, limits: &KinematicLimits) -> Action {
+    Action {
+        yaw_rate_radps: a[0].clamp(-1.0, 1.0) * limits.max_yaw_rate_radps,
+        accel_mps2: a[1].clamp(-1.0, 1.0) * limits.max_accel_mps2,
+    }
+}
+
+/// The normalised action of an SI control (not clipped).
+pub fn to_normalised(a: Action, limits: &KinematicLimits) -> NormalisedAction {
+    [a.yaw_rate_radps / limits.max_yaw_rate_radps, a.accel_mps2 / limits.max_accel_mps2]
+}
+
+/// The reward of the paper's Table I for one simulated frame: −min(d, 20) − |yaw error| − 20·collision,
+/// with d the distance to the logged ego of the same frame and the collision tested against the
+/// agents of that same frame (not the episode's first frame, as the authors' code does).
+pub fn reward(scene: &Scene, frame: usize, ego: &EgoPose) -> Reward {
+    let log = &scene.frames[frame].ego;
+    let distance_m = ego.position.distance(log.position);
+    let yaw_error_rad = wrap_angle(ego.yaw_rad - log.yaw_rad).abs();
+    let footprint = OrientedBox {
+        center: ego.position,
+        yaw: ego.yaw_rad,
+        length: scene.ego_extent.length_m,
+        width: scene.ego_extent.width_m,
+    };
+    let collided = first_collision(&footprint, &scene.frames[frame].agents).is_some();
+    Reward {
+        value: -distance_m.min(DISTANCE_CLIP_M) - yaw_error_rad - if collided { COLLISION_WEIGHT } else { 0.0 },
+        distance_m,
+        collided,
+    }
+}
+
+/// The reward of one step and what it is made of.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Reward {
+    /// The reward.
+    pub value: f64,
+    /// Distance to the logged ego, m.
+    pub distance_m: f64,
+    /// Whether the ego box met an agent.
+    pub collided: bool,
+}
+
+/// One running episode.
+#[derive(Clone, Debug)]
+struct Episode {
+    scene: usize,
+    /// Current frame.
+    frame: usize,
+    /// Steps taken.
+    steps: usize,
+    ego: EgoPose,
+    prev: Option<EgoPose>,
+}
+
+/// What one step of one episode gave.
+#[derive(Clone, Copy, Debug)]
+pub struct Transition {
+    /// Its reward.
+    pub reward: Reward,
+    /// Whether the episode ended with this step (a time limit: the value after it still counts).
+    pub ended: bool,
+}
+
+/// Many episodes over the training scenes, stepped together.
+pub struct TrainingEnv<'a> {
+    scenes: &'a [Scene],
+    episodes: Vec<Episode>,
+    episode_steps: usize,
+    limits: KinematicLimits,
+    rng: Rng,
+}
+
+impl<'a> TrainingEnv<'a> {
+    /// `envs` episodes of `episode_steps` steps over `scenes`, start frames drawn from `seed`.
+    /// Scenes too short for an episode are never drawn.
+    pub fn new(
+        scenes: &'a [Scene],
+        envs: usize,
+        episode_steps: usize,
+        limits: KinematicLimits,
+        seed: u64,
+    ) -> Result<Self, String> {
+        if !scenes.iter().any(|s| s.frames.len() > episode_steps + 1) {
+            return Err(format!("no training scene is longer than an episode of {episode_steps} steps"));
+        }
+        let mut env =
+            TrainingEnv { scenes, episodes: Vec::with_capacity(envs), episode_steps, limits, rng: Rng::new(seed) };
+        for _ in 0..envs {
+            let e = env.start();
+            env.episodes.push(e);
+        }
+        Ok(env)
+    }
+
+    fn start(&mut self) -> Episode {
+        loop {
+            let scene = self.rng.below(self.scenes.len());
+            let s = &self.scenes[scene];
+            let Some(room) = s.frames.len().checked_sub(self.episode_steps + 1).filter(|r| *r > 0) else { continue };
+            let frame = self.rng.below(room);
+            let pose = |t: usize| {
+                let e = &s.frames[t].ego;
+                EgoPose { position: e.position, yaw_rad: e.yaw_rad, speed_mps: e.speed_mps }
+            };
+            return Episode { scene, frame, steps: 0, ego: pose(frame), prev: frame.checked_sub(1).map(pose) };
+        }
+    }
+
+    /// Number of episodes.
+    pub fn len(&self) -> usize {
+        self.episodes.len()
+    }
+
+    /// Whether there are no episodes.
+    pub fn is_empty(&self) -> bool {
+        self.episodes.is_empty()
+    }
+
+    /// The kinematic limits actions are scaled by.
+    pub fn limits(&self) -> &KinematicLimits {
+        &self.limits
+    }
+
+    /// The time step of episode `k`'s scene, s.
+    pub fn dt_s(&self, k: usize) -> f64 {
+        self.scenes[self.episodes[k].scene].dt_s
+    }
+
+    /// The ego's current speed in every episode, m/s.
+    pub fn speeds(&self) -> Vec<f64> {
+        self.episodes.iter().map(|e| e.ego.speed_mps).collect()
+    }
+
+    /// What the observation of every episode is built from (the simulated ego, logged agents).
+    pub fn inputs(&self) -> Vec<ObsInput<'a>> {
+        let world = |p: &EgoPose| WorldPose { x: p.position.x, y: p.position.y, yaw_rad: p.yaw_rad };
+        self.episodes
+            .iter()
+            .map(|e| {
+                let s: &'a Scene = &self.scenes[e.scene];
+                let t = e.frame;
+                ObsInput {
+                    ego: world(&e.ego),
+                    ego_prev: e.prev.as_ref().map(world),
+                    speed_mps: e.ego.speed_mps,
+                    agents: std::array::from_fn::<_, AGENT_FRAMES, _>(|k| {
+                        t.checked_sub(k).map(|f| s.frames[f].agents.as_slice())
+                    }),
+                    lights: &s.frames[t].traffic_lights,
+                    map: &s.map,
+                }
+            })
+            .collect()
+    }
+
+    /// Executes one normalised action per episode. Returns each step's reward and whether its
+    /// episode ended; ended episodes are not restarted until [`TrainingEnv::restart_ended`].
+    pub fn step(&mut self, actions: &[NormalisedAction]) -> Vec<Transition> {
+        assert_eq!(actions.len(), self.episodes.len(), "one action per episode");
+        let limits = self.limits;
+        let scenes = self.scenes;
+        let steps = self.episode_steps;
+        self.episodes
+            .iter_mut()
+            .zip(actions)
+            .map(|(e, a)| {
+                let s = &scenes[e.scene];
+                let next = unicycle_step(e.ego, to_control(*a, &limits), &limits, s.dt_s);
+                e.prev = Some(e.ego);
+                e.ego = next;
+                e.frame += 1;
+                e.steps += 1;
+                Transition {
+                    reward: reward(s, e.frame, &next),
+                    ended: e.steps >= steps || e.frame + 1 >= s.frames.len(),
+                }
+            })
+            .collect()
+    }
+
+    /// Starts a new episode in place of each that `ended` marks.
+    pub fn restart_ended(&mut self, ended: &[bool]) {
+        for (k, _) in ended.iter().enumerate().filter(|(_, e)| **e) {
+            self.episodes[k] = self.start();
+        }
+    }
+
+    /// Starts a new episode everywhere.
+    pub fn restart_all(&mut self) {
+        let all = vec![true; self.episodes.len()];
+        self.restart_ended(&all);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scenes() -> Vec<Scene> {
+        scenarios::set::generate_range(scenarios::generated::Split::Train, 0, 2).unwrap()
+    }
+
+    #[test]
+    fn following_the_logged_controls_earns_almost_no_penalty_and_episodes_end_on_time() {
+        let scenes = scenes();
+        let limits = KinematicLimits::DEFAULT;
+        let mut env = TrainingEnv::new(&scenes, 3, 5, limits, 7).unwrap();
+        for step in 0..5 {
+            // The control that reproduces the log's next speed and heading.
+            let actions: Vec<NormalisedAction> = env
+                .episodes
+                .iter()
+                .map(|e| {
+                    let s = &scenes[e.scene];
+                    let next = &s.frames[e.frame + 1].ego;
+                    let dt = s.dt_s;
+                    to_normalised(
+                        Action {
+                            yaw_rate_radps: wrap_angle(next.yaw_rad - e.ego.yaw_rad) / dt,
+                            accel_mps2: (next.speed_mps - e.ego.speed_mps) / dt,
+                        },
+                        &limits,
+                    )
+                })
+                .collect();
+            let out = env.step(&actions);
+            for t in &out {
+                assert!(t.reward.value > -1.5, "step {step}: {:?}", t.reward);
+                assert_eq!(t.ended, step == 4);
+            }
+        }
+        let before: Vec<(usize, usize)> = env.episodes.iter().map(|e| (e.scene, e.frame)).collect();
+        env.restart_ended(&[true, false, true]);
+        assert_eq!(env.episodes[1].steps, 5);
+        assert_eq!((env.episodes[1].scene, env.episodes[1].frame), before[1]);
+        assert_eq!(env.episodes[0].steps, 0);
+    }
+
+    #[test]
+    fn the_reward_clips_distance_and_charges_collisions_at_the_current_frame() {
+        let scenes = scenes();
+        let s = &scenes[0];
+        let e = &s.frames[10].ego;
+        let on_log = EgoPose { position: e.position, yaw_rad: e.yaw_rad, speed_mps: e.speed_mps };
+        let r = reward(s, 10, &on_log);
+        assert_eq!(r.distance_m, 0.0);
+        let far = EgoPose { position: e.position + scenarios::Point::new(500.0, 0.0), ..on_log };
+        let rf = reward(s, 10, &far);
+        assert!((rf.value + DISTANCE_CLIP_M).abs() < 1e-9 || rf.collided, "{rf:?}");
+        // Put the ego on top of an agent of frame 10: a collision costs 20.
+        if let Some(a) = s.frames[10].agents.first() {
+            let on_agent = EgoPose { position: a.centroid, yaw_rad: a.yaw_rad, speed_mps: 0.0 };
+            let rc = reward(s, 10, &on_agent);
+            assert!(rc.collided);
+            let d = rc.distance_m.min(DISTANCE_CLIP_M);
+            let yaw = wrap_angle(a.yaw_rad - e.yaw_rad).abs();
+            assert!((rc.value - (-d - yaw - COLLISION_WEIGHT)).abs() < 1e-9);
+        }
+    }
+}
