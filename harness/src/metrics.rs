@@ -15,7 +15,7 @@
 //!   0.95 rad/s, |yaw acceleration| ≤ 1.93 rad/s²;
 //! - progress: arc length gained along the logged path, and its ratio to the log's.
 
-use scenarios::geometry::{wrap_angle, Path};
+use scenarios::geometry::{wrap_angle, Path, PathProjector};
 use scenarios::{OrientedBox, Scene};
 use serde::{Deserialize, Serialize};
 
@@ -149,6 +149,40 @@ fn speeds(poses: &[scenarios::Point], dt: f64) -> Vec<f64> {
     v
 }
 
+/// Exact nearest-point distances to a fixed set of points (the logged path, for D2R): the points
+/// sorted by x; a query scans outward from its own x and stops on each side once the gap in x
+/// alone is at least the best distance so far. The same minimum as a scan of every point, in
+/// O(log n + k) instead of O(n) per frame.
+struct NearestPoint {
+    by_x: Vec<scenarios::Point>,
+}
+
+impl NearestPoint {
+    fn new(points: &[scenarios::Point]) -> Self {
+        let mut by_x = points.to_vec();
+        by_x.sort_by(|a, b| a.x.total_cmp(&b.x));
+        NearestPoint { by_x }
+    }
+
+    fn distance(&self, q: scenarios::Point) -> f64 {
+        let at = self.by_x.partition_point(|p| p.x < q.x);
+        let mut best = f64::INFINITY;
+        for p in &self.by_x[at..] {
+            if p.x - q.x >= best {
+                break;
+            }
+            best = best.min(p.distance(q));
+        }
+        for p in self.by_x[..at].iter().rev() {
+            if q.x - p.x >= best {
+                break;
+            }
+            best = best.min(p.distance(q));
+        }
+        best
+    }
+}
+
 /// Scores the simulated ego poses `sim` (one per frame from frame 0) against `log`.
 pub fn score(log: &Scene, sim: &[EgoPose]) -> (Vec<FrameMetrics>, SceneMetrics) {
     let n = sim.len().min(log.frames.len());
@@ -163,6 +197,8 @@ pub fn score(log: &Scene, sim: &[EgoPose]) -> (Vec<FrameMetrics>, SceneMetrics) 
     let jerk: Vec<f64> = (0..n).map(|t| if t + 3 < n { (acc[t + 1] - acc[t]) / dt } else { 0.0 }).collect();
     let yaw_rate: Vec<f64> =
         (0..n).map(|t| if t + 1 < n { wrap_angle(sim[t + 1].yaw_rad - sim[t].yaw_rad) / dt } else { 0.0 }).collect();
+    let nearest = NearestPoint::new(&logged);
+    let projector = PathProjector::new(&path);
     let mut frames = Vec::with_capacity(n);
     for t in 0..n {
         let s = simulated[t];
@@ -173,7 +209,7 @@ pub fn score(log: &Scene, sim: &[EgoPose]) -> (Vec<FrameMetrics>, SceneMetrics) 
             width: log.ego_extent.width_m,
         };
         let hit = first_collision(&ego, &log.frames[t].agents);
-        let d2r = (t < scored).then(|| logged.iter().map(|r| r.distance(s)).fold(f64::INFINITY, f64::min));
+        let d2r = (t < scored).then(|| nearest.distance(s));
         frames.push(FrameMetrics {
             frame: t,
             displacement_m: s.distance(logged[t]),
@@ -185,7 +221,7 @@ pub fn score(log: &Scene, sim: &[EgoPose]) -> (Vec<FrameMetrics>, SceneMetrics) 
             jerk_mps3: jerk[t],
             yaw_rate_radps: yaw_rate[t],
             lat_accel_mps2: v[t] * yaw_rate[t],
-            progress_m: path.project(s).0,
+            progress_m: projector.project(s).0,
         });
     }
     let count = |c: CollisionType| frames.iter().filter(|f| f.collision == Some(c)).count();
@@ -255,6 +291,23 @@ mod tests {
     use scenarios::{EgoState, Extent, Frame, Map, MapData, Point, SceneOrigin};
 
     use super::*;
+
+    #[test]
+    fn nearest_point_is_the_minimum_over_every_point() {
+        let mut rng = scenarios::rng::Rng::new(11);
+        for _ in 0..100 {
+            let n = 1 + rng.below(300);
+            let pts: Vec<scenarios::Point> = (0..n)
+                .map(|_| scenarios::Point::new(rng.uniform(-50.0, 50.0).round(), rng.uniform(-50.0, 50.0)))
+                .collect();
+            let index = NearestPoint::new(&pts);
+            for _ in 0..20 {
+                let q = scenarios::Point::new(rng.uniform(-80.0, 80.0), rng.uniform(-80.0, 80.0));
+                let brute = pts.iter().map(|r| r.distance(q)).fold(f64::INFINITY, f64::min);
+                assert_eq!(index.distance(q), brute);
+            }
+        }
+    }
 
     /// An L-shaped logged path: 50 frames east at 10 m/s, then 50 north.
     fn l_scene() -> Scene {

@@ -276,13 +276,24 @@ fn fill(input: &ObsInput<'_>, points: &mut [f32], avail: &mut [f32], types: &mut
     types[0] = 0;
     // Other agents over the last frames, newest first. Empty slots are type 1, as l5kit pads.
     types[FIRST_AGENT..FIRST_LANE].fill(1);
+    // One pass over each frame's rows, each looked up among the selected ids (sorted); the first
+    // row of an id in a frame is the one used.
+    let mut selected: Vec<(u64, usize)> = Vec::with_capacity(AGENTS);
     for (j, (id, kind)) in select_agents(input.ego, &input.agents).into_iter().enumerate() {
-        let e = FIRST_AGENT + j;
-        types[e] = agent_type(kind);
-        for (age, frame) in input.agents.iter().enumerate() {
-            if let Some(a) = frame.and_then(|f| f.iter().find(|a| a.track_id == id)) {
-                let l = to_local(&ego, a.centroid, a.yaw_rad);
-                put(e, age, [l.x, l.y, l.yaw_rad]);
+        types[FIRST_AGENT + j] = agent_type(kind);
+        selected.push((id, FIRST_AGENT + j));
+    }
+    selected.sort_unstable();
+    let mut filled = [[false; AGENT_FRAMES]; ELEMENTS];
+    for (age, frame) in input.agents.iter().enumerate() {
+        for a in frame.iter().flat_map(|f| f.iter()) {
+            if let Ok(k) = selected.binary_search_by_key(&a.track_id, |s| s.0) {
+                let e = selected[k].1;
+                if !filled[e][age] {
+                    filled[e][age] = true;
+                    let l = to_local(&ego, a.centroid, a.yaw_rad);
+                    put(e, age, [l.x, l.y, l.yaw_rad]);
+                }
             }
         }
     }

@@ -2,7 +2,8 @@
 //!
 //! All scenes of the set are stepped in one lockstep batch by the harness's own `simulate`, three
 //! times, with a planner that does ever more of a learned planner's work and then returns a zero
-//! control (so every pass simulates the same poses):
+//! control (so every pass simulates the same poses); each layer's figure is the median of
+//! repeated passes:
 //! - `sim`: nothing — kinematics, then collisions and all metrics when the scenes are scored;
 //! - `obs`: plus the vectorized observation of every active scene, every frame;
 //! - `inference`: plus the cpu profile's backbone forward pass over the batch.
@@ -82,12 +83,20 @@ impl Planner for Workload {
 pub fn measure(scenes: &[Scene]) -> PerfReport {
     let indexed: Vec<(usize, &Scene)> = scenes.iter().enumerate().collect();
     let steps: usize = scenes.iter().map(|s| s.frames.len().saturating_sub(1)).sum();
+    // Each layer is repeated (at least 3 passes and 2 s) and the median pass is reported, so
+    // that one pass's scheduling noise does not decide the figure.
     let rate = |layer: Layer| {
         let mut w = Workload { layer };
+        let mut rates = Vec::new();
         let started = Instant::now();
-        let runs = simulate(&mut w, &indexed, 0, &SimConfig::default(), |_| {});
-        assert!(runs.iter().all(|r| r.error.is_none()), "the perf workload does not fail");
-        steps as f64 / started.elapsed().as_secs_f64().max(1e-9)
+        while rates.len() < 3 || (started.elapsed().as_secs_f64() < 2.0 && rates.len() < 50) {
+            let pass = Instant::now();
+            let runs = simulate(&mut w, &indexed, 0, &SimConfig::default(), |_| {});
+            assert!(runs.iter().all(|r| r.error.is_none()), "the perf workload does not fail");
+            rates.push(steps as f64 / pass.elapsed().as_secs_f64().max(1e-9));
+        }
+        rates.sort_by(f64::total_cmp);
+        rates[rates.len() / 2]
     };
     tch::manual_seed(0);
     let vs = nn::VarStore::new(Device::Cpu);

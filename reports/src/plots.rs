@@ -442,7 +442,21 @@ where
                 .y_label_area_size(60)
                 .build_cartesian_2d(0f64..x_max, (y_min - if y_min < 0.0 { pad } else { 0.0 })..(y_max + pad))
                 .map_err(e2s)?;
-            chart.configure_mesh().x_desc(x_desc).y_desc(*y_desc).label_style((FONT, 13)).draw().map_err(e2s)?;
+            chart
+                .configure_mesh()
+                .x_labels(5)
+                .x_label_formatter(&|x| {
+                    if x.abs() >= 1000.0 {
+                        format!("{:.0}k", x / 1000.0)
+                    } else {
+                        format!("{x:.0}")
+                    }
+                })
+                .x_desc(x_desc)
+                .y_desc(*y_desc)
+                .label_style((FONT, 13))
+                .draw()
+                .map_err(e2s)?;
             for (i, (seed, line)) in mine.iter().enumerate() {
                 let colour = PALETTE[(i + 1) % PALETTE.len()];
                 chart

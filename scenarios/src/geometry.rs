@@ -225,17 +225,111 @@ impl Path {
         let (h0, h1) = (self.headings[i], self.headings[i + 1]);
         PathPose { position: a + (b - a) * t, heading: wrap_angle(h0 + wrap_angle(h1 - h0) * t), segment: i }
     }
-    /// Arc length of the point of the path nearest to `p`, and the distance to it.
+    /// Arc length of the point of the path nearest to `p`, and the distance to it (the first
+    /// nearest segment where several are equally near).
+    ///
+    /// Segments that cannot be nearer than the best so far are skipped by a cheap bound (no point
+    /// of a segment is farther from its midpoint than half its length): a first pass finds the
+    /// smallest distance, a second the first segment at it, so the answer is the one a plain scan
+    /// of every segment gives, bit for bit.
     pub fn project(&self, p: Point) -> (f64, f64) {
-        let mut best = (0.0, f64::INFINITY);
-        for i in 0..self.points.len().saturating_sub(1) {
-            let (d, t) = point_segment_distance(p, self.points[i], self.points[i + 1]);
-            if d < best.1 {
-                let seg = self.cumulative[i + 1] - self.cumulative[i];
-                best = (self.cumulative[i] + t * seg, d);
+        let segments = self.points.len().saturating_sub(1);
+        let cannot_reach = |i: usize, best: f64| {
+            let half = 0.5 * (self.cumulative[i + 1] - self.cumulative[i]);
+            let reach = half + best;
+            (p - (self.points[i] + self.points[i + 1]) * 0.5).norm2() > reach * reach * (1.0 + 1e-9) + 1e-9
+        };
+        let mut nearest = f64::INFINITY;
+        for i in 0..segments {
+            if !cannot_reach(i, nearest) {
+                nearest = nearest.min(point_segment_distance(p, self.points[i], self.points[i + 1]).0);
             }
         }
-        best
+        for i in 0..segments {
+            if cannot_reach(i, nearest) {
+                continue;
+            }
+            let (d, t) = point_segment_distance(p, self.points[i], self.points[i + 1]);
+            if d == nearest {
+                let seg = self.cumulative[i + 1] - self.cumulative[i];
+                return (self.cumulative[i] + t * seg, d);
+            }
+        }
+        (0.0, f64::INFINITY)
+    }
+}
+
+/// [`Path::project`] for many queries against one path: the segments sorted by the x of their
+/// midpoints, so a query looks only at segments whose x range can come within the best distance
+/// so far. The answers are [`Path::project`]'s, bit for bit (same arithmetic, same first-nearest
+/// rule), in about O(log n + k) per query instead of O(n).
+pub struct PathProjector<'a> {
+    path: &'a Path,
+    /// (midpoint x, segment), by x.
+    by_x: Vec<(f64, usize)>,
+    /// The largest half-length of a segment.
+    max_half: f64,
+}
+
+impl<'a> PathProjector<'a> {
+    /// The index of `path`.
+    pub fn new(path: &'a Path) -> Self {
+        let n = path.points.len().saturating_sub(1);
+        let mut by_x: Vec<(f64, usize)> = (0..n).map(|i| ((path.points[i] + path.points[i + 1]).x * 0.5, i)).collect();
+        by_x.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let max_half = (0..n).map(|i| 0.5 * (path.cumulative[i + 1] - path.cumulative[i])).fold(0.0, f64::max);
+        PathProjector { path, by_x, max_half }
+    }
+
+    /// What [`Path::project`] gives for `p`.
+    pub fn project(&self, p: Point) -> (f64, f64) {
+        let path = self.path;
+        let at = self.by_x.partition_point(|m| m.0 < p.x);
+        let beyond = |mid_x: f64, best: f64| {
+            let gap = (mid_x - p.x).abs() - self.max_half;
+            gap > best * (1.0 + 1e-9) + 1e-9
+        };
+        let distance = |i: usize| point_segment_distance(p, path.points[i], path.points[i + 1]);
+        let mut nearest = f64::INFINITY;
+        for &(mx, i) in &self.by_x[at..] {
+            if beyond(mx, nearest) {
+                break;
+            }
+            nearest = nearest.min(distance(i).0);
+        }
+        for &(mx, i) in self.by_x[..at].iter().rev() {
+            if beyond(mx, nearest) {
+                break;
+            }
+            nearest = nearest.min(distance(i).0);
+        }
+        // The first segment (in path order) at that distance, as the plain scan keeps.
+        let mut first: Option<(usize, f64)> = None;
+        let mut consider = |i: usize| {
+            let (d, t) = distance(i);
+            if d == nearest && first.is_none_or(|f| i < f.0) {
+                first = Some((i, t));
+            }
+        };
+        for &(mx, i) in &self.by_x[at..] {
+            if beyond(mx, nearest) {
+                break;
+            }
+            consider(i);
+        }
+        for &(mx, i) in self.by_x[..at].iter().rev() {
+            if beyond(mx, nearest) {
+                break;
+            }
+            consider(i);
+        }
+        match first {
+            Some((i, t)) => {
+                let seg = path.cumulative[i + 1] - path.cumulative[i];
+                (path.cumulative[i] + t * seg, nearest)
+            }
+            None => (0.0, f64::INFINITY),
+        }
     }
 }
 
@@ -354,6 +448,41 @@ mod tests {
             let want: Vec<Point> =
                 (0..n).map(|i| path.pose_at(path.length() * i as f64 / (n - 1) as f64, 0).position).collect();
             assert_eq!(resample(&pts, n), want);
+        }
+    }
+
+    #[test]
+    fn project_is_the_plain_scan_of_every_segment_to_the_bit() {
+        let plain = |path: &Path, p: Point| {
+            let mut best = (0.0, f64::INFINITY);
+            for i in 0..path.points.len().saturating_sub(1) {
+                let (d, t) = point_segment_distance(p, path.points[i], path.points[i + 1]);
+                if d < best.1 {
+                    let seg = path.cumulative[i + 1] - path.cumulative[i];
+                    best = (path.cumulative[i] + t * seg, d);
+                }
+            }
+            best
+        };
+        let mut rng = crate::rng::Rng::new(5);
+        for case in 0..300 {
+            // Far from the origin in some cases (real logs' world offsets), with loops back over
+            // itself (equally near segments) and repeated vertices.
+            let origin = if case % 3 == 0 { Point::new(4.2e5, -3.1e6) } else { Point::default() };
+            let mut q = origin;
+            let mut pts = vec![q];
+            for _ in 0..1 + rng.below(60) {
+                if !rng.chance(0.1) {
+                    q = q + Point::new(rng.uniform(-6.0, 6.0).round(), rng.uniform(-6.0, 6.0).round());
+                }
+                pts.push(q);
+            }
+            let path = Path::new(pts);
+            for _ in 0..30 {
+                let p = origin + Point::new(rng.uniform(-60.0, 60.0), rng.uniform(-60.0, 60.0));
+                assert_eq!(path.project(p), plain(&path, p), "case {case}");
+                assert_eq!(PathProjector::new(&path).project(p), plain(&path, p), "case {case}, projector");
+            }
         }
     }
 }
