@@ -115,6 +115,17 @@ impl<'a> TrainingEnv<'a> {
         Ok(env)
     }
 
+    /// The episodes of RL training under `rl` (its `envs` and `episode_steps`) for `seed`, with
+    /// the default kinematic limits.
+    pub fn for_training(
+        scenes: &'a [Scene],
+        rl: &crate::profile::RlConfig,
+        seed: u64,
+    ) -> Result<Self, crate::TrainError> {
+        let seed = scenarios::rng::mix_seed(&[seed, 0x656e76]);
+        Self::new(scenes, rl.envs, rl.episode_steps, KinematicLimits::DEFAULT, seed).map_err(crate::TrainError::Data)
+    }
+
     fn start(&mut self) -> Episode {
         loop {
             let scene = self.rng.below(self.scenes.len());

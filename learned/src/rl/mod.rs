@@ -100,16 +100,39 @@ pub(crate) fn named(vs: &tch::nn::VarStore, prefix: &str) -> Vec<(String, Tensor
         .collect()
 }
 
-/// A training curve point from the closed loop, `since` the last (mean loss over `losses`).
-pub(crate) fn curve_point(
-    step: usize,
-    losses: &mut Vec<f64>,
-    since: &mut (Instant, usize),
-    point: policy::ClosedLoopPoint,
-) -> CurvePoint {
-    let train_loss = (!losses.is_empty()).then(|| losses.iter().sum::<f64>() / losses.len() as f64);
-    losses.clear();
-    let rate = (step - since.1) as f64 / since.0.elapsed().as_secs_f64().max(1e-9);
-    *since = (Instant::now(), step);
-    CurvePoint { step, train_loss, val_loss: -point.mean_return, samples_per_s: rate, closed_loop: Some(point) }
+/// The training curve of an RL loop as it grows: the losses since the last point, and when and at
+/// which step that point was.
+pub(crate) struct CurveLog {
+    pub(crate) curve: Vec<CurvePoint>,
+    pub(crate) losses: Vec<f64>,
+    since: (Instant, usize),
+}
+
+impl CurveLog {
+    pub(crate) fn new() -> Self {
+        CurveLog { curve: Vec::new(), losses: Vec::new(), since: (Instant::now(), 0) }
+    }
+
+    /// Adds the closed-loop validation `point` at `step` (with the mean loss and the rate since
+    /// the previous point) and reports it.
+    pub(crate) fn add(
+        &mut self,
+        step: usize,
+        point: policy::ClosedLoopPoint,
+        on_event: &mut impl FnMut(TrainEvent<'_>),
+    ) {
+        let train_loss = (!self.losses.is_empty()).then(|| self.losses.iter().sum::<f64>() / self.losses.len() as f64);
+        self.losses.clear();
+        let rate = (step - self.since.1) as f64 / self.since.0.elapsed().as_secs_f64().max(1e-9);
+        self.since = (Instant::now(), step);
+        let p = CurvePoint {
+            step,
+            train_loss,
+            val_loss: -point.mean_return,
+            samples_per_s: rate,
+            closed_loop: Some(point),
+        };
+        on_event(TrainEvent::Curve(&p));
+        self.curve.push(p);
+    }
 }

@@ -1,7 +1,5 @@
 //! PPO on the frozen shared features: rollouts of whole episodes, GAE, the clipped surrogate.
 
-use std::time::Instant;
-
 use scenarios::rng::{mix_seed, Rng};
 use scenarios::Scene;
 use tch::nn::{self, OptimizerConfig};
@@ -15,7 +13,7 @@ use crate::TrainError;
 use super::env::TrainingEnv;
 use super::nets::{normal, to_actions, Actor, Encoded, Encoder, Value};
 use super::policy::ClosedLoopPoint;
-use super::{curve_point, named, LoopOutput};
+use super::{named, CurveLog, LoopOutput};
 
 /// Trains PPO; returns the actor's and value head's tensors, the curve and the transitions
 /// collected. Each iteration rolls every episode out whole (`episode_steps`), so the value after
@@ -38,19 +36,14 @@ pub fn train(
     let actor = Actor::new(&(vs.root() / "actor"), width, c.hidden, c.residual_actor, c.log_std0);
     let value = Value::new(&(vs.root() / "critic" / "value"), width, c.hidden);
     let mut opt = nn::Adam::default().build(&vs, settings.lr).map_err(|e| TrainError::Torch(e.to_string()))?;
-    let mut env = TrainingEnv::new(scenes, c.envs, c.episode_steps, Default::default(), mix_seed(&[seed, 0x656e76]))
-        .map_err(TrainError::Data)?;
+    let mut env = TrainingEnv::for_training(scenes, c, seed)?;
     let dt = env.dt_s(0);
     let n = env.len();
     let per_iteration = n * c.episode_steps;
     let iterations = settings.steps.div_ceil(per_iteration).max(1);
 
-    let mut curve = vec![];
-    let mut losses = Vec::new();
-    let mut since = (Instant::now(), 0usize);
-    let first = curve_point(0, &mut losses, &mut since, validate(&vs));
-    on_event(TrainEvent::Curve(&first));
-    curve.push(first);
+    let mut log = CurveLog::new();
+    log.add(0, validate(&vs), &mut on_event);
     let mut collected = 0usize;
     for it in 0..iterations {
         opt.set_lr(lr_at(it, iterations, settings.lr, settings.lr_end));
@@ -120,16 +113,14 @@ pub fn train(
                 if !l.is_finite() {
                     return Err(TrainError::Diverged { step: collected, loss: l });
                 }
-                losses.push(l);
+                log.losses.push(l);
             }
         }
-        on_event(TrainEvent::Step { done: collected.min(settings.steps), loss: *losses.last().unwrap_or(&0.0) });
+        on_event(TrainEvent::Step { done: collected.min(settings.steps), loss: *log.losses.last().unwrap_or(&0.0) });
         let crossed = (collected - per_iteration) / c.eval_every.max(1) < collected / c.eval_every.max(1);
         if crossed || it + 1 == iterations {
-            let p = curve_point(collected, &mut losses, &mut since, validate(&vs));
-            on_event(TrainEvent::Curve(&p));
-            curve.push(p);
+            log.add(collected, validate(&vs), &mut on_event);
         }
     }
-    Ok((named(&vs, ""), curve, collected))
+    Ok((named(&vs, ""), log.curve, collected))
 }

@@ -1,7 +1,5 @@
 //! SAC, SAC-ExKL and SAC-ImKL on encoded transitions.
 
-use std::time::Instant;
-
 use scenarios::rng::{mix_seed, Rng};
 use scenarios::Scene;
 use tch::nn::{self, OptimizerConfig};
@@ -17,7 +15,7 @@ use crate::TrainError;
 use super::env::TrainingEnv;
 use super::nets::{normal, polyak, sample_squashed, to_actions, Actor, Encoded, Encoder, TwinQ};
 use super::policy::ClosedLoopPoint;
-use super::{curve_point, named, LoopOutput};
+use super::{named, CurveLog, LoopOutput};
 
 /// Encoded transitions, oldest overwritten first.
 struct Replay {
@@ -111,18 +109,13 @@ pub fn train(
     let mut critic_opt = nn::Adam::default().build(&critic_vs, settings.lr).map_err(torch)?;
     let mut alpha_opt = nn::Adam::default().build(&alpha_vs, settings.lr).map_err(torch)?;
     let imkl = ImKl { tau: c.imkl_tau, alpha: c.imkl_alpha, log_pi0_clip: c.imkl_log_pi0_clip };
-    let mut env = TrainingEnv::new(scenes, c.envs, c.episode_steps, Default::default(), mix_seed(&[seed, 0x656e76]))
-        .map_err(TrainError::Data)?;
+    let mut env = TrainingEnv::for_training(scenes, c, seed)?;
     let mut replay = Replay::new(c.buffer.min(settings.steps.max(1)), width, device);
     let dt = env.dt_s(0);
     let log_std0 = |n: i64| Tensor::full([n, 2], c.log_std0, (Kind::Float, device));
 
-    let mut curve = vec![];
-    let mut losses = Vec::new();
-    let mut since = (Instant::now(), 0usize);
-    let first = curve_point(0, &mut losses, &mut since, validate(&actor_vs));
-    on_event(TrainEvent::Curve(&first));
-    curve.push(first);
+    let mut log = CurveLog::new();
+    log.add(0, validate(&actor_vs), &mut on_event);
     let mut state = encoder.encode(&env.inputs(), dt);
     let (mut collected, mut owed_updates, mut updates) = (0usize, 0f64, 0usize);
     let total_updates = (settings.steps * c.training_intensity / c.batch).max(1);
@@ -194,19 +187,17 @@ pub fn train(
             if !l.is_finite() {
                 return Err(TrainError::Diverged { step: collected, loss: l });
             }
-            losses.push(l);
+            log.losses.push(l);
             updates += 1;
             on_event(TrainEvent::Step { done: collected.min(settings.steps), loss: l });
         }
         let crossed = |k: usize| before / k < collected / k;
         if crossed(c.eval_every.max(1)) || collected >= settings.steps {
-            let p = curve_point(collected, &mut losses, &mut since, validate(&actor_vs));
-            on_event(TrainEvent::Curve(&p));
-            curve.push(p);
+            log.add(collected, validate(&actor_vs), &mut on_event);
         }
     }
     let mut tensors = named(&actor_vs, "");
     tensors.extend(named(&critic_vs, ""));
     tensors.push(("temperature.log_alpha".into(), log_alpha.detach().copy()));
-    Ok((tensors, curve, collected))
+    Ok((tensors, log.curve, collected))
 }
