@@ -69,7 +69,7 @@ pub fn stem(planner: &str, profile: &str, seed: u64) -> String {
 /// base profile's name (`cpu` for `cpu+w_kl=0.3`): overrides change only the RL planners.
 pub fn paths(dir: &Path, planner: &str, profile: &str, seed: u64) -> (PathBuf, PathBuf) {
     let imitation = Method::from_name(planner).is_some_and(|m| !m.is_rl());
-    let profile = if imitation { profile.split('+').next().unwrap_or(profile) } else { profile };
+    let profile = if imitation { crate::profile::base_name(profile) } else { profile };
     let s = stem(planner, profile, seed);
     (dir.join(format!("{s}.safetensors")), dir.join(format!("{s}.json")))
 }

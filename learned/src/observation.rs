@@ -71,6 +71,11 @@ impl WorldPose {
         WorldPose { x: e.position.x, y: e.position.y, yaw_rad: e.yaw_rad }
     }
 
+    /// The position and heading of a harness pose.
+    pub fn of(p: &EgoPose) -> Self {
+        WorldPose { x: p.position.x, y: p.position.y, yaw_rad: p.yaw_rad }
+    }
+
     /// The pose as the harness's [`EgoPose`] (speed 0), for its frame transforms.
     pub fn ego_pose(self) -> EgoPose {
         EgoPose { position: scenarios::Point::new(self.x, self.y), yaw_rad: self.yaw_rad, speed_mps: 0.0 }
@@ -97,11 +102,10 @@ impl<'a> ObsInput<'a> {
     /// What a planner sees in closed loop: its own simulated ego and the logged agents.
     pub fn from_view(view: &'a EgoView<'a>) -> Self {
         let h = view.ego_history();
-        let pose = |p: &EgoPose| WorldPose { x: p.position.x, y: p.position.y, yaw_rad: p.yaw_rad };
         let t = view.frame_index();
         ObsInput {
-            ego: pose(view.ego()),
-            ego_prev: (h.len() >= 2).then(|| pose(&h[h.len() - 2])),
+            ego: WorldPose::of(view.ego()),
+            ego_prev: (h.len() >= 2).then(|| WorldPose::of(&h[h.len() - 2])),
             speed_mps: view.ego().speed_mps,
             agents: std::array::from_fn(|k| t.checked_sub(k).and_then(|f| view.agents_at(f))),
             lights: view.traffic_lights(),
@@ -111,10 +115,17 @@ impl<'a> ObsInput<'a> {
 
     /// The logged scene at frame `t`, the logged ego included (training samples).
     pub fn from_log(scene: &'a Scene, t: usize) -> Self {
+        let prev = t.checked_sub(1).map(|k| WorldPose::of_log(scene, k));
+        Self::at_frame(scene, t, WorldPose::of_log(scene, t), prev, scene.frames[t].ego.speed_mps)
+    }
+
+    /// Frame `t` of `scene` (its logged agents, lights and map) seen from an ego at `ego` (and
+    /// `ego_prev` one frame before) driving at `speed_mps`: the RL training episodes' states.
+    pub fn at_frame(scene: &'a Scene, t: usize, ego: WorldPose, ego_prev: Option<WorldPose>, speed_mps: f64) -> Self {
         ObsInput {
-            ego: WorldPose::of_log(scene, t),
-            ego_prev: t.checked_sub(1).map(|k| WorldPose::of_log(scene, k)),
-            speed_mps: scene.frames[t].ego.speed_mps,
+            ego,
+            ego_prev,
+            speed_mps,
             agents: std::array::from_fn(|k| t.checked_sub(k).map(|f| scene.frames[f].agents.as_slice())),
             lights: &scene.frames[t].traffic_lights,
             map: &scene.map,

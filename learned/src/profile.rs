@@ -208,6 +208,11 @@ impl Default for RlConfig {
     }
 }
 
+/// The base of a profile name: `cpu` for `cpu+w_kl=0.3` (the part before the first override).
+pub fn base_name(name: &str) -> &str {
+    name.split('+').next().unwrap_or(name)
+}
+
 /// A training profile.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Profile {
@@ -276,7 +281,7 @@ impl Profile {
 
     /// The base profile's name: `name` up to its first `+` override.
     pub fn base_name(&self) -> &str {
-        self.name.split('+').next().unwrap_or(&self.name)
+        base_name(&self.name)
     }
 
     fn base_named(name: &str) -> Result<Self, TrainError> {

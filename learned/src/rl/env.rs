@@ -8,7 +8,7 @@ use scenarios::geometry::wrap_angle;
 use scenarios::rng::Rng;
 use scenarios::{OrientedBox, Scene};
 
-use crate::observation::{ObsInput, WorldPose, AGENT_FRAMES};
+use crate::observation::{ObsInput, WorldPose};
 
 /// Distance beyond which the reward's distance term stops growing, m (the paper's 20).
 pub const DISTANCE_CLIP_M: f64 = 20.0;
@@ -150,39 +150,24 @@ impl<'a> TrainingEnv<'a> {
         self.episodes.is_empty()
     }
 
-    /// The kinematic limits actions are scaled by.
-    pub fn limits(&self) -> &KinematicLimits {
-        &self.limits
-    }
-
     /// The time step of episode `k`'s scene, s.
     pub fn dt_s(&self, k: usize) -> f64 {
         self.scenes[self.episodes[k].scene].dt_s
     }
 
-    /// The ego's current speed in every episode, m/s.
-    pub fn speeds(&self) -> Vec<f64> {
-        self.episodes.iter().map(|e| e.ego.speed_mps).collect()
-    }
-
     /// What the observation of every episode is built from (the simulated ego, logged agents).
     pub fn inputs(&self) -> Vec<ObsInput<'a>> {
-        let world = |p: &EgoPose| WorldPose { x: p.position.x, y: p.position.y, yaw_rad: p.yaw_rad };
+        let scenes: &'a [Scene] = self.scenes;
         self.episodes
             .iter()
             .map(|e| {
-                let s: &'a Scene = &self.scenes[e.scene];
-                let t = e.frame;
-                ObsInput {
-                    ego: world(&e.ego),
-                    ego_prev: e.prev.as_ref().map(world),
-                    speed_mps: e.ego.speed_mps,
-                    agents: std::array::from_fn::<_, AGENT_FRAMES, _>(|k| {
-                        t.checked_sub(k).map(|f| s.frames[f].agents.as_slice())
-                    }),
-                    lights: &s.frames[t].traffic_lights,
-                    map: &s.map,
-                }
+                ObsInput::at_frame(
+                    &scenes[e.scene],
+                    e.frame,
+                    WorldPose::of(&e.ego),
+                    e.prev.as_ref().map(WorldPose::of),
+                    e.ego.speed_mps,
+                )
             })
             .collect()
     }

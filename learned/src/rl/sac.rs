@@ -49,19 +49,27 @@ impl Replay {
         self.reward.size()[0] as usize
     }
 
+    /// Appends the rows of one collection step, as (at most two) block copies around the end of
+    /// the ring.
     fn push(&mut self, s: &Encoded, next: &Encoded, action: &Tensor, reward: &Tensor) {
-        let n = action.size()[0] as usize;
-        for k in 0..n {
-            let row = self.at as i64;
-            let k = k as i64;
-            self.s.get(row).copy_(&s.features.get(k));
-            self.s_prior.get(row).copy_(&s.prior_mean.get(k));
-            self.next.get(row).copy_(&next.features.get(k));
-            self.next_prior.get(row).copy_(&next.prior_mean.get(k));
-            self.action.get(row).copy_(&action.get(k));
-            self.reward.get(row).copy_(&reward.get(k));
-            self.at = (self.at + 1) % self.capacity();
-            self.len = (self.len + 1).min(self.capacity());
+        let (n, capacity) = (action.size()[0] as usize, self.capacity());
+        let mut done = 0;
+        while done < n {
+            let rows = (n - done).min(capacity - self.at);
+            let (to, from, len) = (self.at as i64, done as i64, rows as i64);
+            for (dst, src) in [
+                (&self.s, &s.features),
+                (&self.s_prior, &s.prior_mean),
+                (&self.next, &next.features),
+                (&self.next_prior, &next.prior_mean),
+                (&self.action, action),
+                (&self.reward, reward),
+            ] {
+                dst.narrow(0, to, len).copy_(&src.narrow(0, from, len));
+            }
+            done += rows;
+            self.at = (self.at + rows) % capacity;
+            self.len = (self.len + rows).min(capacity);
         }
     }
 
