@@ -35,43 +35,60 @@ impl CollisionType {
     }
 }
 
-/// Length of the part of segment `a`–`b` inside box `bx` (boundary included), or `None` when the
-/// segment misses the box.
-fn clipped_length(a: Point, b: Point, bx: &OrientedBox) -> Option<f64> {
-    let (s, c) = bx.yaw.sin_cos();
-    let local = |p: Point| {
-        let d = p - bx.center;
-        Point::new(c * d.x + s * d.y, -s * d.x + c * d.y)
-    };
-    let (p, q) = (local(a), local(b));
-    let d = q - p;
-    // A nanometre of slack, so boxes that touch exactly are not lost to rounding.
-    let (hx, hy) = (0.5 * bx.length + 1e-9, 0.5 * bx.width + 1e-9);
-    let (mut t0, mut t1) = (0.0f64, 1.0f64);
-    // Liang–Barsky against |x| ≤ hx, |y| ≤ hy.
-    for (den, num) in [(-d.x, p.x + hx), (d.x, hx - p.x), (-d.y, p.y + hy), (d.y, hy - p.y)] {
-        if den == 0.0 {
-            if num < 0.0 {
-                return None;
-            }
-        } else {
-            let t = num / den;
-            if den < 0.0 {
-                t0 = t0.max(t);
+/// A box's own frame: points relative to its centre, turned by minus its heading.
+struct BoxFrame {
+    center: Point,
+    sin: f64,
+    cos: f64,
+    /// Half-length and half-width, with a nanometre of slack so that boxes that touch exactly
+    /// are not lost to rounding.
+    hx: f64,
+    hy: f64,
+}
+
+impl BoxFrame {
+    fn of(bx: &OrientedBox) -> Self {
+        let (sin, cos) = bx.yaw.sin_cos();
+        BoxFrame { center: bx.center, sin, cos, hx: 0.5 * bx.length + 1e-9, hy: 0.5 * bx.width + 1e-9 }
+    }
+
+    fn local(&self, p: Point) -> Point {
+        let d = p - self.center;
+        Point::new(self.cos * d.x + self.sin * d.y, -self.sin * d.x + self.cos * d.y)
+    }
+
+    /// Length of the part of segment `a`–`b` (local points) inside the box (boundary included),
+    /// or `None` when the segment misses the box.
+    fn clipped_length(&self, p: Point, q: Point) -> Option<f64> {
+        let d = q - p;
+        let (hx, hy) = (self.hx, self.hy);
+        let (mut t0, mut t1) = (0.0f64, 1.0f64);
+        // Liang–Barsky against |x| ≤ hx, |y| ≤ hy.
+        for (den, num) in [(-d.x, p.x + hx), (d.x, hx - p.x), (-d.y, p.y + hy), (d.y, hy - p.y)] {
+            if den == 0.0 {
+                if num < 0.0 {
+                    return None;
+                }
             } else {
-                t1 = t1.min(t);
+                let t = num / den;
+                if den < 0.0 {
+                    t0 = t0.max(t);
+                } else {
+                    t1 = t1.min(t);
+                }
             }
         }
+        (t0 <= t1 + 1e-12).then(|| (t1 - t0).max(0.0) * d.norm())
     }
-    (t0 <= t1 + 1e-12).then(|| (t1 - t0).max(0.0) * d.norm())
 }
 
 /// The type of the contact between the ego box and one agent box, if they meet.
 pub fn classify(ego: &OrientedBox, agent: &OrientedBox) -> Option<CollisionType> {
-    let [fl, rl, rr, fr] = ego.corners();
+    let frame = BoxFrame::of(agent);
+    let [fl, rl, rr, fr] = ego.corners().map(|c| frame.local(c));
     // Sides in l5kit's order: front, rear, left, right.
     let sides = [(fl, fr), (rr, rl), (fl, rl), (fr, rr)];
-    let lengths: Vec<Option<f64>> = sides.iter().map(|(a, b)| clipped_length(*a, *b, agent)).collect();
+    let lengths: [Option<f64>; 4] = sides.map(|(a, b)| frame.clipped_length(a, b));
     let touches = lengths.iter().any(Option::is_some);
     if !touches && !ego.overlaps(agent) {
         return None;
@@ -93,6 +110,14 @@ pub fn classify(ego: &OrientedBox, agent: &OrientedBox) -> Option<CollisionType>
 pub fn first_collision(ego: &OrientedBox, agents: &[AgentState]) -> Option<(CollisionType, u64)> {
     let ego_half_diag = ego.bounding_radius();
     agents.iter().find_map(|a| {
+        // A cheaper rejection first, with no square root: the half-diagonal is at most half the
+        // sum of the sides, and the distance is at least the larger coordinate gap, so an agent
+        // this far away in x or y also fails the test below (the slack keeps rounding out of it).
+        let (dx, dy) = ((a.centroid.x - ego.center.x).abs(), (a.centroid.y - ego.center.y).abs());
+        let reach = (ego_half_diag + 0.5 * (a.extent.length_m.abs() + a.extent.width_m.abs())) * (1.0 + 1e-9);
+        if dx >= reach || dy >= reach {
+            return None;
+        }
         let b = a.footprint();
         if ego.center.distance(b.center) >= ego_half_diag + b.bounding_radius() {
             return None;
@@ -145,6 +170,50 @@ mod tests {
         let e = ego();
         let small = OrientedBox { center: Point::new(100.3, 50.1), yaw: 0.4, length: 0.6, width: 0.6 };
         assert_eq!(classify(&e, &small), Some(CollisionType::Front));
+    }
+
+    /// The prefiltered search finds exactly what testing every row with the half-diagonal range
+    /// test and `classify` finds, on random crowds packed around the ego, boundaries included.
+    #[test]
+    fn the_cheap_range_test_changes_no_answer() {
+        let mut rng = scenarios::rng::Rng::new(5);
+        let plain = |e: &OrientedBox, agents: &[AgentState]| {
+            agents.iter().find_map(|a| {
+                let b = a.footprint();
+                if e.center.distance(b.center) >= e.bounding_radius() + b.bounding_radius() {
+                    return None;
+                }
+                classify(e, &b).map(|t| (t, a.track_id))
+            })
+        };
+        let mut hits = 0;
+        for _ in 0..2000 {
+            let e = OrientedBox { yaw: rng.uniform(-3.2, 3.2), ..ego() };
+            let agents: Vec<AgentState> = (0..rng.below(12) as u64)
+                .map(|id| {
+                    let (length, width) = (rng.uniform(0.5, 12.0), rng.uniform(0.5, 3.0));
+                    // Half of them exactly at the sum of the half-diagonals along one axis.
+                    let reach = e.bounding_radius() + 0.5 * length.hypot(width);
+                    let centroid = if rng.below(2) == 0 {
+                        Point::new(e.center.x + reach, e.center.y)
+                    } else {
+                        Point::new(e.center.x + rng.uniform(-9.0, 9.0), e.center.y + rng.uniform(-9.0, 9.0))
+                    };
+                    AgentState {
+                        track_id: id,
+                        kind: scenarios::AgentKind::Car,
+                        centroid,
+                        yaw_rad: rng.uniform(-3.2, 3.2),
+                        extent: scenarios::Extent { length_m: length, width_m: width },
+                        velocity_mps: Point::default(),
+                    }
+                })
+                .collect();
+            let got = first_collision(&e, &agents);
+            assert_eq!(got, plain(&e, &agents));
+            hits += got.is_some() as usize;
+        }
+        assert!(hits > 200, "the crowds collide often enough to test the typing ({hits})");
     }
 
     #[test]

@@ -91,9 +91,37 @@ pub fn inverse_dynamics(first: LocalPose, speed_mps: f64, dt: f64) -> Action {
 
 /// A world pose seen from the ego: the inverse of placing a [`LocalPose`].
 pub fn to_local(ego: &EgoPose, p: Point, yaw_rad: f64) -> LocalPose {
-    let d = p - ego.position;
-    let (s, c) = ego.yaw_rad.sin_cos();
-    LocalPose { x: c * d.x + s * d.y, y: -s * d.x + c * d.y, yaw_rad: wrap_angle(yaw_rad - ego.yaw_rad) }
+    LocalFrame::of(ego).pose(p, yaw_rad)
+}
+
+/// The ego's frame with its rotation computed once, for seeing many world points from one pose
+/// (an observation turns hundreds); the same numbers as [`to_local`].
+#[derive(Clone, Copy, Debug)]
+pub struct LocalFrame {
+    origin: Point,
+    yaw_rad: f64,
+    sin: f64,
+    cos: f64,
+}
+
+impl LocalFrame {
+    /// The frame of `ego`.
+    pub fn of(ego: &EgoPose) -> Self {
+        let (sin, cos) = ego.yaw_rad.sin_cos();
+        LocalFrame { origin: ego.position, yaw_rad: ego.yaw_rad, sin, cos }
+    }
+
+    /// Where `p` is in the frame (x forward, y left).
+    pub fn point(&self, p: Point) -> Point {
+        let d = p - self.origin;
+        Point::new(self.cos * d.x + self.sin * d.y, -self.sin * d.x + self.cos * d.y)
+    }
+
+    /// The pose at `p` heading `yaw_rad`, in the frame.
+    pub fn pose(&self, p: Point, yaw_rad: f64) -> LocalPose {
+        let l = self.point(p);
+        LocalPose { x: l.x, y: l.y, yaw_rad: wrap_angle(yaw_rad - self.yaw_rad) }
+    }
 }
 
 /// A pose relative to the ego, placed in the world.

@@ -15,7 +15,7 @@
 //!   0.95 rad/s, |yaw acceleration| ≤ 1.93 rad/s²;
 //! - progress: arc length gained along the logged path, and its ratio to the log's.
 
-use scenarios::geometry::{wrap_angle, Path, PathProjector};
+use scenarios::geometry::{wrap_angle, Path, PathProjector, SweepAxis};
 use scenarios::{OrientedBox, Scene};
 use serde::{Deserialize, Serialize};
 
@@ -150,31 +150,34 @@ fn speeds(poses: &[scenarios::Point], dt: f64) -> Vec<f64> {
 }
 
 /// Exact nearest-point distances to a fixed set of points (the logged path, for D2R): the points
-/// sorted by x; a query scans outward from its own x and stops on each side once the gap in x
-/// alone is at least the best distance so far. The same minimum as a scan of every point, in
-/// O(log n + k) instead of O(n) per frame.
+/// sorted along their [`SweepAxis`]; a query scans outward from its own coordinate and stops on
+/// each side once the gap along the axis alone is at least the best distance so far. The same
+/// minimum as a scan of every point, in O(log n + k) instead of O(n) per frame.
 struct NearestPoint {
-    by_x: Vec<scenarios::Point>,
+    axis: SweepAxis,
+    sorted: Vec<(f64, scenarios::Point)>,
 }
 
 impl NearestPoint {
     fn new(points: &[scenarios::Point]) -> Self {
-        let mut by_x = points.to_vec();
-        by_x.sort_by(|a, b| a.x.total_cmp(&b.x));
-        NearestPoint { by_x }
+        let axis = SweepAxis::of(points.iter().copied());
+        let mut sorted: Vec<(f64, scenarios::Point)> = points.iter().map(|p| (axis.coord(*p), *p)).collect();
+        sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+        NearestPoint { axis, sorted }
     }
 
     fn distance(&self, q: scenarios::Point) -> f64 {
-        let at = self.by_x.partition_point(|p| p.x < q.x);
+        let c = self.axis.coord(q);
+        let at = self.sorted.partition_point(|p| p.0 < c);
         let mut best = f64::INFINITY;
-        for p in &self.by_x[at..] {
-            if p.x - q.x >= best {
+        for (k, p) in &self.sorted[at..] {
+            if k - c >= best {
                 break;
             }
             best = best.min(p.distance(q));
         }
-        for p in self.by_x[..at].iter().rev() {
-            if q.x - p.x >= best {
+        for (k, p) in self.sorted[..at].iter().rev() {
+            if c - k >= best {
                 break;
             }
             best = best.min(p.distance(q));
@@ -298,7 +301,11 @@ mod tests {
         for _ in 0..100 {
             let n = 1 + rng.below(300);
             let pts: Vec<scenarios::Point> = (0..n)
-                .map(|_| scenarios::Point::new(rng.uniform(-50.0, 50.0).round(), rng.uniform(-50.0, 50.0)))
+                // Spread along y three times as far in every other case (the y sweep).
+                .map(|_| {
+                    let stretch = if n % 2 == 0 { 3.0 } else { 1.0 };
+                    scenarios::Point::new(rng.uniform(-50.0, 50.0).round(), stretch * rng.uniform(-50.0, 50.0))
+                })
                 .collect();
             let index = NearestPoint::new(&pts);
             for _ in 0..20 {

@@ -96,7 +96,9 @@ pub fn simulate(
         .iter()
         .map(|(_, s)| {
             let e = &s.frames[0].ego;
-            vec![EgoPose { position: e.position, yaw_rad: e.yaw_rad, speed_mps: e.speed_mps }]
+            let mut poses = Vec::with_capacity(s.frames.len());
+            poses.push(EgoPose { position: e.position, yaw_rad: e.yaw_rad, speed_mps: e.speed_mps });
+            poses
         })
         .collect();
     let mut errors: Vec<Option<String>> = vec![None; scenes.len()];

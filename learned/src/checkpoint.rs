@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use tch::{nn, Device};
 
+pub use crate::data::{data_description, training_data, TrainScenes, TrainingData};
 use crate::model::Backbone;
 use crate::profile::{Method, Profile};
 use crate::train::CurvePoint;
@@ -176,40 +177,6 @@ pub fn load(dir: &Path, planner: &str, profile: &str, seed: u64, device: Device)
     vs.load(&weights).map_err(|e| TrainError::Checkpoint { path: weights.clone(), reason: e.to_string() })?;
     vs.freeze();
     Ok(Loaded { vs, net, manifest })
-}
-
-/// The training and validation scenes of a profile: the first `train_scenes` of the generated
-/// `train` split, then the next `val_scenes` (cached under `cache` when given).
-pub struct TrainingData {
-    /// Training scenes.
-    pub train: Vec<scenarios::Scene>,
-    /// Validation scenes (training distribution, never the held-out set).
-    pub val: Vec<scenarios::Scene>,
-    /// The description written into manifests, e.g. `generated:train[0..800]`.
-    pub description: String,
-    /// Content hash of the training scenes.
-    pub hash: String,
-}
-
-/// The description of a profile's training data (what a checkpoint must have been trained on).
-pub fn data_description(profile: &Profile) -> String {
-    format!("generated:train[0..{}]", profile.train_scenes)
-}
-
-/// Loads (generating, or reading from `cache`) the scenes `profile` trains and validates on.
-pub fn training_data(profile: &Profile, cache: Option<&Path>) -> Result<TrainingData, TrainError> {
-    let n = profile.train_scenes + profile.val_scenes;
-    let mut set = scenarios::SceneSet::generated(scenarios::generated::Split::Train, Some(n));
-    if let Some(dir) = cache {
-        set = set.with_cache(dir.to_path_buf());
-    }
-    let mut train = set.load_all().map_err(|e| TrainError::Data(e.to_string()))?;
-    if train.len() < n {
-        return Err(TrainError::Data(format!("the train split has {} scenes, the profile needs {n}", train.len())));
-    }
-    let val = train.split_off(profile.train_scenes);
-    let hash = scenarios::stats::set_hash(&train);
-    Ok(TrainingData { train, val, description: data_description(profile), hash })
 }
 
 /// Trains `method` for `seed` under `profile` on `data` and writes its checkpoint into `dir`.

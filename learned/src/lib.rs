@@ -8,6 +8,7 @@
 //! Everything runs on CPU through tch (libtorch); `Device::Cuda` where libtorch sees a GPU.
 
 pub mod checkpoint;
+pub mod data;
 pub mod model;
 pub mod observation;
 pub mod perf;

@@ -19,10 +19,9 @@
 //! with ties broken by track id (l5kit takes a Python set's order), crosswalks nearest first
 //! (l5kit: map order), and lanes are the map's centerlines (l5kit: the mean of its boundaries).
 
-use harness::kinematics::{to_local, EgoPose};
+use harness::kinematics::{EgoPose, LocalFrame};
 use harness::EgoView;
 use rayon::prelude::*;
-use scenarios::geometry::resample;
 use scenarios::{AgentKind, AgentState, LaneLight, LightState, Map, Scene, TrafficControl};
 
 /// Elements per observation: ego, agents, lanes, crosswalks.
@@ -238,6 +237,10 @@ pub fn select_agents(ego: WorldPose, agents: &[Option<&[AgentState]>]) -> Vec<(u
     let mut seen: Vec<(f64, usize, u64, AgentKind)> = Vec::new();
     for (age, frame) in agents.iter().enumerate() {
         for a in frame.iter().flat_map(|f| f.iter()) {
+            let (dx, dy) = (a.centroid.x - centre.x, a.centroid.y - centre.y);
+            if dx.abs() >= RADIUS_M || dy.abs() >= RADIUS_M {
+                continue;
+            }
             let d = a.centroid.distance(centre);
             if d < RADIUS_M {
                 seen.push((d, age, a.track_id, a.kind));
@@ -268,8 +271,24 @@ pub fn select_lanes(ego: WorldPose, map: &Map, lights: &[LaneLight]) -> Vec<(sce
         .collect()
 }
 
+/// `hypot(x, y) < RADIUS_M`, with the square root only for points within a micrometre of the
+/// circle (where rounding could tell the two forms apart).
+fn within_radius(x: f64, y: f64) -> bool {
+    const INSIDE2: f64 = (RADIUS_M - 1e-6) * (RADIUS_M - 1e-6);
+    const OUTSIDE2: f64 = (RADIUS_M + 1e-6) * (RADIUS_M + 1e-6);
+    let d2 = x * x + y * y;
+    if d2 < INSIDE2 {
+        true
+    } else if d2 > OUTSIDE2 {
+        false
+    } else {
+        x.hypot(y) < RADIUS_M
+    }
+}
+
 fn fill(input: &ObsInput<'_>, points: &mut [f32], avail: &mut [f32], types: &mut [i64], speed: &mut f32) {
     let ego = input.ego.ego_pose();
+    let ego_frame = LocalFrame::of(&ego);
     *speed = input.speed_mps as f32;
     let mut put = |e: usize, p: usize, xyz: [f64; 3]| {
         let at = (e * POINTS + p) * FEATURES;
@@ -281,7 +300,7 @@ fn fill(input: &ObsInput<'_>, points: &mut [f32], avail: &mut [f32], types: &mut
     // The ego: now (the origin of the frame) and the frame before.
     put(0, 0, [0.0, 0.0, 0.0]);
     if let Some(prev) = input.ego_prev {
-        let l = to_local(&ego, scenarios::Point::new(prev.x, prev.y), prev.yaw_rad);
+        let l = ego_frame.pose(scenarios::Point::new(prev.x, prev.y), prev.yaw_rad);
         put(0, 1, [l.x, l.y, l.yaw_rad]);
     }
     types[0] = 0;
@@ -302,7 +321,7 @@ fn fill(input: &ObsInput<'_>, points: &mut [f32], avail: &mut [f32], types: &mut
                 let e = selected[k].1;
                 if !filled[e][age] {
                     filled[e][age] = true;
-                    let l = to_local(&ego, a.centroid, a.yaw_rad);
+                    let l = ego_frame.pose(a.centroid, a.yaw_rad);
                     put(e, age, [l.x, l.y, l.yaw_rad]);
                 }
             }
@@ -313,9 +332,9 @@ fn fill(input: &ObsInput<'_>, points: &mut [f32], avail: &mut [f32], types: &mut
     for (j, (id, light)) in select_lanes(input.ego, input.map, input.lights).into_iter().enumerate() {
         let e = FIRST_LANE + j;
         types[e] = 5 + light;
-        for (p, q) in resample(&input.map.lane(id).centerline, POINTS).into_iter().enumerate() {
-            let l = to_local(&ego, q, 0.0);
-            if l.x.hypot(l.y) < RADIUS_M {
+        for (p, q) in input.map.resampled_centerline(id, POINTS).iter().enumerate() {
+            let l = ego_frame.point(*q);
+            if within_radius(l.x, l.y) {
                 put(e, p, [l.x, l.y, 0.0]);
             }
         }
@@ -327,8 +346,25 @@ fn fill(input: &ObsInput<'_>, points: &mut [f32], avail: &mut [f32], types: &mut
     for (j, (index, _)) in near.into_iter().enumerate() {
         let e = FIRST_CROSSWALK + j;
         for (p, q) in input.map.crosswalks()[index].polygon.iter().take(POINTS).enumerate() {
-            let l = to_local(&ego, *q, 0.0);
+            let l = ego_frame.point(*q);
             put(e, p, [l.x, l.y, 0.0]);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn within_radius_is_the_hypot_test() {
+        let mut rng = scenarios::rng::Rng::new(4);
+        for _ in 0..20_000 {
+            let a = rng.uniform(-3.2, 3.2);
+            // Half on the circle to within a few nanometres, half anywhere.
+            let r = if rng.below(2) == 0 { RADIUS_M + rng.uniform(-5e-9, 5e-9) } else { rng.uniform(0.0, 50.0) };
+            let (x, y) = (r * a.cos(), r * a.sin());
+            assert_eq!(within_radius(x, y), x.hypot(y) < RADIUS_M, "at ({x}, {y})");
         }
     }
 }

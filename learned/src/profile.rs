@@ -213,6 +213,13 @@ pub fn base_name(name: &str) -> &str {
     name.split('+').next().unwrap_or(name)
 }
 
+/// Training scenes resident at once unless a profile says otherwise.
+pub const RESIDENT_SCENES: usize = 1_000;
+
+fn default_resident_scenes() -> usize {
+    RESIDENT_SCENES
+}
+
 /// A training profile.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Profile {
@@ -224,6 +231,10 @@ pub struct Profile {
     pub train_scenes: usize,
     /// Validation scenes: the next `val_scenes` of the `train` split (never the held-out set).
     pub val_scenes: usize,
+    /// Training scenes held in memory at once: more are streamed in windows of this many
+    /// ([`crate::data`]); about 1 GB per 1,000 generated scenes.
+    #[serde(default = "default_resident_scenes")]
+    pub resident_scenes: usize,
     /// Samples of the fixed validation batch.
     pub val_samples: usize,
     /// Future poses (the paper's T = 12).
@@ -290,6 +301,7 @@ impl Profile {
             backbone,
             train_scenes,
             val_scenes: (train_scenes / 20).clamp(1, 50),
+            resident_scenes: RESIDENT_SCENES,
             val_samples: 256,
             horizon: 12,
             discount: 0.8,
@@ -315,7 +327,7 @@ impl Profile {
                     },
                     4,
                     settings(60, 16, 1e-3, 1e-3),
-                    settings(80, 8, 1e-3, 1e-3),
+                    settings(120, 8, 5e-4, 5e-5),
                 );
                 p.val_samples = 64;
                 p.eval_every = 20;
@@ -403,6 +415,10 @@ impl Profile {
             "from_bc": method == Method::Bptt && self.bptt_from_bc,
             "code": crate::TRAINING_CODE_VERSION,
         });
+        if self.train_scenes > self.resident_scenes {
+            // Streamed in windows: the window decides which scenes each step draws from.
+            v["resident_scenes"] = self.resident_scenes.into();
+        }
         if method.is_rl() {
             v["rl"] = serde_json::to_value(&self.rl).expect("RL settings serialise");
             v["rl_code"] = crate::rl::RL_CODE_VERSION.into();

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use tch::nn::{self, OptimizerConfig};
 use tch::{Device, Kind, Tensor};
 
+use crate::data::TrainScenes;
 use crate::model::{observation_tensors, xy_scale, xy_scales, Backbone};
 use crate::observation::{AGENTS, AGENT_FRAMES, ELEMENTS, FEATURES, POINTS};
 use crate::profile::{Method, Profile};
@@ -250,14 +251,15 @@ pub fn init_from_bc(bptt: &mut nn::VarStore, bc: &nn::VarStore) -> Result<(), Tr
     })
 }
 
-/// Trains `method` under `profile` with `seed` on `train` scenes, validating on `val` scenes;
-/// `init` gives starting parameters (BPTT from BC-perturb, [`init_from_bc`]).
+/// Trains `method` under `profile` with `seed` on `train` scenes (window by window when they
+/// are streamed), validating on `val` scenes; `init` gives starting parameters (BPTT from
+/// BC-perturb, [`init_from_bc`]).
 #[allow(clippy::too_many_arguments)]
 pub fn train(
     method: Method,
     profile: &Profile,
     seed: u64,
-    train: &[Scene],
+    train: &TrainScenes,
     val: &[Scene],
     device: Device,
     init: Option<&nn::VarStore>,
@@ -271,7 +273,8 @@ pub fn train(
         init_from_bc(&mut vs, bc)?;
     }
     let mut opt = nn::Adam::default().build(&vs, settings.lr).map_err(|e| TrainError::Torch(e.to_string()))?;
-    let refs = sample_refs(train, profile.horizon);
+    let mut window = (0, train.window(0)?);
+    let mut refs = sample_refs(&window.1, profile.horizon);
     let val_refs_all = sample_refs(val, profile.horizon);
     if refs.is_empty() || val_refs_all.is_empty() {
         return Err(TrainError::Data("no training or validation frames with a full horizon".into()));
@@ -298,9 +301,17 @@ pub fn train(
     let mut curve = vec![first];
     let (mut since_loss, mut since_steps, mut since) = (0.0, 0usize, Instant::now());
     for step in 0..settings.steps {
+        let k = train.window_at(step, settings.steps);
+        if k != window.0 {
+            window = (k, train.window(k)?);
+            refs = sample_refs(&window.1, profile.horizon);
+            if refs.is_empty() {
+                return Err(TrainError::Data(format!("training window {k} has no frame with a full horizon")));
+            }
+        }
         opt.set_lr(lr_at(step, settings.steps, settings.lr, settings.lr_end));
         let batch = draw_refs(&mut rng, &refs, settings.batch);
-        let loss = batch_loss(method, profile, &net, train, &batch, Some(&mut rng), device);
+        let loss = batch_loss(method, profile, &net, &window.1, &batch, Some(&mut rng), device);
         opt.backward_step(&loss);
         let l = loss.double_value(&[]);
         if !l.is_finite() {

@@ -183,3 +183,25 @@ fn a_hand_made_torchscript_module_plans_and_a_wrong_shape_is_refused() {
     let err = TorchScriptPlanner::load("torchscript:junk", junk, Device::Cpu).err().unwrap().to_string();
     assert!(err.contains("junk.pt") && err.contains("cannot load TorchScript"), "{err}");
 }
+
+/// A split larger than the profile's window trains window by window: BC-perturb's loss still
+/// falls, SAC starts from it and moves its episodes to the second window, and the data hash is
+/// the resident split's.
+#[test]
+fn a_streamed_split_trains_window_by_window() {
+    let (whole, resident) = smoke();
+    let mut profile = whole.clone();
+    profile.resident_scenes = 2;
+    let data = checkpoint::training_data(&profile, None).unwrap();
+    assert!(data.train.is_streamed() && data.train.windows() == 2);
+    assert_eq!(data.hash, resident.hash);
+    let dir = tempfile::tempdir().unwrap();
+    let bc =
+        checkpoint::train_and_save(Method::BcPerturb, &profile, 0, &data, dir.path(), Device::Cpu, |_| {}).unwrap();
+    let (first, last) = (bc.curve.first().unwrap(), bc.curve.last().unwrap());
+    assert!(last.val_loss < 0.8 * first.val_loss, "streamed BC-perturb: {} -> {}", first.val_loss, last.val_loss);
+    assert_ne!(bc.config_hash, whole.config_hash(Method::BcPerturb), "the window is part of a streamed config");
+    let sac = checkpoint::train_and_save(Method::Sac, &profile, 0, &data, dir.path(), Device::Cpu, |_| {}).unwrap();
+    assert_eq!(sac.data_hash, resident.hash);
+    assert_eq!(checkpoint::status(dir.path(), Method::Sac, &profile, 0), Ok(()));
+}

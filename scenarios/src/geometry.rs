@@ -92,10 +92,16 @@ pub fn polyline_length(points: &[Point]) -> f64 {
 
 /// Distance from `p` to the segment `a`–`b`, and the parameter in [0, 1] of the nearest point.
 pub fn point_segment_distance(p: Point, a: Point, b: Point) -> (f64, f64) {
+    let (q, t) = closest_on_segment(p, a, b);
+    (q.distance(p), t)
+}
+
+/// The point of segment `a`–`b` nearest to `p`, and its parameter t ∈ [0, 1].
+fn closest_on_segment(p: Point, a: Point, b: Point) -> (Point, f64) {
     let ab = b - a;
     let len2 = ab.dot(ab);
     let t = if len2 > 0.0 { ((p - a).dot(ab) / len2).clamp(0.0, 1.0) } else { 0.0 };
-    ((a + ab * t).distance(p), t)
+    (a + ab * t, t)
 }
 
 /// Smallest distance from `p` to a polyline (a single point counts as a polyline).
@@ -103,7 +109,13 @@ pub fn point_polyline_distance(p: Point, points: &[Point]) -> f64 {
     match points {
         [] => f64::INFINITY,
         [only] => only.distance(p),
-        _ => points.windows(2).map(|w| point_segment_distance(p, w[0], w[1]).0).fold(f64::INFINITY, f64::min),
+        // The nearest squared distance, then one square root: the same number as the smallest
+        // of the distances, since the square root is correctly rounded and monotone.
+        _ => points
+            .windows(2)
+            .map(|w| (closest_on_segment(p, w[0], w[1]).0 - p).norm2())
+            .fold(f64::INFINITY, f64::min)
+            .sqrt(),
     }
 }
 
@@ -259,14 +271,48 @@ impl Path {
     }
 }
 
-/// [`Path::project`] for many queries against one path: the segments sorted by the x of their
-/// midpoints, so a query looks only at segments whose x range can come within the best distance
-/// so far. The answers are [`Path::project`]'s, bit for bit (same arithmetic, same first-nearest
-/// rule), in about O(log n + k) per query instead of O(n).
+/// The coordinate axis along which a set of points spreads most: a sweep along it prunes best
+/// (a path that runs north has all its x alike).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SweepAxis {
+    /// Sort and prune by x.
+    X,
+    /// Sort and prune by y.
+    Y,
+}
+
+impl SweepAxis {
+    /// The axis of the larger spread of `points` (x on a tie).
+    pub fn of(points: impl Iterator<Item = Point>) -> Self {
+        let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+        for p in points {
+            b = [b[0].min(p.x), b[1].min(p.y), b[2].max(p.x), b[3].max(p.y)];
+        }
+        if b[3] - b[1] > b[2] - b[0] {
+            SweepAxis::Y
+        } else {
+            SweepAxis::X
+        }
+    }
+
+    /// The coordinate of `p` along the axis.
+    pub fn coord(self, p: Point) -> f64 {
+        match self {
+            SweepAxis::X => p.x,
+            SweepAxis::Y => p.y,
+        }
+    }
+}
+
+/// [`Path::project`] for many queries against one path: the segments sorted by their midpoints'
+/// coordinate along the path's [`SweepAxis`], so a query looks only at segments whose range along
+/// it can come within the best distance so far. The answers are [`Path::project`]'s, bit for bit
+/// (same arithmetic, same first-nearest rule), in about O(log n + k) per query instead of O(n).
 pub struct PathProjector<'a> {
     path: &'a Path,
-    /// (midpoint x, segment), by x.
-    by_x: Vec<(f64, usize)>,
+    axis: SweepAxis,
+    /// (midpoint coordinate, segment), by coordinate.
+    sorted: Vec<(f64, usize)>,
     /// The largest half-length of a segment.
     max_half: f64,
 }
@@ -275,53 +321,47 @@ impl<'a> PathProjector<'a> {
     /// The index of `path`.
     pub fn new(path: &'a Path) -> Self {
         let n = path.points.len().saturating_sub(1);
-        let mut by_x: Vec<(f64, usize)> = (0..n).map(|i| ((path.points[i] + path.points[i + 1]).x * 0.5, i)).collect();
-        by_x.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mid = |i: usize| (path.points[i] + path.points[i + 1]) * 0.5;
+        let axis = SweepAxis::of((0..n).map(mid));
+        let mut sorted: Vec<(f64, usize)> = (0..n).map(|i| (axis.coord(mid(i)), i)).collect();
+        sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
         let max_half = (0..n).map(|i| 0.5 * (path.cumulative[i + 1] - path.cumulative[i])).fold(0.0, f64::max);
-        PathProjector { path, by_x, max_half }
+        PathProjector { path, axis, sorted, max_half }
     }
 
     /// What [`Path::project`] gives for `p`.
     pub fn project(&self, p: Point) -> (f64, f64) {
         let path = self.path;
-        let at = self.by_x.partition_point(|m| m.0 < p.x);
-        let beyond = |mid_x: f64, best: f64| {
-            let gap = (mid_x - p.x).abs() - self.max_half;
+        let q = self.axis.coord(p);
+        let at = self.sorted.partition_point(|m| m.0 < q);
+        let beyond = |mid: f64, best: f64| {
+            let gap = (mid - q).abs() - self.max_half;
             gap > best * (1.0 + 1e-9) + 1e-9
         };
-        let distance = |i: usize| point_segment_distance(p, path.points[i], path.points[i + 1]);
-        let mut nearest = f64::INFINITY;
-        for &(mx, i) in &self.by_x[at..] {
-            if beyond(mx, nearest) {
-                break;
-            }
-            nearest = nearest.min(distance(i).0);
-        }
-        for &(mx, i) in self.by_x[..at].iter().rev() {
-            if beyond(mx, nearest) {
-                break;
-            }
-            nearest = nearest.min(distance(i).0);
-        }
-        // The first segment (in path order) at that distance, as the plain scan keeps.
-        let mut first: Option<(usize, f64)> = None;
+        // One sweep each way from the query, keeping the nearest distance and the first segment
+        // (in path order) at it, as the plain scan keeps. A segment the sweep stops before is
+        // farther than the nearest found by then, so it can neither be nearer nor tie.
+        let (mut nearest, mut first) = (f64::INFINITY, None::<(usize, f64)>);
         let mut consider = |i: usize| {
-            let (d, t) = distance(i);
-            if d == nearest && first.is_none_or(|f| i < f.0) {
+            let (d, t) = point_segment_distance(p, path.points[i], path.points[i + 1]);
+            if d < nearest || (d == nearest && first.is_none_or(|f| i < f.0)) {
+                nearest = d;
                 first = Some((i, t));
             }
+            nearest
         };
-        for &(mx, i) in &self.by_x[at..] {
-            if beyond(mx, nearest) {
+        let mut best = f64::INFINITY;
+        for &(m, i) in &self.sorted[at..] {
+            if beyond(m, best) {
                 break;
             }
-            consider(i);
+            best = consider(i);
         }
-        for &(mx, i) in self.by_x[..at].iter().rev() {
-            if beyond(mx, nearest) {
+        for &(m, i) in self.sorted[..at].iter().rev() {
+            if beyond(m, best) {
                 break;
             }
-            consider(i);
+            best = consider(i);
         }
         match first {
             Some((i, t)) => {
@@ -420,6 +460,19 @@ mod tests {
         assert!(p.pose_at(2.0, 0).heading.abs() < std::f64::consts::FRAC_PI_4);
         let (s, d) = p.project(Point::new(11.0, 5.0));
         assert!((s - 15.0).abs() < 1e-9 && (d - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn polyline_distance_is_the_smallest_segment_distance_to_the_bit() {
+        let mut rng = crate::rng::Rng::new(8);
+        for _ in 0..300 {
+            let pts: Vec<Point> = (0..2 + rng.below(20))
+                .map(|_| Point::new(rng.uniform(-60.0, 60.0).round(), rng.uniform(-60.0, 60.0)))
+                .collect();
+            let q = Point::new(rng.uniform(-90.0, 90.0), rng.uniform(-90.0, 90.0));
+            let want = pts.windows(2).map(|w| point_segment_distance(q, w[0], w[1]).0).fold(f64::INFINITY, f64::min);
+            assert_eq!(point_polyline_distance(q, &pts), want);
+        }
     }
 
     #[test]

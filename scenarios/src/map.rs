@@ -1,11 +1,13 @@
 //! The road map: lanes with centerlines, boundaries, topology and traffic control; crosswalks;
 //! stop lines; and a uniform-grid spatial index for "what is near this point" queries.
 
+use std::borrow::Cow;
 use std::collections::HashMap;
+use std::sync::OnceLock;
 
 use serde::{Deserialize, Serialize};
 
-use crate::geometry::{point_in_polygon, point_polyline_distance, point_segment_distance, wrap_angle, Point};
+use crate::geometry::{point_in_polygon, point_polyline_distance, point_segment_distance, resample, wrap_angle, Point};
 
 /// Index of a lane in [`Map::lanes`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -92,6 +94,10 @@ pub struct Map {
     data: MapData,
     lane_index: GridIndex,
     crosswalk_index: GridIndex,
+    /// Bounding box of each lane's centerline, `[min x, min y, max x, max y]`.
+    lane_boxes: Vec<[f64; 4]>,
+    /// Every centerline resampled to one point count (the first asked for), made on first use.
+    lane_samples: OnceLock<(usize, Vec<Point>)>,
 }
 
 impl PartialEq for Map {
@@ -120,7 +126,18 @@ impl Map {
     pub fn new(data: MapData) -> Self {
         let lane_index = GridIndex::build(data.lanes.iter().map(|l| l.centerline.as_slice()));
         let crosswalk_index = GridIndex::build(data.crosswalks.iter().map(|c| c.polygon.as_slice()));
-        Map { data, lane_index, crosswalk_index }
+        let lane_boxes = data
+            .lanes
+            .iter()
+            .map(|l| {
+                l.centerline
+                    .iter()
+                    .fold([f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY], |b, p| {
+                        [b[0].min(p.x), b[1].min(p.y), b[2].max(p.x), b[3].max(p.y)]
+                    })
+            })
+            .collect();
+        Map { data, lane_index, crosswalk_index, lane_boxes, lane_samples: OnceLock::new() }
     }
     /// Map identifier.
     pub fn id(&self) -> &str {
@@ -147,13 +164,39 @@ impl Map {
         &self.data
     }
 
+    /// The centerline of lane `id` resampled to `n` points evenly spaced by arc length
+    /// ([`resample`]). The first `n` asked for is computed once for every lane of the map and
+    /// kept (an observation asks for the same lanes at every frame); another `n` is computed on
+    /// the spot. Both give the same points to the bit.
+    pub fn resampled_centerline(&self, id: LaneId, n: usize) -> Cow<'_, [Point]> {
+        let (kept_n, points) = self
+            .lane_samples
+            .get_or_init(|| (n, self.data.lanes.iter().flat_map(|l| resample(&l.centerline, n)).collect()));
+        if *kept_n == n {
+            let at = id.0 as usize * n;
+            Cow::Borrowed(&points[at..at + n])
+        } else {
+            Cow::Owned(resample(&self.lane(id).centerline, n))
+        }
+    }
+
     /// Up to `k` lanes whose centerline comes within `radius_m` of `p`, nearest first, with
     /// their distances. Ties are broken by lane id, so the order is deterministic.
     pub fn nearest_lanes(&self, p: Point, radius_m: f64, k: usize) -> Vec<(LaneId, f64)> {
+        // A lane whose bounding box is out of reach is out of reach (the slack keeps rounding
+        // from dropping a lane the exact distance keeps).
+        let reach = radius_m * (1.0 + 1e-9) + 1e-9;
+        let in_reach = |i: &u32| {
+            let b = &self.lane_boxes[*i as usize];
+            let dx = (b[0] - p.x).max(p.x - b[2]).max(0.0);
+            let dy = (b[1] - p.y).max(p.y - b[3]).max(0.0);
+            !(dx > reach || dy > reach || dx * dx + dy * dy > reach * reach)
+        };
         let mut found: Vec<(LaneId, f64)> = self
             .lane_index
             .candidates(p, radius_m)
             .into_iter()
+            .filter(in_reach)
             .map(|i| (LaneId(i), point_polyline_distance(p, &self.data.lanes[i as usize].centerline)))
             .filter(|(_, d)| *d <= radius_m)
             .collect();
@@ -172,10 +215,12 @@ impl Map {
                 let poly = &self.data.crosswalks[i as usize].polygon;
                 let d = if point_in_polygon(p, poly) {
                     0.0
+                } else if poly.len() < 2 {
+                    point_polyline_distance(p, poly)
                 } else {
-                    let mut closed = poly.clone();
-                    closed.push(poly[0]);
-                    point_polyline_distance(p, &closed)
+                    // The outline's edges, the closing one last.
+                    let closing = point_segment_distance(p, poly[poly.len() - 1], poly[0]).0;
+                    point_polyline_distance(p, poly).min(closing)
                 };
                 (i as usize, d)
             })
@@ -213,10 +258,34 @@ impl Map {
     }
 }
 
+/// Hashes a grid cell's two coordinates with one multiply each (the default SipHash costs more
+/// than the lookup it serves, and cell keys need no protection from crafted collisions).
+#[derive(Clone, Copy, Debug, Default)]
+struct CellHasher(u64);
+
+impl std::hash::Hasher for CellHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.write_u64(*b as u64);
+        }
+    }
+    fn write_i64(&mut self, v: i64) {
+        self.write_u64(v as u64);
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+}
+
+type CellMap = HashMap<(i64, i64), Vec<u32>, std::hash::BuildHasherDefault<CellHasher>>;
+
 /// A uniform grid over the bounding boxes of polylines; each cell lists the items that touch it.
 #[derive(Clone, Debug, Default)]
 struct GridIndex {
-    cells: HashMap<(i64, i64), Vec<u32>>,
+    cells: CellMap,
     /// Items with a segment spanning more than [`MAX_SEGMENT_CELLS`] cells (a damaged or
     /// far-flung coordinate): every query considers them, so building stays cheap whatever the input.
     oversize: Vec<u32>,
@@ -231,7 +300,7 @@ impl GridIndex {
     }
 
     fn build<'a>(items: impl Iterator<Item = &'a [Point]>) -> Self {
-        let mut cells: HashMap<(i64, i64), Vec<u32>> = HashMap::new();
+        let mut cells = CellMap::default();
         let mut oversize = Vec::new();
         for (i, pts) in items.enumerate() {
             // Each segment is registered in the cells of its bounding box, so long straight
@@ -342,6 +411,55 @@ mod tests {
             want.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
             want.truncate(30);
             assert_eq!(got, want, "query at {p:?}");
+        }
+    }
+
+    #[test]
+    fn kept_resampled_centerlines_and_crosswalk_distances_are_the_plain_ones() {
+        let mut rng = crate::rng::Rng::new(2);
+        let lanes: Vec<Lane> = (0..30)
+            .map(|i| {
+                let mut p = Point::new(rng.uniform(-100.0, 100.0), rng.uniform(-100.0, 100.0));
+                let pts = (0..2 + rng.below(12))
+                    .map(|_| {
+                        p = p + Point::new(rng.uniform(-9.0, 9.0), rng.uniform(-9.0, 9.0));
+                        p
+                    })
+                    .collect();
+                lane(i, pts)
+            })
+            .collect();
+        let crosswalks: Vec<Crosswalk> = (0..20)
+            .map(|_| {
+                let c = Point::new(rng.uniform(-100.0, 100.0), rng.uniform(-100.0, 100.0));
+                let polygon = (0..1 + rng.below(6))
+                    .map(|k| c + Point::from_heading(k as f64 * 1.1) * rng.uniform(1.0, 6.0))
+                    .collect();
+                Crosswalk { polygon }
+            })
+            .collect();
+        let map = Map::new(MapData { id: "r".into(), lanes, crosswalks, stop_lines: vec![] });
+        for n in [20, 7, 20] {
+            for l in map.lanes() {
+                assert_eq!(&*map.resampled_centerline(l.id, n), resample(&l.centerline, n).as_slice());
+            }
+        }
+        for _ in 0..200 {
+            let p = Point::new(rng.uniform(-120.0, 120.0), rng.uniform(-120.0, 120.0));
+            let mut want: Vec<(usize, f64)> = map
+                .crosswalks()
+                .iter()
+                .enumerate()
+                .map(|(i, c)| {
+                    let mut closed = c.polygon.clone();
+                    closed.push(c.polygon[0]);
+                    (i, if point_in_polygon(p, &c.polygon) { 0.0 } else { point_polyline_distance(p, &closed) })
+                })
+                .filter(|(_, d)| *d <= 35.0)
+                .collect();
+            want.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+            want.truncate(20);
+            assert_eq!(map.nearest_crosswalks(p, 35.0, 20), want, "query at {p:?}");
         }
     }
 

@@ -175,6 +175,35 @@ impl SceneSet {
         }
     }
 
+    /// Scenes `start..end` of the set, in order (`end` is cut to the set's length). A generated
+    /// set makes (or reads from its cache) only the blocks that hold them; other sources are read
+    /// through, keeping only the range.
+    pub fn load_range(&self, start: usize, end: usize) -> Result<Vec<Scene>, SceneError> {
+        match self {
+            SceneSet::Generated { split, count, cache } => {
+                let end = end.min(*count);
+                let Some(dir) = cache else { return generate_range(*split, start.min(end), end) };
+                let mut out = Vec::with_capacity(end.saturating_sub(start));
+                let mut first = start / CACHE_BLOCK * CACHE_BLOCK;
+                while first < end {
+                    let last = (first + CACHE_BLOCK).min(*count);
+                    let block = cached_block(dir, *split, first, last)?;
+                    out.extend(in_range(first, block, start..end));
+                    first = last;
+                }
+                Ok(out)
+            }
+            _ => {
+                let mut out = Vec::new();
+                self.for_each_block(|first, block| {
+                    out.extend(in_range(first, block, start..end));
+                    Ok(())
+                })?;
+                Ok(out)
+            }
+        }
+    }
+
     /// Loads the whole set into memory (for small sets such as the held-out one).
     pub fn load_all(&self) -> Result<Vec<Scene>, SceneError> {
         let mut out = Vec::new();
@@ -184,6 +213,11 @@ impl SceneSet {
         })?;
         Ok(out)
     }
+}
+
+/// The scenes of `block` (whose first scene is number `first`) that fall in `range`.
+fn in_range(first: usize, block: Vec<Scene>, range: std::ops::Range<usize>) -> impl Iterator<Item = Scene> {
+    block.into_iter().enumerate().filter(move |(i, _)| range.contains(&(first + i))).map(|(_, s)| s)
 }
 
 type Visit<'a> = &'a mut dyn FnMut(Scene) -> Result<(), SceneError>;

@@ -2,6 +2,8 @@
 //! collision typing and log-replayed agents as evaluation), stepped over many training scenes at
 //! once. Episodes are short windows of a scene from random start frames, as DriverGym's.
 
+use std::borrow::Cow;
+
 use harness::collision::first_collision;
 use harness::kinematics::{unicycle_step, Action, EgoPose, KinematicLimits};
 use scenarios::geometry::wrap_angle;
@@ -86,7 +88,7 @@ pub struct Transition {
 
 /// Many episodes over the training scenes, stepped together.
 pub struct TrainingEnv<'a> {
-    scenes: &'a [Scene],
+    scenes: Cow<'a, [Scene]>,
     episodes: Vec<Episode>,
     episode_steps: usize,
     limits: KinematicLimits,
@@ -97,12 +99,13 @@ impl<'a> TrainingEnv<'a> {
     /// `envs` episodes of `episode_steps` steps over `scenes`, start frames drawn from `seed`.
     /// Scenes too short for an episode are never drawn.
     pub fn new(
-        scenes: &'a [Scene],
+        scenes: impl Into<Cow<'a, [Scene]>>,
         envs: usize,
         episode_steps: usize,
         limits: KinematicLimits,
         seed: u64,
     ) -> Result<Self, String> {
+        let scenes = scenes.into();
         if !scenes.iter().any(|s| s.frames.len() > episode_steps + 1) {
             return Err(format!("no training scene is longer than an episode of {episode_steps} steps"));
         }
@@ -115,14 +118,18 @@ impl<'a> TrainingEnv<'a> {
         Ok(env)
     }
 
-    /// The episodes of RL training under `rl` (its `envs` and `episode_steps`) for `seed`, with
-    /// the default kinematic limits.
+    /// The episodes of RL training under `rl` (its `envs` and `episode_steps`) for `seed` over
+    /// training window `window` (`scenes`), with the default kinematic limits.
     pub fn for_training(
-        scenes: &'a [Scene],
+        scenes: Cow<'a, [Scene]>,
         rl: &crate::profile::RlConfig,
         seed: u64,
+        window: usize,
     ) -> Result<Self, crate::TrainError> {
-        let seed = scenarios::rng::mix_seed(&[seed, 0x656e76]);
+        let seed = match window {
+            0 => scenarios::rng::mix_seed(&[seed, 0x656e76]),
+            k => scenarios::rng::mix_seed(&[seed, 0x656e76, k as u64]),
+        };
         Self::new(scenes, rl.envs, rl.episode_steps, KinematicLimits::DEFAULT, seed).map_err(crate::TrainError::Data)
     }
 
@@ -156,8 +163,8 @@ impl<'a> TrainingEnv<'a> {
     }
 
     /// What the observation of every episode is built from (the simulated ego, logged agents).
-    pub fn inputs(&self) -> Vec<ObsInput<'a>> {
-        let scenes: &'a [Scene] = self.scenes;
+    pub fn inputs(&self) -> Vec<ObsInput<'_>> {
+        let scenes = &self.scenes;
         self.episodes
             .iter()
             .map(|e| {
@@ -177,7 +184,7 @@ impl<'a> TrainingEnv<'a> {
     pub fn step(&mut self, actions: &[NormalisedAction]) -> Vec<Transition> {
         assert_eq!(actions.len(), self.episodes.len(), "one action per episode");
         let limits = self.limits;
-        let scenes = self.scenes;
+        let scenes = &self.scenes;
         let steps = self.episode_steps;
         self.episodes
             .iter_mut()

@@ -25,6 +25,7 @@ use scenarios::Scene;
 use tch::{Device, Tensor};
 
 use crate::checkpoint::Loaded;
+use crate::data::TrainScenes;
 use crate::profile::{Method, Profile};
 use crate::train::{CurvePoint, TrainEvent};
 use crate::TrainError;
@@ -50,14 +51,15 @@ pub struct RlTrained {
     pub seconds: f64,
 }
 
-/// Trains RL `method` under `profile` with `seed` on `train` scenes from the BC-perturb
+/// Trains RL `method` under `profile` with `seed` on `train` scenes (window by window when they
+/// are streamed: the episodes move to the next window as the steps reach it) from the BC-perturb
 /// checkpoint `bc` of that seed; the curve's closed-loop points drive `val` scenes.
 #[allow(clippy::too_many_arguments)]
 pub fn train(
     method: Method,
     profile: &Profile,
     seed: u64,
-    train: &[Scene],
+    train: &TrainScenes,
     val: &[Scene],
     device: Device,
     bc: &Loaded,

@@ -1,7 +1,7 @@
 //! PPO on the frozen shared features: rollouts of whole episodes, GAE, the clipped surrogate.
 
+use crate::data::TrainScenes;
 use scenarios::rng::{mix_seed, Rng};
-use scenarios::Scene;
 use tch::nn::{self, OptimizerConfig};
 use tch::{Kind, Tensor};
 
@@ -21,7 +21,7 @@ use super::{named, CurveLog, LoopOutput};
 pub fn train(
     profile: &Profile,
     seed: u64,
-    scenes: &[Scene],
+    train: &TrainScenes,
     validate: &mut dyn FnMut(&nn::VarStore) -> ClosedLoopPoint,
     encoder: &Encoder<'_>,
     mut on_event: impl FnMut(TrainEvent<'_>),
@@ -36,7 +36,8 @@ pub fn train(
     let actor = Actor::new(&(vs.root() / "actor"), width, c.hidden, c.residual_actor, c.log_std0);
     let value = Value::new(&(vs.root() / "critic" / "value"), width, c.hidden);
     let mut opt = nn::Adam::default().build(&vs, settings.lr).map_err(|e| TrainError::Torch(e.to_string()))?;
-    let mut env = TrainingEnv::for_training(scenes, c, seed)?;
+    let mut window = 0;
+    let mut env = TrainingEnv::for_training(train.window(0)?, c, seed, 0)?;
     let dt = env.dt_s(0);
     let n = env.len();
     let per_iteration = n * c.episode_steps;
@@ -47,6 +48,11 @@ pub fn train(
     let mut collected = 0usize;
     for it in 0..iterations {
         opt.set_lr(lr_at(it, iterations, settings.lr, settings.lr_end));
+        let k = train.window_at(collected, settings.steps);
+        if k != window {
+            window = k;
+            env = TrainingEnv::for_training(train.window(k)?, c, seed, k)?;
+        }
         env.restart_all();
         let mut states: Vec<Encoded> = Vec::with_capacity(c.episode_steps);
         let (mut zs, mut log_pis, mut values) = (vec![], vec![], vec![]);

@@ -1,7 +1,7 @@
 //! SAC, SAC-ExKL and SAC-ImKL on encoded transitions.
 
+use crate::data::TrainScenes;
 use scenarios::rng::{mix_seed, Rng};
-use scenarios::Scene;
 use tch::nn::{self, OptimizerConfig};
 use tch::{Kind, Reduction, Tensor};
 
@@ -91,7 +91,7 @@ pub fn train(
     method: Method,
     profile: &Profile,
     seed: u64,
-    scenes: &[Scene],
+    train: &TrainScenes,
     validate: &mut dyn FnMut(&nn::VarStore) -> ClosedLoopPoint,
     encoder: &Encoder<'_>,
     mut on_event: impl FnMut(TrainEvent<'_>),
@@ -117,7 +117,8 @@ pub fn train(
     let mut critic_opt = nn::Adam::default().build(&critic_vs, settings.lr).map_err(torch)?;
     let mut alpha_opt = nn::Adam::default().build(&alpha_vs, settings.lr).map_err(torch)?;
     let imkl = ImKl { tau: c.imkl_tau, alpha: c.imkl_alpha, log_pi0_clip: c.imkl_log_pi0_clip };
-    let mut env = TrainingEnv::for_training(scenes, c, seed)?;
+    let mut window = 0;
+    let mut env = TrainingEnv::for_training(train.window(0)?, c, seed, 0)?;
     let mut replay = Replay::new(c.buffer.min(settings.steps.max(1)), width, device);
     let dt = env.dt_s(0);
     let log_std0 = |n: i64| Tensor::full([n, 2], c.log_std0, (Kind::Float, device));
@@ -128,6 +129,14 @@ pub fn train(
     let (mut collected, mut owed_updates, mut updates) = (0usize, 0f64, 0usize);
     let total_updates = (settings.steps * c.training_intensity / c.batch).max(1);
     while collected < settings.steps {
+        let k = train.window_at(collected, settings.steps);
+        if k != window {
+            // The next window of a streamed split: fresh episodes on its scenes (the replay
+            // buffer keeps the transitions of the earlier ones).
+            window = k;
+            env = TrainingEnv::for_training(train.window(k)?, c, seed, k)?;
+            state = encoder.encode(&env.inputs(), dt);
+        }
         let n = env.len() as i64;
         let (action, kl) = tch::no_grad(|| {
             let (mean, log_std) = actor.dist(&state);
