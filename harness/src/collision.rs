@@ -10,6 +10,8 @@
 //!   stretches zero) counts as front; left and right are both side.
 
 use scenarios::{AgentState, OrientedBox, Point};
+
+use crate::kinematics::LocalFrame;
 use serde::{Deserialize, Serialize};
 
 /// Which part of the ego hit an agent.
@@ -35,11 +37,9 @@ impl CollisionType {
     }
 }
 
-/// A box's own frame: points relative to its centre, turned by minus its heading.
+/// A box's own frame ([`LocalFrame`] at its centre and heading) and its half-sides.
 struct BoxFrame {
-    center: Point,
-    sin: f64,
-    cos: f64,
+    frame: LocalFrame,
     /// Half-length and half-width, with a nanometre of slack so that boxes that touch exactly
     /// are not lost to rounding.
     hx: f64,
@@ -48,13 +48,7 @@ struct BoxFrame {
 
 impl BoxFrame {
     fn of(bx: &OrientedBox) -> Self {
-        let (sin, cos) = bx.yaw.sin_cos();
-        BoxFrame { center: bx.center, sin, cos, hx: 0.5 * bx.length + 1e-9, hy: 0.5 * bx.width + 1e-9 }
-    }
-
-    fn local(&self, p: Point) -> Point {
-        let d = p - self.center;
-        Point::new(self.cos * d.x + self.sin * d.y, -self.sin * d.x + self.cos * d.y)
+        BoxFrame { frame: LocalFrame::new(bx.center, bx.yaw), hx: 0.5 * bx.length + 1e-9, hy: 0.5 * bx.width + 1e-9 }
     }
 
     /// Length of the part of segment `a`–`b` (local points) inside the box (boundary included),
@@ -85,7 +79,7 @@ impl BoxFrame {
 /// The type of the contact between the ego box and one agent box, if they meet.
 pub fn classify(ego: &OrientedBox, agent: &OrientedBox) -> Option<CollisionType> {
     let frame = BoxFrame::of(agent);
-    let [fl, rl, rr, fr] = ego.corners().map(|c| frame.local(c));
+    let [fl, rl, rr, fr] = ego.corners().map(|c| frame.frame.point(c));
     // Sides in l5kit's order: front, rear, left, right.
     let sides = [(fl, fr), (rr, rl), (fl, rl), (fr, rr)];
     let lengths: [Option<f64>; 4] = sides.map(|(a, b)| frame.clipped_length(a, b));

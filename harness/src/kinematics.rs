@@ -107,8 +107,13 @@ pub struct LocalFrame {
 impl LocalFrame {
     /// The frame of `ego`.
     pub fn of(ego: &EgoPose) -> Self {
-        let (sin, cos) = ego.yaw_rad.sin_cos();
-        LocalFrame { origin: ego.position, yaw_rad: ego.yaw_rad, sin, cos }
+        Self::new(ego.position, ego.yaw_rad)
+    }
+
+    /// The frame with its origin at `origin`, x along heading `yaw_rad`.
+    pub fn new(origin: Point, yaw_rad: f64) -> Self {
+        let (sin, cos) = yaw_rad.sin_cos();
+        LocalFrame { origin, yaw_rad, sin, cos }
     }
 
     /// Where `p` is in the frame (x forward, y left).

@@ -96,36 +96,31 @@ pub fn training_data(profile: &Profile, cache: Option<&Path>) -> Result<Training
     let window = profile.resident_scenes.max(1);
     let count = profile.train_scenes;
     let short = |have: usize| TrainError::Data(format!("the train split has {have} scenes, the profile needs {n}"));
+    if count <= window {
+        // Resident: training and validation scenes in one read, split.
+        let mut all = set.load_range(0, n).map_err(data_err)?;
+        if all.len() < n {
+            return Err(short(all.len()));
+        }
+        let val = all.split_off(count);
+        let hash = scenarios::stats::set_hash(&all);
+        let train = TrainScenes { set, count, window, resident: Some(all) };
+        return Ok(TrainingData { train, val, description: data_description(profile), hash });
+    }
     let val = set.load_range(count, n).map_err(data_err)?;
     if val.len() < profile.val_scenes {
         return Err(short(count + val.len()));
     }
-    let mut train = TrainScenes { set, count, window, resident: None };
-    let hash = if count <= window {
-        let all = train.set.load_range(0, count).map_err(data_err)?;
-        if all.len() < count {
-            return Err(short(all.len()));
-        }
-        let hash = scenarios::stats::set_hash(&all);
-        train.resident = Some(all);
-        hash
-    } else {
-        let mut hashes = Vec::with_capacity(count);
-        for k in 0..train.windows() {
-            let scenes = train.window(k)?;
-            hashes.extend(scenes_hashes(&scenes));
-        }
-        if hashes.len() < count {
-            return Err(short(hashes.len()));
-        }
-        scenarios::stats::fold_hashes(&hashes)
-    };
+    let train = TrainScenes { set, count, window, resident: None };
+    let mut hashes = Vec::with_capacity(count);
+    for k in 0..train.windows() {
+        hashes.extend(scenarios::stats::scene_hashes(&train.window(k)?));
+    }
+    if hashes.len() < count {
+        return Err(short(hashes.len()));
+    }
+    let hash = scenarios::stats::fold_hashes(&hashes);
     Ok(TrainingData { train, val, description: data_description(profile), hash })
-}
-
-fn scenes_hashes(scenes: &[Scene]) -> Vec<[u8; 32]> {
-    use rayon::prelude::*;
-    scenes.par_iter().map(scenarios::stats::scene_hash).collect()
 }
 
 #[cfg(test)]

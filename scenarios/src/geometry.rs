@@ -281,13 +281,18 @@ pub enum SweepAxis {
     Y,
 }
 
+/// The axis-aligned bounding box of `points`, `[min x, min y, max x, max y]` (infinities, min
+/// above max, when there are none).
+pub fn bounding_box(points: impl Iterator<Item = Point>) -> [f64; 4] {
+    points.fold([f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY], |b, p| {
+        [b[0].min(p.x), b[1].min(p.y), b[2].max(p.x), b[3].max(p.y)]
+    })
+}
+
 impl SweepAxis {
     /// The axis of the larger spread of `points` (x on a tie).
     pub fn of(points: impl Iterator<Item = Point>) -> Self {
-        let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
-        for p in points {
-            b = [b[0].min(p.x), b[1].min(p.y), b[2].max(p.x), b[3].max(p.y)];
-        }
+        let b = bounding_box(points);
         if b[3] - b[1] > b[2] - b[0] {
             SweepAxis::Y
         } else {

@@ -7,7 +7,9 @@ use std::sync::OnceLock;
 
 use serde::{Deserialize, Serialize};
 
-use crate::geometry::{point_in_polygon, point_polyline_distance, point_segment_distance, resample, wrap_angle, Point};
+use crate::geometry::{
+    bounding_box, point_in_polygon, point_polyline_distance, point_segment_distance, resample, wrap_angle, Point,
+};
 
 /// Index of a lane in [`Map::lanes`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -126,17 +128,7 @@ impl Map {
     pub fn new(data: MapData) -> Self {
         let lane_index = GridIndex::build(data.lanes.iter().map(|l| l.centerline.as_slice()));
         let crosswalk_index = GridIndex::build(data.crosswalks.iter().map(|c| c.polygon.as_slice()));
-        let lane_boxes = data
-            .lanes
-            .iter()
-            .map(|l| {
-                l.centerline
-                    .iter()
-                    .fold([f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY], |b, p| {
-                        [b[0].min(p.x), b[1].min(p.y), b[2].max(p.x), b[3].max(p.y)]
-                    })
-            })
-            .collect();
+        let lane_boxes = data.lanes.iter().map(|l| bounding_box(l.centerline.iter().copied())).collect();
         Map { data, lane_index, crosswalk_index, lane_boxes, lane_samples: OnceLock::new() }
     }
     /// Map identifier.

@@ -267,8 +267,13 @@ pub fn fold_hashes(hashes: &[[u8; 32]]) -> String {
 
 /// The set hash of `scenes` (equal to `set_hash` of [`set_stats`] on the same scenes).
 pub fn set_hash(scenes: &[Scene]) -> String {
-    let hashes: Vec<[u8; 32]> = scenes.par_iter().map(scene_hash).collect();
-    fold_hashes(&hashes)
+    fold_hashes(&scene_hashes(scenes))
+}
+
+/// The scene hash of each of `scenes`, in order (computed in parallel): a set streamed block by
+/// block folds these with [`fold_hashes`] into its [`set_hash`].
+pub fn scene_hashes(scenes: &[Scene]) -> Vec<[u8; 32]> {
+    scenes.par_iter().map(scene_hash).collect()
 }
 
 /// Folds per-scene statistics (in set order) into the set's statistics.
