@@ -61,6 +61,12 @@ struct PerfArgs {
     /// Use only the first N scenes of the set.
     #[arg(long)]
     count: Option<usize>,
+    /// Layers to measure, separated by commas: `sim`, `obs`, `inference` (all by default).
+    #[arg(long, value_delimiter = ',', default_value = "sim,obs,inference")]
+    layers: Vec<String>,
+    /// Fewest passes per layer (a long steady load for a profiler such as `perf record`).
+    #[arg(long, default_value_t = 3)]
+    passes: usize,
 }
 
 #[derive(Args, Debug)]
@@ -701,22 +707,26 @@ fn perf(a: PerfArgs, cache: PathBuf) -> Result<()> {
     if scenes.is_empty() {
         bail!("the scene set {} is empty", set.name());
     }
-    let r = learned::perf::measure(&scenes);
+    let layers = a
+        .layers
+        .iter()
+        .map(|n| {
+            learned::perf::PerfLayer::from_name(n)
+                .with_context(|| format!("unknown perf layer {n:?} (the layers are sim, obs, inference)"))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let r = learned::perf::measure(&scenes, &learned::perf::PerfOptions { layers, min_passes: a.passes });
     if a.json {
         println!("{}", serde_json::to_string(&r)?);
     } else {
-        println!(
-            "{} scenes, {} scene-steps, {} thread(s) of {} core(s):\n  simulation        {:>12.0} steps/s ({:.0} per thread)\n  + observations    {:>12.0} steps/s ({:.0} per thread)\n  + cpu backbone    {:>12.0} steps/s",
-            r.scenes,
-            r.scene_steps,
-            r.threads,
-            r.cores,
-            r.sim_steps_per_s,
-            r.sim_steps_per_s_per_thread,
-            r.obs_steps_per_s,
-            r.obs_steps_per_s_per_thread,
-            r.inference_steps_per_s
-        );
+        println!("{} scenes, {} scene-steps, {} thread(s) of {} core(s):", r.scenes, r.scene_steps, r.threads, r.cores);
+        let line = |what: &str, rate: Option<f64>| match rate {
+            Some(v) => println!("  {what:<16} {v:>12.0} steps/s ({:.0} per thread)", v / r.threads as f64),
+            None => println!("  {what:<16} {:>12} (not measured)", "-"),
+        };
+        line("simulation", r.sim_steps_per_s);
+        line("+ observations", r.obs_steps_per_s);
+        line("+ cpu backbone", r.inference_steps_per_s);
     }
     Ok(())
 }

@@ -40,6 +40,7 @@ fn every_subcommand_has_help() {
         vec!["train", "--help"],
         vec!["export", "--help"],
         vec!["sweep", "--help"],
+        vec!["perf", "--help"],
     ] {
         let text = ok(&args, cache.path());
         assert!(text.contains("Usage"), "{args:?}: {text}");
@@ -53,6 +54,28 @@ fn every_subcommand_has_help() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown planner"));
     assert!(!run_dir.exists());
+}
+
+/// `bench perf --json` measures the layers asked for and reports the others as null; an unknown
+/// layer is refused by name.
+#[test]
+fn perf_measures_the_layers_asked_for() {
+    let cache = tempfile::tempdir().unwrap();
+    let r = stats_json(
+        &["perf", "--json", "--count", "2", "--layers", "sim,obs", "--passes", "1", "--threads", "1"],
+        cache.path(),
+    );
+    assert_eq!(r["scenes"], 2);
+    assert_eq!(r["threads"], 1);
+    assert!(r["cores"].as_u64().unwrap() >= 1);
+    assert!(r["scene_steps"].as_u64().unwrap() > 400, "two whole scenes: {r}");
+    let (sim, obs) = (r["sim_steps_per_s"].as_f64().unwrap(), r["obs_steps_per_s"].as_f64().unwrap());
+    assert!(sim > 0.0 && obs > 0.0, "{r}");
+    assert_eq!(r["sim_steps_per_s_per_thread"].as_f64(), Some(sim));
+    assert!(r["inference_steps_per_s"].is_null(), "inference was not asked for: {r}");
+    let out = bench(&["perf", "--count", "1", "--layers", "sim,physics"], cache.path());
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown perf layer \"physics\""));
 }
 
 /// The held-out set as the foundation issue specifies it, identical at 1 and 2 threads.

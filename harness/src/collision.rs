@@ -9,6 +9,7 @@
 //!   inside the agent box; ties go to the earlier side, so an agent wholly inside the ego box (all
 //!   stretches zero) counts as front; left and right are both side.
 
+use scenarios::columns::{half_sides, FrameColumns};
 use scenarios::{AgentState, OrientedBox, Point};
 
 use crate::kinematics::LocalFrame;
@@ -104,20 +105,51 @@ pub fn classify(ego: &OrientedBox, agent: &OrientedBox) -> Option<CollisionType>
 pub fn first_collision(ego: &OrientedBox, agents: &[AgentState]) -> Option<(CollisionType, u64)> {
     let ego_half_diag = ego.bounding_radius();
     agents.iter().find_map(|a| {
-        // A cheaper rejection first, with no square root: the half-diagonal is at most half the
-        // sum of the sides, and the distance is at least the larger coordinate gap, so an agent
-        // this far away in x or y also fails the test below (the slack keeps rounding out of it).
         let (dx, dy) = ((a.centroid.x - ego.center.x).abs(), (a.centroid.y - ego.center.y).abs());
-        let reach = (ego_half_diag + 0.5 * (a.extent.length_m.abs() + a.extent.width_m.abs())) * (1.0 + 1e-9);
-        if dx >= reach || dy >= reach {
+        if out_of_reach(dx, dy, ego_half_diag, half_sides(a)) {
             return None;
         }
-        let b = a.footprint();
-        if ego.center.distance(b.center) >= ego_half_diag + b.bounding_radius() {
-            return None;
-        }
-        classify(ego, &b).map(|t| (t, a.track_id))
+        contact(ego, ego_half_diag, a)
     })
+}
+
+/// [`first_collision`] over a frame whose agents are also given in columns (`columns` holds
+/// `agents`' rows, [`scenarios::Scene::frame_columns`]): the range test reads the columns (28
+/// bytes a row instead of 72), and only the rows it keeps are read whole. The same answer, bit
+/// for bit.
+pub fn first_collision_in(
+    ego: &OrientedBox,
+    agents: &[AgentState],
+    columns: FrameColumns<'_>,
+) -> Option<(CollisionType, u64)> {
+    assert_eq!(agents.len(), columns.len(), "the columns hold the frame's rows");
+    let ego_half_diag = ego.bounding_radius();
+    let (ex, ey) = (ego.center.x, ego.center.y);
+    (0..columns.len()).find_map(|r| {
+        let (dx, dy) = ((columns.x[r] - ex).abs(), (columns.y[r] - ey).abs());
+        if out_of_reach(dx, dy, ego_half_diag, columns.half_sides[r]) {
+            return None;
+        }
+        contact(ego, ego_half_diag, &agents[r])
+    })
+}
+
+/// The cheap rejection, with no square root: a box's half-diagonal is at most half the sum of
+/// its sides, and the distance between centres is at least the larger coordinate gap, so an
+/// agent this far away in x or y also fails the half-diagonal test of [`contact`] (the slack
+/// keeps rounding out of it).
+fn out_of_reach(dx: f64, dy: f64, ego_half_diag: f64, agent_half_sides: f64) -> bool {
+    let reach = (ego_half_diag + agent_half_sides) * (1.0 + 1e-9);
+    dx >= reach || dy >= reach
+}
+
+/// l5kit's range test on the half-diagonals (strict `<` keeps an agent), then the typing.
+fn contact(ego: &OrientedBox, ego_half_diag: f64, a: &AgentState) -> Option<(CollisionType, u64)> {
+    let b = a.footprint();
+    if ego.center.distance(b.center) >= ego_half_diag + b.bounding_radius() {
+        return None;
+    }
+    classify(ego, &b).map(|t| (t, a.track_id))
 }
 
 #[cfg(test)]
@@ -166,7 +198,7 @@ mod tests {
         assert_eq!(classify(&e, &small), Some(CollisionType::Front));
     }
 
-    /// The prefiltered search finds exactly what testing every row with the half-diagonal range
+    /// The prefiltered search, on the rows or on their columns, finds exactly what testing every row with the half-diagonal range
     /// test and `classify` finds, on random crowds packed around the ego, boundaries included.
     #[test]
     fn the_cheap_range_test_changes_no_answer() {
@@ -188,7 +220,10 @@ mod tests {
                     let (length, width) = (rng.uniform(0.5, 12.0), rng.uniform(0.5, 3.0));
                     // Half of them exactly at the sum of the half-diagonals along one axis.
                     let reach = e.bounding_radius() + 0.5 * length.hypot(width);
-                    let centroid = if rng.below(2) == 0 {
+                    let centroid = if rng.below(50) == 0 {
+                        // A damaged row.
+                        Point::new(f64::NAN, e.center.y)
+                    } else if rng.below(2) == 0 {
                         Point::new(e.center.x + reach, e.center.y)
                     } else {
                         Point::new(e.center.x + rng.uniform(-9.0, 9.0), e.center.y + rng.uniform(-9.0, 9.0))
@@ -205,6 +240,8 @@ mod tests {
                 .collect();
             let got = first_collision(&e, &agents);
             assert_eq!(got, plain(&e, &agents));
+            let columns = scenarios::columns::AgentColumns::new([agents.as_slice()]);
+            assert_eq!(first_collision_in(&e, &agents, columns.frame(0)), got, "the columns' search agrees");
             hits += got.is_some() as usize;
         }
         assert!(hits > 200, "the crowds collide often enough to test the typing ({hits})");

@@ -19,7 +19,7 @@ use scenarios::geometry::{wrap_angle, Path, PathProjector, SweepAxis};
 use scenarios::{OrientedBox, Scene};
 use serde::{Deserialize, Serialize};
 
-use crate::collision::{first_collision, CollisionType};
+use crate::collision::{first_collision_in, CollisionType};
 use crate::kinematics::EgoPose;
 
 /// Share of the frames scored by D2R.
@@ -211,7 +211,7 @@ pub fn score(log: &Scene, sim: &[EgoPose]) -> (Vec<FrameMetrics>, SceneMetrics) 
             length: log.ego_extent.length_m,
             width: log.ego_extent.width_m,
         };
-        let hit = first_collision(&ego, &log.frames[t].agents);
+        let hit = first_collision_in(&ego, &log.frames[t].agents, log.frame_columns(t));
         let d2r = (t < scored).then(|| nearest.distance(s));
         frames.push(FrameMetrics {
             frame: t,
@@ -341,6 +341,7 @@ mod tests {
             ego_track_id: None,
             map: Arc::new(Map::new(MapData { id: "m".into(), lanes: vec![], crosswalks: vec![], stop_lines: vec![] })),
             frames,
+            columns: Default::default(),
         }
     }
 

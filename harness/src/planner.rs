@@ -8,6 +8,7 @@
 
 use std::sync::Arc;
 
+use scenarios::columns::FrameColumns;
 use scenarios::{AgentState, Extent, LaneLight, Map, Scene};
 
 use crate::kinematics::{Action, EgoPose, LocalPose};
@@ -126,6 +127,11 @@ impl<'a> EgoView<'a> {
     /// Other agents at an earlier frame `k` (`None` for the future).
     pub fn agents_at(&self, k: usize) -> Option<&[AgentState]> {
         (k <= self.frame).then(|| self.scene.frames[k].agents.as_slice())
+    }
+    /// The agents of an earlier frame `k` in columns ([`scenarios::columns`]; `None` for the
+    /// future): the rows of [`EgoView::agents_at`], for queries that visit every row.
+    pub fn agent_columns_at(&self, k: usize) -> Option<FrameColumns<'_>> {
+        (k <= self.frame).then(|| self.scene.frame_columns(k))
     }
     /// Traffic lights now.
     pub fn traffic_lights(&self) -> &[LaneLight] {

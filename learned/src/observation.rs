@@ -22,6 +22,7 @@
 use harness::kinematics::{EgoPose, LocalFrame};
 use harness::EgoView;
 use rayon::prelude::*;
+use scenarios::columns::FrameColumns;
 use scenarios::{AgentKind, AgentState, LaneLight, LightState, Map, Scene, TrafficControl};
 
 /// Elements per observation: ego, agents, lanes, crosswalks.
@@ -91,6 +92,8 @@ pub struct ObsInput<'a> {
     pub speed_mps: f64,
     /// Other agents at frames t, t−1, t−2, t−3 (`None` before the scene starts).
     pub agents: [Option<&'a [AgentState]>; AGENT_FRAMES],
+    /// The same rows in columns ([`scenarios::columns`]), for choosing the nearest agents.
+    pub agent_columns: [Option<FrameColumns<'a>>; AGENT_FRAMES],
     /// Traffic lights now.
     pub lights: &'a [LaneLight],
     /// The map.
@@ -107,6 +110,7 @@ impl<'a> ObsInput<'a> {
             ego_prev: (h.len() >= 2).then(|| WorldPose::of(&h[h.len() - 2])),
             speed_mps: view.ego().speed_mps,
             agents: std::array::from_fn(|k| t.checked_sub(k).and_then(|f| view.agents_at(f))),
+            agent_columns: std::array::from_fn(|k| t.checked_sub(k).and_then(|f| view.agent_columns_at(f))),
             lights: view.traffic_lights(),
             map: view.map(),
         }
@@ -126,9 +130,67 @@ impl<'a> ObsInput<'a> {
             ego_prev,
             speed_mps,
             agents: std::array::from_fn(|k| t.checked_sub(k).map(|f| scene.frames[f].agents.as_slice())),
+            agent_columns: std::array::from_fn(|k| t.checked_sub(k).map(|f| scene.frame_columns(f))),
             lights: &scene.frames[t].traffic_lights,
             map: &scene.map,
         }
+    }
+}
+
+impl ObsInput<'_> {
+    /// What [`select_agents`] gives for this input, found through the agents' columns: each
+    /// track's nearest sighting is kept by its dense index, and only those (not every sighting)
+    /// are sorted. Also returns, for each chosen agent, its dense track index.
+    pub fn select_agents(&self) -> Vec<(u64, AgentKind, u32)> {
+        let centre = scenarios::Point::new(self.ego.x, self.ego.y);
+        let tracks =
+            self.agent_columns.iter().flatten().flat_map(|c| c.track.iter()).max().map_or(0, |m| *m as usize + 1);
+        // Per dense track, its place in `nearest`; each entry the track's least (distance, age),
+        // the first such sighting in scan order (the plain sort is stable, so it keeps that one).
+        let mut place = vec![u32::MAX; tracks];
+        let mut nearest: Vec<(f64, usize, u64, AgentKind, u32)> = Vec::new();
+        for (age, (rows, columns)) in self.agents.iter().zip(&self.agent_columns).enumerate() {
+            let (Some(rows), Some(c)) = (rows, columns) else { continue };
+            for r in 0..c.len() {
+                let (dx, dy) = (c.x[r] - centre.x, c.y[r] - centre.y);
+                if dx.abs() >= RADIUS_M || dy.abs() >= RADIUS_M {
+                    continue;
+                }
+                // The distance is the square root of `d2` (as `Point::distance` computes it);
+                // at or beyond 35² it is at least 35 (the root is monotone), so the root is
+                // only taken for the rows that may be kept.
+                let d2 = dx * dx + dy * dy;
+                if d2 >= RADIUS_M * RADIUS_M {
+                    continue;
+                }
+                let d = d2.sqrt();
+                if d >= RADIUS_M || d.is_nan() {
+                    continue;
+                }
+                let dense = c.track[r];
+                match place[dense as usize] {
+                    u32::MAX => {
+                        place[dense as usize] = nearest.len() as u32;
+                        nearest.push((d, age, rows[r].track_id, rows[r].kind, dense));
+                    }
+                    k => {
+                        let kept = &mut nearest[k as usize];
+                        if d.total_cmp(&kept.0).then(age.cmp(&kept.1)).is_lt() {
+                            *kept = (d, age, rows[r].track_id, rows[r].kind, dense);
+                        }
+                    }
+                }
+            }
+        }
+        let order = |x: &(f64, usize, u64, AgentKind, u32), y: &(f64, usize, u64, AgentKind, u32)| {
+            x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2))
+        };
+        if nearest.len() > AGENTS {
+            nearest.select_nth_unstable_by(AGENTS - 1, order);
+            nearest.truncate(AGENTS);
+        }
+        nearest.sort_unstable_by(order);
+        nearest.into_iter().map(|(_, _, id, kind, dense)| (id, kind, dense)).collect()
     }
 }
 
@@ -202,7 +264,25 @@ impl ObservationBatch {
     /// Builds one observation per input, in parallel; the result does not depend on the
     /// thread count.
     pub fn build(inputs: &[ObsInput<'_>]) -> Self {
-        let mut b = Self::zeros(inputs.len());
+        let mut b = Self::default();
+        b.rebuild(inputs);
+        b
+    }
+
+    /// [`ObservationBatch::build`] into this batch, reusing its memory: a planner that keeps one
+    /// batch across frames does not allocate (and fault in) a fresh 26 KB per scene each frame.
+    pub fn rebuild(&mut self, inputs: &[ObsInput<'_>]) {
+        let n = inputs.len();
+        let b = self;
+        b.len = n;
+        for (v, len) in [(&mut b.points, POINT_LEN), (&mut b.avail, AVAIL_LEN)] {
+            v.clear();
+            v.resize(n * len, 0.0);
+        }
+        b.types.clear();
+        b.types.resize(n * ELEMENTS, 0);
+        b.speed_mps.clear();
+        b.speed_mps.resize(n, 0.0);
         b.points
             .par_chunks_mut(POINT_LEN)
             .zip(b.avail.par_chunks_mut(AVAIL_LEN))
@@ -210,7 +290,6 @@ impl ObservationBatch {
             .zip(b.speed_mps.par_iter_mut())
             .zip(inputs.par_iter())
             .for_each(|((((p, a), t), s), input)| fill(input, p, a, t, s));
-        b
     }
 
     /// The point (x, y, yaw) of observation `i`, element `e`, point `p`.
@@ -306,24 +385,25 @@ fn fill(input: &ObsInput<'_>, points: &mut [f32], avail: &mut [f32], types: &mut
     types[0] = 0;
     // Other agents over the last frames, newest first. Empty slots are type 1, as l5kit pads.
     types[FIRST_AGENT..FIRST_LANE].fill(1);
-    // One pass over each frame's rows, each looked up among the selected ids (sorted); the first
-    // row of an id in a frame is the one used.
-    let mut selected: Vec<(u64, usize)> = Vec::with_capacity(AGENTS);
-    for (j, (id, kind)) in select_agents(input.ego, &input.agents).into_iter().enumerate() {
-        types[FIRST_AGENT + j] = agent_type(kind);
-        selected.push((id, FIRST_AGENT + j));
+    // One pass over each frame's rows, each looked up by its dense track in the chosen ones; the
+    // first row of a track in a frame is the one used.
+    let chosen = input.select_agents();
+    let tracks = chosen.iter().map(|c| c.2 as usize + 1).max().unwrap_or(0);
+    let mut element = vec![0u8; tracks];
+    for (j, (_, kind, dense)) in chosen.iter().enumerate() {
+        types[FIRST_AGENT + j] = agent_type(*kind);
+        element[*dense as usize] = (FIRST_AGENT + j) as u8;
     }
-    selected.sort_unstable();
-    let mut filled = [[false; AGENT_FRAMES]; ELEMENTS];
-    for (age, frame) in input.agents.iter().enumerate() {
-        for a in frame.iter().flat_map(|f| f.iter()) {
-            if let Ok(k) = selected.binary_search_by_key(&a.track_id, |s| s.0) {
-                let e = selected[k].1;
-                if !filled[e][age] {
-                    filled[e][age] = true;
-                    let l = ego_frame.pose(a.centroid, a.yaw_rad);
-                    put(e, age, [l.x, l.y, l.yaw_rad]);
-                }
+    let mut filled = [[false; AGENT_FRAMES]; FIRST_LANE];
+    for (age, (rows, columns)) in input.agents.iter().zip(&input.agent_columns).enumerate() {
+        let (Some(rows), Some(c)) = (rows, columns) else { continue };
+        for (r, dense) in c.track.iter().enumerate() {
+            let e = element.get(*dense as usize).copied().unwrap_or(0) as usize;
+            if e != 0 && !filled[e][age] {
+                filled[e][age] = true;
+                let a = &rows[r];
+                let l = ego_frame.pose(a.centroid, a.yaw_rad);
+                put(e, age, [l.x, l.y, l.yaw_rad]);
             }
         }
     }

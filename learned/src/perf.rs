@@ -21,7 +21,50 @@ use crate::model::{observation_tensors, Backbone};
 use crate::observation::{ObsInput, ObservationBatch};
 use crate::profile::{Method, Profile};
 
-/// Throughput of the three layers, in simulated scene-steps per second.
+/// A layer of the workload: what a pass does beyond stepping the simulator.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PerfLayer {
+    /// Kinematics, collisions and metrics only.
+    Sim,
+    /// Plus observation building.
+    Obs,
+    /// Plus the cpu-profile backbone.
+    Inference,
+}
+
+impl PerfLayer {
+    /// Every layer, cheapest first.
+    pub const ALL: [PerfLayer; 3] = [PerfLayer::Sim, PerfLayer::Obs, PerfLayer::Inference];
+
+    /// The layer called `name` (`sim`, `obs` or `inference`).
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "sim" => Some(PerfLayer::Sim),
+            "obs" => Some(PerfLayer::Obs),
+            "inference" => Some(PerfLayer::Inference),
+            _ => None,
+        }
+    }
+}
+
+/// What [`measure`] runs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PerfOptions {
+    /// The layers measured; the others are reported as `None`.
+    pub layers: Vec<PerfLayer>,
+    /// Fewest passes per layer (each layer also runs for at least 2 s, and at most 50 passes
+    /// unless `min_passes` asks for more). Many passes make a steady load for a profiler.
+    pub min_passes: usize,
+}
+
+impl Default for PerfOptions {
+    fn default() -> Self {
+        PerfOptions { layers: PerfLayer::ALL.to_vec(), min_passes: 3 }
+    }
+}
+
+/// Throughput of the three layers, in simulated scene-steps per second; `None` for a layer that
+/// was not measured.
 #[derive(Clone, Debug, Serialize)]
 pub struct PerfReport {
     /// Scenes in the batch.
@@ -33,15 +76,15 @@ pub struct PerfReport {
     /// Cores the machine offers.
     pub cores: usize,
     /// Simulation only: kinematics, collisions, metrics.
-    pub sim_steps_per_s: f64,
+    pub sim_steps_per_s: Option<f64>,
     /// Plus observation building.
-    pub obs_steps_per_s: f64,
+    pub obs_steps_per_s: Option<f64>,
     /// Plus the cpu-profile backbone.
-    pub inference_steps_per_s: f64,
+    pub inference_steps_per_s: Option<f64>,
     /// `sim_steps_per_s` per thread.
-    pub sim_steps_per_s_per_thread: f64,
+    pub sim_steps_per_s_per_thread: Option<f64>,
     /// `obs_steps_per_s` per thread.
-    pub obs_steps_per_s_per_thread: f64,
+    pub obs_steps_per_s_per_thread: Option<f64>,
 }
 
 /// What a pass does beyond simulating.
@@ -53,6 +96,8 @@ enum Layer {
 
 struct Workload {
     layer: Layer,
+    /// The observations, rebuilt in place each frame as the learned planners do.
+    batch: ObservationBatch,
 }
 
 impl Planner for Workload {
@@ -67,11 +112,13 @@ impl Planner for Workload {
             Layer::Sim => {}
             Layer::Obs => {
                 let inputs: Vec<ObsInput<'_>> = views.iter().map(ObsInput::from_view).collect();
-                std::hint::black_box(ObservationBatch::build(&inputs));
+                self.batch.rebuild(&inputs);
+                std::hint::black_box(&self.batch);
             }
             Layer::Inference(net) => {
                 let inputs: Vec<ObsInput<'_>> = views.iter().map(ObsInput::from_view).collect();
-                let (p, a, t) = observation_tensors(&ObservationBatch::build(&inputs), Device::Cpu);
+                self.batch.rebuild(&inputs);
+                let (p, a, t) = observation_tensors(&self.batch, Device::Cpu);
                 let _ = std::hint::black_box(tch::no_grad(|| net.forward(&p, &a, &t)));
             }
         }
@@ -79,17 +126,19 @@ impl Planner for Workload {
     }
 }
 
-/// Measures the three layers on `scenes` with the current rayon and libtorch thread counts.
-pub fn measure(scenes: &[Scene]) -> PerfReport {
+/// Measures the layers of `options` on `scenes` with the current rayon and libtorch thread
+/// counts.
+pub fn measure(scenes: &[Scene], options: &PerfOptions) -> PerfReport {
     let indexed: Vec<(usize, &Scene)> = scenes.iter().enumerate().collect();
     let steps: usize = scenes.iter().map(|s| s.frames.len().saturating_sub(1)).sum();
     // Each layer is repeated (at least 3 passes and 2 s) and the median pass is reported, so
     // that one pass's scheduling noise does not decide the figure.
+    let most = options.min_passes.max(50);
     let rate = |layer: Layer| {
-        let mut w = Workload { layer };
+        let mut w = Workload { layer, batch: ObservationBatch::default() };
         let mut rates = Vec::new();
         let started = Instant::now();
-        while rates.len() < 3 || (started.elapsed().as_secs_f64() < 2.0 && rates.len() < 50) {
+        while rates.len() < options.min_passes.max(1) || (started.elapsed().as_secs_f64() < 2.0 && rates.len() < most) {
             let pass = Instant::now();
             let runs = simulate(&mut w, &indexed, 0, &SimConfig::default(), |_| {});
             assert!(runs.iter().all(|r| r.error.is_none()), "the perf workload does not fail");
@@ -98,14 +147,17 @@ pub fn measure(scenes: &[Scene]) -> PerfReport {
         rates.sort_by(f64::total_cmp);
         rates[rates.len() / 2]
     };
-    tch::manual_seed(0);
-    let vs = nn::VarStore::new(Device::Cpu);
-    let profile = Profile::named("cpu").expect("the cpu profile exists");
-    let net = Backbone::new(&vs.root(), profile.backbone_for(Method::BcPerturb));
     let threads = rayon::current_num_threads();
-    let sim = rate(Layer::Sim);
-    let obs = rate(Layer::Obs);
-    let inference = rate(Layer::Inference(Box::new(net)));
+    let wants = |l: PerfLayer| options.layers.contains(&l);
+    let sim = wants(PerfLayer::Sim).then(|| rate(Layer::Sim));
+    let obs = wants(PerfLayer::Obs).then(|| rate(Layer::Obs));
+    let inference = wants(PerfLayer::Inference).then(|| {
+        tch::manual_seed(0);
+        let vs = nn::VarStore::new(Device::Cpu);
+        let profile = Profile::named("cpu").expect("the cpu profile exists");
+        let net = Backbone::new(&vs.root(), profile.backbone_for(Method::BcPerturb));
+        rate(Layer::Inference(Box::new(net)))
+    });
     PerfReport {
         scenes: scenes.len(),
         scene_steps: steps,
@@ -114,7 +166,7 @@ pub fn measure(scenes: &[Scene]) -> PerfReport {
         sim_steps_per_s: sim,
         obs_steps_per_s: obs,
         inference_steps_per_s: inference,
-        sim_steps_per_s_per_thread: sim / threads as f64,
-        obs_steps_per_s_per_thread: obs / threads as f64,
+        sim_steps_per_s_per_thread: sim.map(|r| r / threads as f64),
+        obs_steps_per_s_per_thread: obs.map(|r| r / threads as f64),
     }
 }

@@ -30,13 +30,23 @@ pub struct LearnedPlanner {
     device: Device,
     loaded: HashMap<u64, Net>,
     current: Option<u64>,
+    /// The observations, rebuilt in place each frame.
+    batch: ObservationBatch,
 }
 
 impl LearnedPlanner {
     /// The planner `method` with checkpoints of `profile` from `models`, run on `device`.
     /// Checkpoints are loaded when a seed starts ([`Planner::reset`]).
     pub fn new(method: Method, models: PathBuf, profile: String, device: Device) -> Self {
-        LearnedPlanner { method, models, profile, device, loaded: HashMap::new(), current: None }
+        LearnedPlanner {
+            method,
+            models,
+            profile,
+            device,
+            loaded: HashMap::new(),
+            current: None,
+            batch: ObservationBatch::default(),
+        }
     }
 
     fn fail(&self, reason: impl std::fmt::Display) -> PlannerError {
@@ -123,8 +133,8 @@ impl Planner for LearnedPlanner {
             None => return Err(self.fail("plan before reset")),
         };
         let inputs: Vec<ObsInput<'_>> = views.iter().map(ObsInput::from_view).collect();
-        let obs = ObservationBatch::build(&inputs);
-        let (p, a, t) = observation_tensors(&obs, self.device);
+        self.batch.rebuild(&inputs);
+        let (p, a, t) = observation_tensors(&self.batch, self.device);
         let decoded = tch::no_grad(|| {
             let out = net.forward(&p, &a, &t);
             match self.method {

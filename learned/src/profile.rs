@@ -327,7 +327,7 @@ impl Profile {
                     },
                     4,
                     settings(60, 16, 1e-3, 1e-3),
-                    settings(120, 8, 5e-4, 5e-5),
+                    settings(120, 8, 2e-4, 2e-5),
                 );
                 p.val_samples = 64;
                 p.eval_every = 20;

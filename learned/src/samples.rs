@@ -7,8 +7,7 @@ use scenarios::rng::Rng;
 use scenarios::{Point, Scene};
 
 use crate::observation::{
-    select_agents, ObsInput, ObservationBatch, WorldPose, AGENTS, AGENT_FRAMES, CROSSWALKS, FEATURES, FIRST_LANE,
-    LANES, POINTS,
+    ObsInput, ObservationBatch, WorldPose, AGENTS, AGENT_FRAMES, CROSSWALKS, FEATURES, FIRST_LANE, LANES, POINTS,
 };
 
 /// A training sample: a frame of a scene that has the previous frame and `future` frames after it.
@@ -196,8 +195,8 @@ pub fn unroll_batch(scenes: &[Scene], refs: &[SampleRef], future: usize) -> Unro
     for (i, (r, input)) in refs.iter().zip(&inputs).enumerate() {
         let scene = &scenes[r.scene];
         let now = input.ego.ego_pose();
-        let chosen = select_agents(input.ego, &input.agents);
-        for (j, (id, _)) in chosen.iter().enumerate() {
+        let chosen = input.select_agents();
+        for (j, (id, _, _)) in chosen.iter().enumerate() {
             for k in 0..frames {
                 // Timeline slot k is frame t0 − 3 + k.
                 let Some(f) = (r.frame + k).checked_sub(AGENT_FRAMES - 1) else { continue };

@@ -84,6 +84,7 @@ fn scene() -> Scene {
         ego_track_id: None,
         map: Arc::new(map),
         frames,
+        columns: Default::default(),
     }
 }
 
@@ -175,6 +176,58 @@ fn batches_do_not_depend_on_the_thread_count() {
     let two =
         rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap().install(|| ObservationBatch::build(&inputs));
     assert_eq!(one, two);
+    // A batch rebuilt in place keeps nothing of what it held before.
+    let mut reused = one.clone();
+    reused.rebuild(&inputs[1..]);
+    assert_eq!(reused, ObservationBatch::build(&inputs[1..]));
     // Real scenes fill the observation: agents and lanes are present.
     assert!(one.avail.iter().filter(|a| **a > 0.5).count() > inputs.len() * 100);
+}
+
+/// Crowds on a 5 m grid around the ego (so many agents tie on distance), with track ids drawn
+/// from a small pool (so a track appears in several frames and twice in one frame) and more than
+/// 30 agents in range: the selection through the columns is the plain sort's, and each chosen
+/// agent's points are its first row in each frame.
+#[test]
+fn the_columns_choose_the_agents_the_plain_sort_chooses() {
+    let mut rng = scenarios::rng::Rng::new(21);
+    let kinds = [AgentKind::Car, AgentKind::Pedestrian, AgentKind::Cyclist, AgentKind::Truck];
+    let mut s = scene();
+    for f in s.frames.iter_mut() {
+        f.agents = (0..90)
+            .map(|_| {
+                let (x, y) = (10.0 + 5.0 * (rng.below(17) as f64 - 8.0), 5.0 + 5.0 * (rng.below(17) as f64 - 8.0));
+                agent(rng.below(60) as u64, kinds[rng.below(4)], x, y, rng.uniform(-3.0, 3.0))
+            })
+            .collect();
+    }
+    let mut full = 0;
+    for t in 0..s.frames.len() {
+        for shift in [0.0, 2.5, 7.0] {
+            let ego = WorldPose { x: 10.0 + shift, y: 5.0 - shift, yaw_rad: 0.3 * shift };
+            let input = ObsInput::at_frame(&s, t, ego, None, 5.0);
+            let chosen = input.select_agents();
+            let plain = select_agents(ego, &input.agents);
+            let ids: Vec<(u64, AgentKind)> = chosen.iter().map(|c| (c.0, c.1)).collect();
+            assert_eq!(ids, plain, "frame {t}, shift {shift}");
+            full += (chosen.len() == AGENTS) as usize;
+            let b = ObservationBatch::build(&[input]);
+            let now = harness::kinematics::LocalFrame::of(&ego.ego_pose());
+            for (j, (id, _, _)) in chosen.iter().enumerate() {
+                for age in 0..AGENT_FRAMES {
+                    let first = t.checked_sub(age).and_then(|f| s.frames[f].agents.iter().find(|a| a.track_id == *id));
+                    assert_eq!(b.available(0, FIRST_AGENT + j, age), first.is_some());
+                    if let Some(a) = first {
+                        let l = now.pose(a.centroid, a.yaw_rad);
+                        assert_eq!(
+                            b.point(0, FIRST_AGENT + j, age),
+                            [l.x as f32, l.y as f32, l.yaw_rad as f32],
+                            "frame {t}, agent {id}, age {age}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+    assert!(full > 10, "the crowd fills all {AGENTS} slots often ({full})");
 }

@@ -365,5 +365,6 @@ pub fn read_scenario(parquet: &Path, map_json: &Path) -> Result<Scene, SceneErro
         ego_track_id: Some(id_of(EGO_TRACK)),
         map,
         frames,
+        columns: Default::default(),
     })
 }

@@ -309,69 +309,96 @@ impl SweepAxis {
     }
 }
 
-/// [`Path::project`] for many queries against one path: the segments sorted by their midpoints'
-/// coordinate along the path's [`SweepAxis`], so a query looks only at segments whose range along
-/// it can come within the best distance so far. The answers are [`Path::project`]'s, bit for bit
-/// (same arithmetic, same first-nearest rule), in about O(log n + k) per query instead of O(n).
+/// [`Path::project`] for many queries against one path: the segments in runs of
+/// [`PathProjector::RUN`] consecutive ones, each run and each segment with its bounding box. A
+/// query measures the run whose box is nearest first, then only the runs and the segments whose
+/// box can come within the nearest distance found. The answers are [`Path::project`]'s, bit for
+/// bit (same arithmetic, same first-nearest rule), for a few box tests per run instead of a
+/// distance per segment.
 pub struct PathProjector<'a> {
     path: &'a Path,
-    axis: SweepAxis,
-    /// (midpoint coordinate, segment), by coordinate.
-    sorted: Vec<(f64, usize)>,
-    /// The largest half-length of a segment.
-    max_half: f64,
+    /// Bounding box of each segment, `[min x, min y, max x, max y]`.
+    segments: Vec<[f64; 4]>,
+    /// Bounding box of each run of segments.
+    runs: Vec<[f64; 4]>,
+}
+
+/// The squared distance from `p` to the box `b` (`[min x, min y, max x, max y]`): never more
+/// than the squared distance to anything inside it.
+fn box_gap2(b: &[f64; 4], p: Point) -> f64 {
+    let dx = (b[0] - p.x).max(p.x - b[2]).max(0.0);
+    let dy = (b[1] - p.y).max(p.y - b[3]).max(0.0);
+    dx * dx + dy * dy
 }
 
 impl<'a> PathProjector<'a> {
+    /// Segments per run.
+    pub const RUN: usize = 16;
+
     /// The index of `path`.
     pub fn new(path: &'a Path) -> Self {
-        let n = path.points.len().saturating_sub(1);
-        let mid = |i: usize| (path.points[i] + path.points[i + 1]) * 0.5;
-        let axis = SweepAxis::of((0..n).map(mid));
-        let mut sorted: Vec<(f64, usize)> = (0..n).map(|i| (axis.coord(mid(i)), i)).collect();
-        sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let max_half = (0..n).map(|i| 0.5 * (path.cumulative[i + 1] - path.cumulative[i])).fold(0.0, f64::max);
-        PathProjector { path, axis, sorted, max_half }
+        // A segment with the same two ends as the one before it (a logged ego standing still
+        // repeats its position) gets the same distance from the same arithmetic, and the
+        // earlier one wins the tie, so it can never be the answer: its box is left empty.
+        let segments: Vec<[f64; 4]> = path
+            .points
+            .windows(2)
+            .enumerate()
+            .map(|(i, w)| {
+                let repeat = i > 0 && w[0] == path.points[i - 1] && w[1] == w[0];
+                if repeat {
+                    [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY]
+                } else {
+                    bounding_box(w.iter().copied())
+                }
+            })
+            .collect();
+        let runs = segments
+            .chunks(Self::RUN)
+            .map(|c| c.iter().fold(c[0], |b, s| [b[0].min(s[0]), b[1].min(s[1]), b[2].max(s[2]), b[3].max(s[3])]))
+            .collect();
+        PathProjector { path, segments, runs }
     }
 
     /// What [`Path::project`] gives for `p`.
     pub fn project(&self, p: Point) -> (f64, f64) {
         let path = self.path;
-        let q = self.axis.coord(p);
-        let at = self.sorted.partition_point(|m| m.0 < q);
-        let beyond = |mid: f64, best: f64| {
-            let gap = (mid - q).abs() - self.max_half;
-            gap > best * (1.0 + 1e-9) + 1e-9
+        // The reach of the nearest distance so far, squared, with slack for rounding (of the
+        // distances and of the bounds): a box beyond it holds only segments farther than the
+        // nearest found, which can neither be nearer nor tie.
+        let reach2 = |nearest: f64| {
+            let r = nearest * (1.0 + 1e-9) + 1e-9;
+            r * r
         };
-        // One sweep each way from the query, keeping the nearest distance and the first segment
-        // (in path order) at it, as the plain scan keeps. A segment the sweep stops before is
-        // farther than the nearest found by then, so it can neither be nearer nor tie.
-        let (mut nearest, mut first) = (f64::INFINITY, None::<(usize, f64)>);
-        let mut consider = |i: usize| {
-            let (d, t) = point_segment_distance(p, path.points[i], path.points[i + 1]);
-            if d < nearest || (d == nearest && first.is_none_or(|f| i < f.0)) {
-                nearest = d;
-                first = Some((i, t));
+        // The nearest distance so far and the first segment (in path order) at it, with its
+        // `t`: the plain scan's rule, whatever order the segments are measured in.
+        let mut nearest = (f64::INFINITY, None::<(usize, f64)>);
+        let measure_run = |k: usize, nearest: &mut (f64, Option<(usize, f64)>)| {
+            let first = k * Self::RUN;
+            for (i, b) in self.segments.iter().enumerate().skip(first).take(Self::RUN) {
+                if box_gap2(b, p) > reach2(nearest.0) {
+                    continue;
+                }
+                let (d, t) = point_segment_distance(p, path.points[i], path.points[i + 1]);
+                if d < nearest.0 || (d == nearest.0 && nearest.1.is_none_or(|f| i < f.0)) {
+                    *nearest = (d, Some((i, t)));
+                }
             }
-            nearest
         };
-        let mut best = f64::INFINITY;
-        for &(m, i) in &self.sorted[at..] {
-            if beyond(m, best) {
-                break;
+        let closest_run =
+            (0..self.runs.len()).min_by(|a, b| box_gap2(&self.runs[*a], p).total_cmp(&box_gap2(&self.runs[*b], p)));
+        if let Some(start) = closest_run {
+            measure_run(start, &mut nearest);
+            for k in (0..self.runs.len()).filter(|k| *k != start) {
+                if box_gap2(&self.runs[k], p) <= reach2(nearest.0) {
+                    measure_run(k, &mut nearest);
+                }
             }
-            best = consider(i);
         }
-        for &(m, i) in self.sorted[..at].iter().rev() {
-            if beyond(m, best) {
-                break;
-            }
-            best = consider(i);
-        }
-        match first {
+        match nearest.1 {
             Some((i, t)) => {
                 let seg = path.cumulative[i + 1] - path.cumulative[i];
-                (path.cumulative[i] + t * seg, nearest)
+                (path.cumulative[i] + t * seg, nearest.0)
             }
             None => (0.0, f64::INFINITY),
         }
@@ -529,8 +556,9 @@ mod tests {
             let origin = if case % 3 == 0 { Point::new(4.2e5, -3.1e6) } else { Point::default() };
             let mut q = origin;
             let mut pts = vec![q];
-            for _ in 0..1 + rng.below(60) {
-                if !rng.chance(0.1) {
+            for _ in 0..1 + rng.below(80) {
+                // Standing still for a while now and then: runs of the same vertex.
+                if !rng.chance(0.25) {
                     q = q + Point::new(rng.uniform(-6.0, 6.0).round(), rng.uniform(-6.0, 6.0).round());
                 }
                 pts.push(q);

@@ -20,6 +20,7 @@
 //! ```
 
 pub mod av2;
+pub mod columns;
 pub mod generated;
 pub mod geometry;
 pub mod lyft;

@@ -7,6 +7,7 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
+use crate::columns::{AgentColumns, ColumnsCache, FrameColumns};
 use crate::geometry::{OrientedBox, Point};
 use crate::map::{LaneId, Map};
 
@@ -214,9 +215,34 @@ pub struct Scene {
     pub map: Arc<Map>,
     /// The frames, in time order.
     pub frames: Vec<Frame>,
+    /// The agents of `frames` in columns, built on first use ([`Scene::agent_columns`]); start
+    /// it as `Default::default()`. Derived data: not serialised, not compared.
+    #[serde(skip)]
+    pub columns: ColumnsCache,
 }
 
 impl Scene {
+    /// The agents of every frame in columns, built on the first call and kept with the scene
+    /// (so every planner and seed run over it shares them).
+    pub fn agent_columns(&self) -> &AgentColumns {
+        self.columns.get(&self.frames)
+    }
+
+    /// The agents of frame `t` in columns.
+    ///
+    /// # Panics
+    /// When the frames were edited in place after the columns were built (their row counts no
+    /// longer match): derived data must not silently describe other frames.
+    pub fn frame_columns(&self, t: usize) -> FrameColumns<'_> {
+        let c = self.agent_columns();
+        assert!(
+            c.frames() == self.frames.len() && c.frame(t).len() == self.frames[t].agents.len(),
+            "scene {}: the agent columns of frame {t} were built before its frames were edited",
+            self.id
+        );
+        c.frame(t)
+    }
+
     /// The ego's footprint at frame `i`.
     pub fn ego_footprint(&self, i: usize) -> OrientedBox {
         let e = &self.frames[i].ego;

@@ -373,6 +373,7 @@ mod tests {
             ego_track_id: None,
             map: Arc::new(map),
             frames,
+            columns: Default::default(),
         }
     }
 

@@ -258,6 +258,7 @@ pub fn read_scenes(path: &Path, mut visit: impl FnMut(Scene) -> Result<(), Scene
             ego_track_id: h.ego_track_id,
             map,
             frames,
+            columns: Default::default(),
         })
     };
     for (n, msg) in stream.enumerate() {

@@ -4,7 +4,7 @@
 
 use std::borrow::Cow;
 
-use harness::collision::first_collision;
+use harness::collision::first_collision_in;
 use harness::kinematics::{unicycle_step, Action, EgoPose, KinematicLimits};
 use scenarios::geometry::wrap_angle;
 use scenarios::rng::Rng;
@@ -46,7 +46,7 @@ pub fn reward(scene: &Scene, frame: usize, ego: &EgoPose) -> Reward {
         length: scene.ego_extent.length_m,
         width: scene.ego_extent.width_m,
     };
-    let collided = first_collision(&footprint, &scene.frames[frame].agents).is_some();
+    let collided = first_collision_in(&footprint, &scene.frames[frame].agents, scene.frame_columns(frame)).is_some();
     Reward {
         value: -distance_m.min(DISTANCE_CLIP_M) - yaw_error_rad - if collided { COLLISION_WEIGHT } else { 0.0 },
         distance_m,

@@ -86,6 +86,7 @@ pub(crate) fn generate_scene_with_report(split: Split, index: u64) -> Result<(Sc
                 ego_track_id: None,
                 map,
                 frames,
+                columns: Default::default(),
             };
             return Ok((scene, GenerationReport { attempts: attempt + 1, ..report }));
         }
@@ -211,6 +212,7 @@ fn run_and_record(
             ego_track_id: None,
             map: map.clone(),
             frames: scene_frames(&frames, &lights, &ego, c.id),
+            columns: Default::default(),
         };
         let ev = scene_events(&scene);
         if ev.log_collisions > 0 {

@@ -299,6 +299,7 @@ pub fn read_scenes_with_map(
             ego_track_id: None,
             map: map.clone(),
             frames: out_frames,
+            columns: Default::default(),
         })?;
     }
     Ok(scenes.len)

@@ -260,6 +260,7 @@ pub fn convert(s: &Scenario, file: &str) -> Result<Scene, String> {
         ego_track_id: Some(ego_track.id.unwrap_or(sdc) as u64),
         map,
         frames,
+        columns: Default::default(),
     })
 }
 
