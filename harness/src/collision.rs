@@ -198,8 +198,9 @@ mod tests {
         assert_eq!(classify(&e, &small), Some(CollisionType::Front));
     }
 
-    /// The prefiltered search, on the rows or on their columns, finds exactly what testing every row with the half-diagonal range
-    /// test and `classify` finds, on random crowds packed around the ego, boundaries included.
+    /// The prefiltered search, on the rows or on their columns, finds exactly what testing every
+    /// row with the half-diagonal range test and `classify` finds, on random crowds packed
+    /// around the ego, boundaries and damaged rows included.
     #[test]
     fn the_cheap_range_test_changes_no_answer() {
         let mut rng = scenarios::rng::Rng::new(5);

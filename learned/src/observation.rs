@@ -273,21 +273,18 @@ impl ObservationBatch {
     /// batch across frames does not allocate (and fault in) a fresh 26 KB per scene each frame.
     pub fn rebuild(&mut self, inputs: &[ObsInput<'_>]) {
         let n = inputs.len();
-        let b = self;
-        b.len = n;
-        for (v, len) in [(&mut b.points, POINT_LEN), (&mut b.avail, AVAIL_LEN)] {
+        self.len = n;
+        for (v, len) in [(&mut self.points, POINT_LEN), (&mut self.avail, AVAIL_LEN), (&mut self.speed_mps, 1)] {
             v.clear();
             v.resize(n * len, 0.0);
         }
-        b.types.clear();
-        b.types.resize(n * ELEMENTS, 0);
-        b.speed_mps.clear();
-        b.speed_mps.resize(n, 0.0);
-        b.points
+        self.types.clear();
+        self.types.resize(n * ELEMENTS, 0);
+        self.points
             .par_chunks_mut(POINT_LEN)
-            .zip(b.avail.par_chunks_mut(AVAIL_LEN))
-            .zip(b.types.par_chunks_mut(ELEMENTS))
-            .zip(b.speed_mps.par_iter_mut())
+            .zip(self.avail.par_chunks_mut(AVAIL_LEN))
+            .zip(self.types.par_chunks_mut(ELEMENTS))
+            .zip(self.speed_mps.par_iter_mut())
             .zip(inputs.par_iter())
             .for_each(|((((p, a), t), s), input)| fill(input, p, a, t, s));
     }
