@@ -235,12 +235,20 @@ impl Scene {
     /// longer match): derived data must not silently describe other frames.
     pub fn frame_columns(&self, t: usize) -> FrameColumns<'_> {
         let c = self.agent_columns();
-        assert!(
-            c.frames() == self.frames.len() && c.frame(t).len() == self.frames[t].agents.len(),
+        assert_eq!(
+            c.frames(),
+            self.frames.len(),
+            "scene {}: the agent columns were built before its frames were edited",
+            self.id
+        );
+        let columns = c.frame(t);
+        assert_eq!(
+            columns.len(),
+            self.frames[t].agents.len(),
             "scene {}: the agent columns of frame {t} were built before its frames were edited",
             self.id
         );
-        c.frame(t)
+        columns
     }
 
     /// The ego's footprint at frame `i`.
