@@ -275,18 +275,22 @@ impl ObservationBatch {
         let n = inputs.len();
         self.len = n;
         for (v, len) in [(&mut self.points, POINT_LEN), (&mut self.avail, AVAIL_LEN), (&mut self.speed_mps, 1)] {
-            v.clear();
             v.resize(n * len, 0.0);
         }
-        self.types.clear();
         self.types.resize(n * ELEMENTS, 0);
+        // Each observation is zeroed by the thread that fills it, just before: one pass over
+        // memory that stays in that core's cache, not a whole-batch pass first.
         self.points
             .par_chunks_mut(POINT_LEN)
             .zip(self.avail.par_chunks_mut(AVAIL_LEN))
             .zip(self.types.par_chunks_mut(ELEMENTS))
             .zip(self.speed_mps.par_iter_mut())
             .zip(inputs.par_iter())
-            .for_each(|((((p, a), t), s), input)| fill(input, p, a, t, s));
+            .for_each(|((((p, a), t), s), input)| {
+                p.fill(0.0);
+                a.fill(0.0);
+                fill(input, p, a, t, s)
+            });
     }
 
     /// The point (x, y, yaw) of observation `i`, element `e`, point `p`.
@@ -362,6 +366,8 @@ fn within_radius(x: f64, y: f64) -> bool {
     }
 }
 
+/// Writes observation `input` into its slices: every type and the speed, and the points that
+/// exist (the caller has zeroed `points` and `avail`).
 fn fill(input: &ObsInput<'_>, points: &mut [f32], avail: &mut [f32], types: &mut [i64], speed: &mut f32) {
     let ego = input.ego.ego_pose();
     let ego_frame = LocalFrame::of(&ego);

@@ -76,7 +76,9 @@ impl std::ops::Mul<f64> for Point {
 /// Wraps an angle to (-π, π].
 pub fn wrap_angle(a: f64) -> f64 {
     let two_pi = std::f64::consts::TAU;
-    let mut r = a % two_pi;
+    // `a % 2π` is `a` itself when |a| < 2π (the remainder is exact), as for the difference of
+    // two wrapped angles: the division is skipped, the result is the same to the bit.
+    let mut r = if a.abs() < two_pi { a } else { a % two_pi };
     if r <= -std::f64::consts::PI {
         r += two_pi;
     } else if r > std::f64::consts::PI {
@@ -309,6 +311,68 @@ impl SweepAxis {
     }
 }
 
+/// A distance `d` widened by the slack that rounding needs: a box whose computed gap from a
+/// point is beyond `rounding_reach(d)` holds nothing whose computed distance is `d` or less
+/// (for coordinates up to about 10⁶ m from the origin, as real logs have).
+pub fn rounding_reach(d: f64) -> f64 {
+    d * (1.0 + 1e-9) + 1e-9
+}
+
+/// Segments per run in [`segment_runs`].
+pub const SEGMENT_RUN: usize = 8;
+
+/// The bounding boxes of a polyline's segments in runs of [`SEGMENT_RUN`] consecutive ones (none
+/// for fewer than two points), for [`point_polyline_distance_within`].
+pub fn segment_runs(points: &[Point]) -> impl Iterator<Item = [f64; 4]> + '_ {
+    let segments = points.len().saturating_sub(1);
+    (0..segments.div_ceil(SEGMENT_RUN)).map(move |k| {
+        let last = ((k + 1) * SEGMENT_RUN).min(segments);
+        bounding_box(points[k * SEGMENT_RUN..=last].iter().copied())
+    })
+}
+
+/// [`point_polyline_distance`] where it is at most `radius_m`, else `None`, to the bit. `runs`
+/// are the polyline's [`segment_runs`]: the run whose box is nearest is measured first, then only
+/// the runs and segments whose boxes come within the nearest distance so far (or the radius).
+pub fn point_polyline_distance_within(p: Point, points: &[Point], runs: &[[f64; 4]], radius_m: f64) -> Option<f64> {
+    if points.len() < 2 {
+        let d = point_polyline_distance(p, points);
+        return (d <= radius_m).then_some(d);
+    }
+    debug_assert_eq!(runs.len(), (points.len() - 1).div_ceil(SEGMENT_RUN), "runs are the polyline's segment_runs");
+    let reach2 = |d: f64| {
+        let r = rounding_reach(d);
+        r * r
+    };
+    // The least squared distance so far (NaNs never win, as in the plain fold), and how far a
+    // box may be to hold anything that still matters.
+    let mut nearest2 = f64::INFINITY;
+    let mut limit2 = reach2(radius_m);
+    let measure = |k: usize, nearest2: &mut f64, limit2: &mut f64| {
+        let last = ((k + 1) * SEGMENT_RUN).min(points.len() - 1);
+        for w in points[k * SEGMENT_RUN..=last].windows(2) {
+            let b = [w[0].x.min(w[1].x), w[0].y.min(w[1].y), w[0].x.max(w[1].x), w[0].y.max(w[1].y)];
+            if box_gap2(&b, p) > *limit2 {
+                continue;
+            }
+            let d2 = (closest_on_segment(p, w[0], w[1]).0 - p).norm2();
+            if d2 < *nearest2 {
+                *nearest2 = d2;
+                *limit2 = limit2.min(reach2(d2.sqrt()));
+            }
+        }
+    };
+    let first = (0..runs.len()).min_by(|a, b| box_gap2(&runs[*a], p).total_cmp(&box_gap2(&runs[*b], p)))?;
+    measure(first, &mut nearest2, &mut limit2);
+    for (k, b) in runs.iter().enumerate() {
+        if k != first && box_gap2(b, p) <= limit2 {
+            measure(k, &mut nearest2, &mut limit2);
+        }
+    }
+    let d = nearest2.sqrt();
+    (d <= radius_m).then_some(d)
+}
+
 /// [`Path::project`] for many queries against one path: the segments in runs of
 /// [`PathProjector::RUN`] consecutive ones, each run and each segment with its bounding box. A
 /// query measures the run whose box is nearest first, then only the runs and the segments whose
@@ -325,7 +389,7 @@ pub struct PathProjector<'a> {
 
 /// The squared distance from `p` to the box `b` (`[min x, min y, max x, max y]`): never more
 /// than the squared distance to anything inside it.
-fn box_gap2(b: &[f64; 4], p: Point) -> f64 {
+pub fn box_gap2(b: &[f64; 4], p: Point) -> f64 {
     let dx = (b[0] - p.x).max(p.x - b[2]).max(0.0);
     let dy = (b[1] - p.y).max(p.y - b[3]).max(0.0);
     dx * dx + dy * dy
@@ -367,7 +431,7 @@ impl<'a> PathProjector<'a> {
         // distances and of the bounds): a box beyond it holds only segments farther than the
         // nearest found, which can neither be nearer nor tie.
         let reach2 = |nearest: f64| {
-            let r = nearest * (1.0 + 1e-9) + 1e-9;
+            let r = rounding_reach(nearest);
             r * r
         };
         // The nearest distance so far and the first segment (in path order) at it, with its
@@ -456,6 +520,30 @@ mod tests {
     use super::*;
 
     #[test]
+    fn wrap_angle_is_the_remainder_form_to_the_bit() {
+        let plain = |a: f64| {
+            let mut r = a % std::f64::consts::TAU;
+            if r <= -std::f64::consts::PI {
+                r += std::f64::consts::TAU;
+            } else if r > std::f64::consts::PI {
+                r -= std::f64::consts::TAU;
+            }
+            r
+        };
+        let mut rng = crate::rng::Rng::new(6);
+        let tau = std::f64::consts::TAU;
+        let mut angles = vec![0.0, -0.0, std::f64::consts::PI, -std::f64::consts::PI, tau, -tau, f64::NAN, f64::INFINITY];
+        for k in 0..22_000 {
+            // Within a few ulps of ±2π (where the two forms could part), then anywhere.
+            let near = tau * [1.0, -1.0][rng.below(2)] + rng.uniform(-1e-12, 1e-12);
+            angles.push(if k < 2000 { near } else { rng.uniform(-40.0, 40.0) });
+        }
+        for a in angles {
+            assert_eq!(wrap_angle(a).to_bits(), plain(a).to_bits(), "at {a:e}");
+        }
+    }
+
+    #[test]
     fn wrap_angle_stays_in_range() {
         for k in -20..20 {
             let a = k as f64 * 0.7;
@@ -504,6 +592,35 @@ mod tests {
             let q = Point::new(rng.uniform(-90.0, 90.0), rng.uniform(-90.0, 90.0));
             let want = pts.windows(2).map(|w| point_segment_distance(q, w[0], w[1]).0).fold(f64::INFINITY, f64::min);
             assert_eq!(point_polyline_distance(q, &pts), want);
+        }
+    }
+
+    #[test]
+    fn pruned_polyline_distance_is_the_plain_one_within_the_radius() {
+        let mut rng = crate::rng::Rng::new(12);
+        for case in 0..400 {
+            let origin = if case % 3 == 0 { Point::new(-2.7e5, 1.9e6) } else { Point::default() };
+            let mut q = origin + Point::new(rng.uniform(-40.0, 40.0), rng.uniform(-40.0, 40.0));
+            let mut pts = vec![q];
+            for _ in 0..rng.below(60) {
+                // Repeated vertices, now and then a damaged (NaN) one.
+                if rng.chance(0.03) {
+                    pts.push(Point::new(f64::NAN, q.y));
+                    continue;
+                }
+                if !rng.chance(0.2) {
+                    q = q + Point::new(rng.uniform(-5.0, 5.0).round(), rng.uniform(-5.0, 5.0));
+                }
+                pts.push(q);
+            }
+            let runs: Vec<[f64; 4]> = segment_runs(&pts).collect();
+            for _ in 0..30 {
+                let p = origin + Point::new(rng.uniform(-90.0, 90.0), rng.uniform(-90.0, 90.0));
+                let radius = [35.0, rng.uniform(0.0, 50.0), 0.0][rng.below(3)];
+                let plain = point_polyline_distance(p, &pts);
+                let want = (plain <= radius).then_some(plain);
+                assert_eq!(point_polyline_distance_within(p, &pts, &runs, radius), want, "case {case}, {p:?}");
+            }
         }
     }
 

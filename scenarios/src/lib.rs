@@ -28,6 +28,7 @@ pub mod map;
 pub mod model;
 pub mod rng;
 pub mod set;
+mod spatial;
 pub mod stats;
 pub mod store;
 pub mod waymo;

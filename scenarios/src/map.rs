@@ -1,15 +1,16 @@
 //! The road map: lanes with centerlines, boundaries, topology and traffic control; crosswalks;
-//! stop lines; and a uniform-grid spatial index for "what is near this point" queries.
+//! stop lines; and a box tree ([`crate::spatial`]) for "what is near this point" queries.
 
 use std::borrow::Cow;
-use std::collections::HashMap;
 use std::sync::OnceLock;
 
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::{
-    bounding_box, point_in_polygon, point_polyline_distance, point_segment_distance, resample, wrap_angle, Point,
+    bounding_box, point_in_polygon, point_polyline_distance, point_polyline_distance_within, point_segment_distance,
+    resample, rounding_reach, segment_runs, wrap_angle, Point,
 };
+use crate::spatial::BoxTree;
 
 /// Index of a lane in [`Map::lanes`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -94,10 +95,14 @@ pub struct MapData {
 #[serde(from = "MapData", into = "MapData")]
 pub struct Map {
     data: MapData,
-    lane_index: GridIndex,
-    crosswalk_index: GridIndex,
-    /// Bounding box of each lane's centerline, `[min x, min y, max x, max y]`.
-    lane_boxes: Vec<[f64; 4]>,
+    /// The lanes' centerline boxes.
+    lane_index: BoxTree,
+    /// The crosswalks' polygon boxes.
+    crosswalk_index: BoxTree,
+    /// Every centerline's [`segment_runs`], one lane after another.
+    lane_runs: Vec<[f64; 4]>,
+    /// Where each lane's runs start in `lane_runs` (one more entry than lanes).
+    lane_run_starts: Vec<usize>,
     /// Every centerline resampled to one point count (the first asked for), made on first use.
     lane_samples: OnceLock<(usize, Vec<Point>)>,
 }
@@ -120,16 +125,27 @@ impl From<Map> for MapData {
     }
 }
 
-/// Cell size of the spatial index, m.
-const CELL_M: f64 = 16.0;
-
 impl Map {
     /// Builds the spatial index over `data`. Lane ids must equal lane positions.
     pub fn new(data: MapData) -> Self {
-        let lane_index = GridIndex::build(data.lanes.iter().map(|l| l.centerline.as_slice()));
-        let crosswalk_index = GridIndex::build(data.crosswalks.iter().map(|c| c.polygon.as_slice()));
-        let lane_boxes = data.lanes.iter().map(|l| bounding_box(l.centerline.iter().copied())).collect();
-        Map { data, lane_index, crosswalk_index, lane_boxes, lane_samples: OnceLock::new() }
+        let lane_boxes: Vec<[f64; 4]> =
+            data.lanes.iter().map(|l| bounding_box(l.centerline.iter().copied())).collect();
+        let crosswalk_boxes: Vec<[f64; 4]> =
+            data.crosswalks.iter().map(|c| bounding_box(c.polygon.iter().copied())).collect();
+        let mut lane_runs = Vec::new();
+        let mut lane_run_starts = vec![0];
+        for l in &data.lanes {
+            lane_runs.extend(segment_runs(&l.centerline));
+            lane_run_starts.push(lane_runs.len());
+        }
+        Map {
+            data,
+            lane_index: BoxTree::new(&lane_boxes),
+            crosswalk_index: BoxTree::new(&crosswalk_boxes),
+            lane_runs,
+            lane_run_starts,
+            lane_samples: OnceLock::new(),
+        }
     }
     /// Map identifier.
     pub fn id(&self) -> &str {
@@ -173,52 +189,43 @@ impl Map {
     }
 
     /// Up to `k` lanes whose centerline comes within `radius_m` of `p`, nearest first, with
-    /// their distances. Ties are broken by lane id, so the order is deterministic.
+    /// their distances ([`point_polyline_distance`]). Ties are broken by lane id, so the order
+    /// is deterministic.
     pub fn nearest_lanes(&self, p: Point, radius_m: f64, k: usize) -> Vec<(LaneId, f64)> {
-        // A lane whose bounding box is out of reach is out of reach (the slack keeps rounding
-        // from dropping a lane the exact distance keeps).
-        let reach = radius_m * (1.0 + 1e-9) + 1e-9;
-        let in_reach = |i: &u32| {
-            let b = &self.lane_boxes[*i as usize];
-            let dx = (b[0] - p.x).max(p.x - b[2]).max(0.0);
-            let dy = (b[1] - p.y).max(p.y - b[3]).max(0.0);
-            !(dx > reach || dy > reach || dx * dx + dy * dy > reach * reach)
-        };
-        let mut found: Vec<(LaneId, f64)> = self
-            .lane_index
-            .candidates(p, radius_m)
-            .into_iter()
-            .filter(in_reach)
-            .map(|i| (LaneId(i), point_polyline_distance(p, &self.data.lanes[i as usize].centerline)))
-            .filter(|(_, d)| *d <= radius_m)
-            .collect();
-        found.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+        // A lane whose box is out of reach is out of reach (the slack keeps rounding from
+        // dropping a lane the exact distance keeps); the others are measured run by run.
+        let mut found: Vec<(LaneId, f64)> = Vec::new();
+        self.lane_index.for_each_within(p, rounding_reach(radius_m), |i| {
+            let i = i as usize;
+            let runs = &self.lane_runs[self.lane_run_starts[i]..self.lane_run_starts[i + 1]];
+            if let Some(d) = point_polyline_distance_within(p, &self.data.lanes[i].centerline, runs, radius_m) {
+                found.push((LaneId(i as u32), d));
+            }
+        });
+        found.sort_unstable_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
         found.truncate(k);
         found
     }
 
     /// Up to `k` crosswalks within `radius_m` of `p` (0 m when `p` is inside), nearest first.
     pub fn nearest_crosswalks(&self, p: Point, radius_m: f64, k: usize) -> Vec<(usize, f64)> {
-        let mut found: Vec<(usize, f64)> = self
-            .crosswalk_index
-            .candidates(p, radius_m)
-            .into_iter()
-            .map(|i| {
-                let poly = &self.data.crosswalks[i as usize].polygon;
-                let d = if point_in_polygon(p, poly) {
-                    0.0
-                } else if poly.len() < 2 {
-                    point_polyline_distance(p, poly)
-                } else {
-                    // The outline's edges, the closing one last.
-                    let closing = point_segment_distance(p, poly[poly.len() - 1], poly[0]).0;
-                    point_polyline_distance(p, poly).min(closing)
-                };
-                (i as usize, d)
-            })
-            .filter(|(_, d)| *d <= radius_m)
-            .collect();
-        found.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+        let mut found: Vec<(usize, f64)> = Vec::new();
+        self.crosswalk_index.for_each_within(p, rounding_reach(radius_m), |i| {
+            let poly = &self.data.crosswalks[i as usize].polygon;
+            let d = if point_in_polygon(p, poly) {
+                0.0
+            } else if poly.len() < 2 {
+                point_polyline_distance(p, poly)
+            } else {
+                // The outline's edges, the closing one last.
+                let closing = point_segment_distance(p, poly[poly.len() - 1], poly[0]).0;
+                point_polyline_distance(p, poly).min(closing)
+            };
+            if d <= radius_m {
+                found.push((i as usize, d));
+            }
+        });
+        found.sort_unstable_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
         found.truncate(k);
         found
     }
@@ -240,115 +247,16 @@ impl Map {
         })
     }
 
-    /// The crosswalk that contains `p`, if any.
+    /// The crosswalk that contains `p`, if any (the first in map order where several do).
     pub fn crosswalk_containing(&self, p: Point) -> Option<usize> {
-        self.crosswalk_index
-            .candidates(p, 0.0)
-            .into_iter()
-            .map(|i| i as usize)
-            .find(|&i| point_in_polygon(p, &self.data.crosswalks[i].polygon))
-    }
-}
-
-/// Hashes a grid cell's two coordinates with one multiply each (the default SipHash costs more
-/// than the lookup it serves, and cell keys need no protection from crafted collisions).
-#[derive(Clone, Copy, Debug, Default)]
-struct CellHasher(u64);
-
-impl std::hash::Hasher for CellHasher {
-    fn finish(&self) -> u64 {
-        self.0
-    }
-    fn write(&mut self, bytes: &[u8]) {
-        for b in bytes {
-            self.write_u64(*b as u64);
-        }
-    }
-    fn write_i64(&mut self, v: i64) {
-        self.write_u64(v as u64);
-    }
-    fn write_u64(&mut self, v: u64) {
-        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
-    }
-}
-
-type CellMap = HashMap<(i64, i64), Vec<u32>, std::hash::BuildHasherDefault<CellHasher>>;
-
-/// A uniform grid over the bounding boxes of polylines; each cell lists the items that touch it.
-#[derive(Clone, Debug, Default)]
-struct GridIndex {
-    cells: CellMap,
-    /// Items with a segment spanning more than [`MAX_SEGMENT_CELLS`] cells (a damaged or
-    /// far-flung coordinate): every query considers them, so building stays cheap whatever the input.
-    oversize: Vec<u32>,
-}
-
-/// Cells one segment may mark before its item goes to the always-checked list.
-const MAX_SEGMENT_CELLS: i64 = 4096;
-
-impl GridIndex {
-    fn cell_of(v: f64) -> i64 {
-        (v / CELL_M).floor() as i64
-    }
-
-    fn build<'a>(items: impl Iterator<Item = &'a [Point]>) -> Self {
-        let mut cells = CellMap::default();
-        let mut oversize = Vec::new();
-        for (i, pts) in items.enumerate() {
-            // Each segment is registered in the cells of its bounding box, so long straight
-            // lanes do not fill every cell of their whole bounding box.
-            let mut mark = |a: Point, b: Point| {
-                let (x0, x1) = (Self::cell_of(a.x.min(b.x)), Self::cell_of(a.x.max(b.x)));
-                let (y0, y1) = (Self::cell_of(a.y.min(b.y)), Self::cell_of(a.y.max(b.y)));
-                let span =
-                    (x1.saturating_sub(x0).saturating_add(1)).saturating_mul(y1.saturating_sub(y0).saturating_add(1));
-                if span > MAX_SEGMENT_CELLS {
-                    if oversize.last() != Some(&(i as u32)) {
-                        oversize.push(i as u32);
-                    }
-                    return;
-                }
-                for cx in x0..=x1 {
-                    for cy in y0..=y1 {
-                        let list = cells.entry((cx, cy)).or_default();
-                        if list.last() != Some(&(i as u32)) {
-                            list.push(i as u32);
-                        }
-                    }
-                }
-            };
-            match pts {
-                [] => {}
-                [only] => mark(*only, *only),
-                _ => {
-                    for w in pts.windows(2) {
-                        mark(w[0], w[1]);
-                    }
-                    // A polygon's closing edge.
-                    mark(pts[pts.len() - 1], pts[0]);
-                }
+        let mut first: Option<usize> = None;
+        self.crosswalk_index.for_each_within(p, rounding_reach(0.0), |i| {
+            let i = i as usize;
+            if first.is_none_or(|f| i < f) && point_in_polygon(p, &self.data.crosswalks[i].polygon) {
+                first = Some(i);
             }
-        }
-        for list in cells.values_mut() {
-            list.sort_unstable();
-            list.dedup();
-        }
-        GridIndex { cells, oversize }
-    }
-
-    /// Items whose cells meet the square of half-side `radius` around `p`, sorted and unique.
-    fn candidates(&self, p: Point, radius: f64) -> Vec<u32> {
-        let mut out = self.oversize.clone();
-        for cx in Self::cell_of(p.x - radius)..=Self::cell_of(p.x + radius) {
-            for cy in Self::cell_of(p.y - radius)..=Self::cell_of(p.y + radius) {
-                if let Some(list) = self.cells.get(&(cx, cy)) {
-                    out.extend_from_slice(list);
-                }
-            }
-        }
-        out.sort_unstable();
-        out.dedup();
-        out
+        });
+        first
     }
 }
 
@@ -404,6 +312,37 @@ mod tests {
             want.truncate(30);
             assert_eq!(got, want, "query at {p:?}");
         }
+        // Random walks of up to 60 points (several runs each, repeated vertices), some lanes
+        // empty or a single point, queried anywhere around them.
+        let mut rng = crate::rng::Rng::new(21);
+        let lanes: Vec<Lane> = (0..150)
+            .map(|i| {
+                let mut q = Point::new(rng.uniform(-300.0, 300.0), rng.uniform(-300.0, 300.0));
+                let pts = (0..rng.below(60))
+                    .map(|_| {
+                        if !rng.chance(0.1) {
+                            q = q + Point::new(rng.uniform(-3.0, 3.0), rng.uniform(-3.0, 3.0));
+                        }
+                        q
+                    })
+                    .collect();
+                lane(i, pts)
+            })
+            .collect();
+        let map = Map::new(MapData { id: "w".into(), lanes, crosswalks: vec![], stop_lines: vec![] });
+        for _ in 0..300 {
+            let p = Point::new(rng.uniform(-350.0, 350.0), rng.uniform(-350.0, 350.0));
+            let (radius, k) = ([35.0, rng.uniform(0.0, 80.0)][rng.below(2)], 1 + rng.below(40));
+            let mut want: Vec<(LaneId, f64)> = map
+                .lanes()
+                .iter()
+                .map(|l| (l.id, point_polyline_distance(p, &l.centerline)))
+                .filter(|(_, d)| *d <= radius)
+                .collect();
+            want.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+            want.truncate(k);
+            assert_eq!(map.nearest_lanes(p, radius, k), want, "query at {p:?} within {radius}");
+        }
     }
 
     #[test]
@@ -452,6 +391,8 @@ mod tests {
             want.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
             want.truncate(20);
             assert_eq!(map.nearest_crosswalks(p, 35.0, 20), want, "query at {p:?}");
+            let inside = map.crosswalks().iter().position(|c| point_in_polygon(p, &c.polygon));
+            assert_eq!(map.crosswalk_containing(p), inside, "query at {p:?}");
         }
     }
 
