@@ -322,6 +322,7 @@ fn main() -> Result<()> {
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_env("BENCH_LOG").unwrap_or_else(|_| "warn".into()))
         .with_writer(std::io::stderr)
         .init();
+    keep_freed_memory();
     if let Some(n) = cli.threads {
         rayon::ThreadPoolBuilder::new().num_threads(n).build_global().context("setting up the thread pool")?;
         learned::tch::set_num_threads(n as i32);
@@ -338,6 +339,29 @@ fn main() -> Result<()> {
         Command::Export(args) => export_model(args),
         Command::Sweep(args) => sweep(args, cache),
         Command::Perf(args) => perf(args, cache),
+    }
+}
+
+/// Has glibc's allocator keep large freed blocks for reuse instead of mapping each one afresh.
+/// libtorch allocates and frees tensors of tens of MB on every forward pass at batch 100; by
+/// default glibc maps each (they are above its largest mmap threshold, 32 MB) and unmaps it on
+/// free, so every pass faults in and zeroes new pages. Kept in the heap, the learned planners'
+/// evaluation of 3 seeds × 100 held-out scenes takes 22 % less time here, for the same numbers
+/// (`docs/perf.md`). Elsewhere than glibc the allocator keeps its defaults.
+fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        unsafe extern "C" {
+            fn mallopt(param: std::ffi::c_int, value: std::ffi::c_int) -> std::ffi::c_int;
+        }
+        const M_TRIM_THRESHOLD: std::ffi::c_int = -1;
+        const M_MMAP_MAX: std::ffi::c_int = -4;
+        // SAFETY: mallopt only changes the allocator's settings and is safe to call at any time;
+        // it returns 1 on success.
+        let ok = unsafe { mallopt(M_MMAP_MAX, 0) == 1 && mallopt(M_TRIM_THRESHOLD, std::ffi::c_int::MAX) == 1 };
+        if !ok {
+            tracing::warn!("could not set glibc's allocator to keep freed memory; large tensors are mapped afresh");
+        }
     }
 }
 
