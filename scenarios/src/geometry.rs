@@ -286,9 +286,15 @@ pub enum SweepAxis {
 /// The axis-aligned bounding box of `points`, `[min x, min y, max x, max y]` (infinities, min
 /// above max, when there are none).
 pub fn bounding_box(points: impl Iterator<Item = Point>) -> [f64; 4] {
-    points.fold([f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY], |b, p| {
-        [b[0].min(p.x), b[1].min(p.y), b[2].max(p.x), b[3].max(p.y)]
-    })
+    points.fold(EMPTY_BOX, |b, p| [b[0].min(p.x), b[1].min(p.y), b[2].max(p.x), b[3].max(p.y)])
+}
+
+/// The box that holds nothing: the start of a union, farther than any reach from every point.
+pub const EMPTY_BOX: [f64; 4] = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+
+/// The smallest box holding every box of `boxes` ([`EMPTY_BOX`] for none).
+pub fn box_union(boxes: &[[f64; 4]]) -> [f64; 4] {
+    boxes.iter().fold(EMPTY_BOX, |u, b| [u[0].min(b[0]), u[1].min(b[1]), u[2].max(b[2]), u[3].max(b[3])])
 }
 
 impl SweepAxis {
@@ -318,6 +324,12 @@ pub fn rounding_reach(d: f64) -> f64 {
     d * (1.0 + 1e-9) + 1e-9
 }
 
+/// The square of [`rounding_reach`], to compare with [`box_gap2`].
+fn rounding_reach2(d: f64) -> f64 {
+    let r = rounding_reach(d);
+    r * r
+}
+
 /// Segments per run in [`segment_runs`].
 pub const SEGMENT_RUN: usize = 8;
 
@@ -340,25 +352,20 @@ pub fn point_polyline_distance_within(p: Point, points: &[Point], runs: &[[f64; 
         return (d <= radius_m).then_some(d);
     }
     debug_assert_eq!(runs.len(), (points.len() - 1).div_ceil(SEGMENT_RUN), "runs are the polyline's segment_runs");
-    let reach2 = |d: f64| {
-        let r = rounding_reach(d);
-        r * r
-    };
     // The least squared distance so far (NaNs never win, as in the plain fold), and how far a
     // box may be to hold anything that still matters.
     let mut nearest2 = f64::INFINITY;
-    let mut limit2 = reach2(radius_m);
+    let mut limit2 = rounding_reach2(radius_m);
     let measure = |k: usize, nearest2: &mut f64, limit2: &mut f64| {
         let last = ((k + 1) * SEGMENT_RUN).min(points.len() - 1);
         for w in points[k * SEGMENT_RUN..=last].windows(2) {
-            let b = [w[0].x.min(w[1].x), w[0].y.min(w[1].y), w[0].x.max(w[1].x), w[0].y.max(w[1].y)];
-            if box_gap2(&b, p) > *limit2 {
+            if box_gap2(&bounding_box(w.iter().copied()), p) > *limit2 {
                 continue;
             }
             let d2 = (closest_on_segment(p, w[0], w[1]).0 - p).norm2();
             if d2 < *nearest2 {
                 *nearest2 = d2;
-                *limit2 = limit2.min(reach2(d2.sqrt()));
+                *limit2 = limit2.min(rounding_reach2(d2.sqrt()));
             }
         }
     };
@@ -411,7 +418,7 @@ impl<'a> PathProjector<'a> {
             .map(|(i, w)| {
                 let repeat = i > 0 && w[0] == path.points[i - 1] && w[1] == w[0];
                 if repeat {
-                    [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY]
+                    EMPTY_BOX
                 } else {
                     bounding_box(w.iter().copied())
                 }
@@ -419,7 +426,7 @@ impl<'a> PathProjector<'a> {
             .collect();
         let runs = segments
             .chunks(Self::RUN)
-            .map(|c| c.iter().fold(c[0], |b, s| [b[0].min(s[0]), b[1].min(s[1]), b[2].max(s[2]), b[3].max(s[3])]))
+            .map(box_union)
             .collect();
         PathProjector { path, segments, runs }
     }
@@ -430,17 +437,13 @@ impl<'a> PathProjector<'a> {
         // The reach of the nearest distance so far, squared, with slack for rounding (of the
         // distances and of the bounds): a box beyond it holds only segments farther than the
         // nearest found, which can neither be nearer nor tie.
-        let reach2 = |nearest: f64| {
-            let r = rounding_reach(nearest);
-            r * r
-        };
         // The nearest distance so far and the first segment (in path order) at it, with its
         // `t`: the plain scan's rule, whatever order the segments are measured in.
         let mut nearest = (f64::INFINITY, None::<(usize, f64)>);
         let measure_run = |k: usize, nearest: &mut (f64, Option<(usize, f64)>)| {
             let first = k * Self::RUN;
             for (i, b) in self.segments.iter().enumerate().skip(first).take(Self::RUN) {
-                if box_gap2(b, p) > reach2(nearest.0) {
+                if box_gap2(b, p) > rounding_reach2(nearest.0) {
                     continue;
                 }
                 let (d, t) = point_segment_distance(p, path.points[i], path.points[i + 1]);
@@ -454,7 +457,7 @@ impl<'a> PathProjector<'a> {
         if let Some(start) = closest_run {
             measure_run(start, &mut nearest);
             for k in (0..self.runs.len()).filter(|k| *k != start) {
-                if box_gap2(&self.runs[k], p) <= reach2(nearest.0) {
+                if box_gap2(&self.runs[k], p) <= rounding_reach2(nearest.0) {
                     measure_run(k, &mut nearest);
                 }
             }

@@ -6,13 +6,10 @@
 //! [`FANOUT`] nodes of the one below. A query descends only into the nodes within reach, and
 //! meets each item once: no candidate list to sort and deduplicate, and no hash lookups.
 
-use crate::geometry::{box_gap2, Point};
+use crate::geometry::{box_gap2, box_union, Point};
 
 /// Children per node, and items per leaf.
 const FANOUT: usize = 8;
-
-/// An empty box: the fold start of a union, within reach of nothing.
-const EMPTY: [f64; 4] = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
 
 /// Items' bounding boxes in a packed tree; built once per map.
 #[derive(Clone, Debug, Default)]
@@ -30,10 +27,6 @@ pub(crate) struct BoxTree {
 /// is monotone, so a box that holds another is within reach whenever the inner one is.
 pub(crate) fn box_within(b: &[f64; 4], p: Point, reach: f64) -> bool {
     box_gap2(b, p) <= reach * reach
-}
-
-fn union(boxes: &[[f64; 4]]) -> [f64; 4] {
-    boxes.iter().fold(EMPTY, |u, b| [u[0].min(b[0]), u[1].min(b[1]), u[2].max(b[2]), u[3].max(b[3])])
 }
 
 impl BoxTree {
@@ -55,9 +48,9 @@ impl BoxTree {
         }
         let item_boxes: Vec<[f64; 4]> = order.iter().map(|i| boxes[*i as usize]).collect();
         let mut levels: Vec<Vec<[f64; 4]>> = Vec::new();
-        let mut level: Vec<[f64; 4]> = item_boxes.chunks(FANOUT).map(union).collect();
+        let mut level: Vec<[f64; 4]> = item_boxes.chunks(FANOUT).map(box_union).collect();
         while !level.is_empty() {
-            let next = (level.len() > 1).then(|| level.chunks(FANOUT).map(union).collect());
+            let next = (level.len() > 1).then(|| level.chunks(FANOUT).map(box_union).collect());
             levels.push(level);
             level = next.unwrap_or_default();
         }
@@ -98,6 +91,7 @@ impl BoxTree {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::EMPTY_BOX;
     use crate::rng::Rng;
 
     #[test]
@@ -107,7 +101,7 @@ mod tests {
             let boxes: Vec<[f64; 4]> = (0..n)
                 .map(|k| match k % 13 {
                     // An empty box (an item without points) and a huge one (a damaged coordinate).
-                    5 => EMPTY,
+                    5 => EMPTY_BOX,
                     6 => [-1e12, rng.uniform(-50.0, 50.0), 1e12, rng.uniform(50.0, 60.0)],
                     _ => {
                         let (x, y) = (rng.uniform(-400.0, 400.0), rng.uniform(-400.0, 400.0));
