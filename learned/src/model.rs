@@ -1,9 +1,9 @@
 //! The Urban Driver backbone (l5kit's `VectorizedModel`): a PointNet-style local subgraph per
 //! polyline, then multi-head attention from the ego element over all elements, then an MLP head.
 //!
-//! Input tensors are those of [`crate::observation::ObservationBatch`]: `points`
-//! `[B, 81, 20, 3]` f32 (ego frame, m and rad), `avail` `[B, 81, 20]` f32 and `types` `[B, 81]`
-//! i64. The network standardises the features itself (l5kit's constants), so callers never do.
+//! Input tensors are those of [`crate::observation::ObservationBatch`], as
+//! [`observation_tensors`] makes them: `points` `[B, 81, 20, 3]` f32 (ego frame, m and rad),
+//! `avail` `[B, 81, 20]` f32 and `types` `[B, 81]` i64. The network standardises the features itself (l5kit's constants), so callers never do.
 //! Sizes come from [`BackboneConfig`]; l5kit's are d = 256, 3 subgraph layers, 8 heads and a
 //! 1024-wide head (see [`BackboneConfig::paper`]).
 
@@ -226,12 +226,14 @@ pub fn xy_scales(steps: usize, device: Device) -> Tensor {
     Tensor::from_slice(&v).view([steps as i64, 2]).to_device(device)
 }
 
-/// The observation batch as tensors on `device`: (points, avail, types).
+/// The observation batch as tensors on `device`: points (f32), avail (f32 0 or 1) and types
+/// (i64). The batch holds avail and types as bytes; they travel as bytes and are widened on
+/// `device`, so the values are the same and a GPU receives a quarter of the bytes.
 pub fn observation_tensors(b: &crate::observation::ObservationBatch, device: Device) -> (Tensor, Tensor, Tensor) {
     let n = b.len as i64;
     (
         Tensor::from_slice(&b.points).view([n, ELEMENTS as i64, POINTS as i64, FEATURES as i64]).to_device(device),
-        Tensor::from_slice(&b.avail).view([n, ELEMENTS as i64, POINTS as i64]).to_device(device),
-        Tensor::from_slice(&b.types).view([n, ELEMENTS as i64]).to_device(device),
+        Tensor::from_slice(&b.avail).view([n, ELEMENTS as i64, POINTS as i64]).to_device(device).to_kind(Kind::Float),
+        Tensor::from_slice(&b.types).view([n, ELEMENTS as i64]).to_device(device).to_kind(Kind::Int64),
     )
 }

@@ -23,7 +23,7 @@ use harness::kinematics::{EgoPose, LocalFrame};
 use harness::EgoView;
 use rayon::prelude::*;
 use scenarios::columns::FrameColumns;
-use scenarios::{AgentKind, AgentState, LaneLight, LightState, Map, Scene, TrafficControl};
+use scenarios::{AgentKind, AgentState, LaneLight, LightState, Map, Neighbourhood, Scene, TrafficControl};
 
 /// Elements per observation: ego, agents, lanes, crosswalks.
 pub const ELEMENTS: usize = 1 + AGENTS + LANES + CROSSWALKS;
@@ -231,18 +231,33 @@ pub fn type_index(element: usize, agent_kind: Option<AgentKind>, lane_light: i64
 }
 
 /// A batch of observations, flat and row-major, ready to become tensors.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default)]
 pub struct ObservationBatch {
     /// Number of observations.
     pub len: usize,
     /// `[len, ELEMENTS, POINTS, FEATURES]` f32: x, y (m) and yaw (rad) in the ego frame.
     pub points: Vec<f32>,
-    /// `[len, ELEMENTS, POINTS]` f32: 1 where the point exists.
-    pub avail: Vec<f32>,
-    /// `[len, ELEMENTS]` i64: the type index of each element.
-    pub types: Vec<i64>,
+    /// `[len, ELEMENTS, POINTS]`: 1 where the point exists, else 0. Bytes, not the model's f32:
+    /// a quarter of the memory to write per frame; [`crate::model::observation_tensors`] widens
+    /// them.
+    pub avail: Vec<u8>,
+    /// `[len, ELEMENTS]`: the type index of each element (below [`TYPES`]), widened to the
+    /// model's i64 by [`crate::model::observation_tensors`].
+    pub types: Vec<u8>,
     /// `[len]` f32: the ego's current speed, m/s.
     pub speed_mps: Vec<f32>,
+    /// Per observation, the map elements near where it was last built: a batch rebuilt frame
+    /// after frame for the same scenes finds lanes and crosswalks without a walk down the
+    /// map's box tree each frame ([`Neighbourhood`]; the observations are the same either way).
+    near: Vec<Neighbourhood>,
+}
+
+/// Batches are equal when their observations are (whatever their neighbourhoods hold).
+impl PartialEq for ObservationBatch {
+    fn eq(&self, other: &Self) -> bool {
+        (self.len, &self.points, &self.avail, &self.types, &self.speed_mps)
+            == (other.len, &other.points, &other.avail, &other.types, &other.speed_mps)
+    }
 }
 
 /// Values per observation of each field.
@@ -255,9 +270,10 @@ impl ObservationBatch {
         ObservationBatch {
             len,
             points: vec![0.0; len * POINT_LEN],
-            avail: vec![0.0; len * AVAIL_LEN],
+            avail: vec![0; len * AVAIL_LEN],
             types: vec![0; len * ELEMENTS],
             speed_mps: vec![0.0; len],
+            near: Vec::new(),
         }
     }
 
@@ -274,10 +290,11 @@ impl ObservationBatch {
     pub fn rebuild(&mut self, inputs: &[ObsInput<'_>]) {
         let n = inputs.len();
         self.len = n;
-        for (v, len) in [(&mut self.points, POINT_LEN), (&mut self.avail, AVAIL_LEN), (&mut self.speed_mps, 1)] {
-            v.resize(n * len, 0.0);
-        }
+        self.points.resize(n * POINT_LEN, 0.0);
+        self.speed_mps.resize(n, 0.0);
+        self.avail.resize(n * AVAIL_LEN, 0);
         self.types.resize(n * ELEMENTS, 0);
+        self.near.resize_with(n, Neighbourhood::default);
         // Each observation is zeroed by the thread that fills it, just before: one pass over
         // memory that stays in that core's cache, not a whole-batch pass first.
         self.points
@@ -285,11 +302,12 @@ impl ObservationBatch {
             .zip(self.avail.par_chunks_mut(AVAIL_LEN))
             .zip(self.types.par_chunks_mut(ELEMENTS))
             .zip(self.speed_mps.par_iter_mut())
+            .zip(self.near.par_iter_mut())
             .zip(inputs.par_iter())
-            .for_each(|((((p, a), t), s), input)| {
+            .for_each(|(((((p, a), t), s), near), input)| {
                 p.fill(0.0);
-                a.fill(0.0);
-                fill(input, p, a, t, s)
+                a.fill(0);
+                fill(input, near, p, a, t, s)
             });
     }
 
@@ -301,12 +319,12 @@ impl ObservationBatch {
 
     /// Whether point `p` of element `e` of observation `i` is available.
     pub fn available(&self, i: usize, e: usize, p: usize) -> bool {
-        self.avail[(i * ELEMENTS + e) * POINTS + p] > 0.5
+        self.avail[(i * ELEMENTS + e) * POINTS + p] != 0
     }
 
     /// The type index of element `e` of observation `i`.
     pub fn element_type(&self, i: usize, e: usize) -> i64 {
-        self.types[i * ELEMENTS + e]
+        self.types[i * ELEMENTS + e].into()
     }
 }
 
@@ -340,13 +358,26 @@ pub fn select_agents(ego: WorldPose, agents: &[Option<&[AgentState]>]) -> Vec<(u
     out
 }
 
-/// The lanes an observation holds, nearest first, with their light feature.
-pub fn select_lanes(ego: WorldPose, map: &Map, lights: &[LaneLight]) -> Vec<(scenarios::LaneId, i64)> {
-    map.nearest_lanes(scenarios::Point::new(ego.x, ego.y), RADIUS_M, LANES)
+/// The lanes an observation holds, nearest first, with their light feature; `near` is the
+/// neighbourhood kept for this observation's slot (any one gives the same lanes).
+pub fn select_lanes(
+    ego: WorldPose,
+    map: &Map,
+    lights: &[LaneLight],
+    near: &mut Neighbourhood,
+) -> Vec<(scenarios::LaneId, i64)> {
+    map.nearest_lanes_near(near, scenarios::Point::new(ego.x, ego.y), RADIUS_M, LANES)
         .into_iter()
         .map(|(id, _)| {
-            let light = lights.iter().find(|l| l.lane == id).map(|l| l.state);
-            (id, light_feature(map.lane(id).traffic_control, light))
+            // Only a signalised lane reads its light: the frame's lights are not searched for
+            // the others (`light_feature` ignores the light of those).
+            let control = map.lane(id).traffic_control;
+            let light = if control == TrafficControl::Signal {
+                lights.iter().find(|l| l.lane == id).map(|l| l.state)
+            } else {
+                None
+            };
+            (id, light_feature(control, light))
         })
         .collect()
 }
@@ -368,7 +399,14 @@ fn within_radius(x: f64, y: f64) -> bool {
 
 /// Writes observation `input` into its slices: every type and the speed, and the points that
 /// exist (the caller has zeroed `points` and `avail`).
-fn fill(input: &ObsInput<'_>, points: &mut [f32], avail: &mut [f32], types: &mut [i64], speed: &mut f32) {
+fn fill(
+    input: &ObsInput<'_>,
+    near: &mut Neighbourhood,
+    points: &mut [f32],
+    avail: &mut [u8],
+    types: &mut [u8],
+    speed: &mut f32,
+) {
     let ego = input.ego.ego_pose();
     let ego_frame = LocalFrame::of(&ego);
     *speed = input.speed_mps as f32;
@@ -377,7 +415,7 @@ fn fill(input: &ObsInput<'_>, points: &mut [f32], avail: &mut [f32], types: &mut
         for (k, v) in xyz.iter().enumerate() {
             points[at + k] = *v as f32;
         }
-        avail[e * POINTS + p] = 1.0;
+        avail[e * POINTS + p] = 1;
     };
     // The ego: now (the origin of the frame) and the frame before.
     put(0, 0, [0.0, 0.0, 0.0]);
@@ -394,7 +432,7 @@ fn fill(input: &ObsInput<'_>, points: &mut [f32], avail: &mut [f32], types: &mut
     let tracks = chosen.iter().map(|c| c.2 as usize + 1).max().unwrap_or(0);
     let mut element = vec![0u8; tracks];
     for (j, (_, kind, dense)) in chosen.iter().enumerate() {
-        types[FIRST_AGENT + j] = agent_type(*kind);
+        types[FIRST_AGENT + j] = agent_type(*kind) as u8;
         element[*dense as usize] = (FIRST_AGENT + j) as u8;
     }
     let mut filled = [[false; AGENT_FRAMES]; FIRST_LANE];
@@ -412,9 +450,9 @@ fn fill(input: &ObsInput<'_>, points: &mut [f32], avail: &mut [f32], types: &mut
     }
     // Lanes: the centerline at 20 evenly spaced points, with the lane's light as its type.
     types[FIRST_LANE..FIRST_CROSSWALK].fill(5);
-    for (j, (id, light)) in select_lanes(input.ego, input.map, input.lights).into_iter().enumerate() {
+    for (j, (id, light)) in select_lanes(input.ego, input.map, input.lights, near).into_iter().enumerate() {
         let e = FIRST_LANE + j;
-        types[e] = 5 + light;
+        types[e] = (5 + light) as u8;
         for (p, q) in input.map.resampled_centerline(id, POINTS).iter().enumerate() {
             let l = ego_frame.point(*q);
             if within_radius(l.x, l.y) {
@@ -424,9 +462,9 @@ fn fill(input: &ObsInput<'_>, points: &mut [f32], avail: &mut [f32], types: &mut
     }
     // Crosswalks: their vertices.
     types[FIRST_CROSSWALK..ELEMENTS].fill(10);
-    let near =
-        input.map.nearest_crosswalks(scenarios::Point::new(ego.position.x, ego.position.y), RADIUS_M, CROSSWALKS);
-    for (j, (index, _)) in near.into_iter().enumerate() {
+    let centre = scenarios::Point::new(ego.position.x, ego.position.y);
+    let crosswalks = input.map.nearest_crosswalks_near(near, centre, RADIUS_M, CROSSWALKS);
+    for (j, (index, _)) in crosswalks.into_iter().enumerate() {
         let e = FIRST_CROSSWALK + j;
         for (p, q) in input.map.crosswalks()[index].polygon.iter().take(POINTS).enumerate() {
             let l = ego_frame.point(*q);

@@ -117,7 +117,7 @@ pub fn export(
 ) -> Result<(), crate::TrainError> {
     let mut example = ObservationBatch::zeros(2);
     for i in 0..2 {
-        example.avail[i * crate::observation::ELEMENTS * crate::observation::POINTS] = 1.0;
+        example.avail[i * crate::observation::ELEMENTS * crate::observation::POINTS] = 1;
     }
     let (p, a, t) = observation_tensors(&example, Device::Cpu);
     let scales = crate::model::xy_scales(net.config.future_steps as usize, Device::Cpu);

@@ -181,7 +181,7 @@ fn batches_do_not_depend_on_the_thread_count() {
     reused.rebuild(&inputs[1..]);
     assert_eq!(reused, ObservationBatch::build(&inputs[1..]));
     // Real scenes fill the observation: agents and lanes are present.
-    assert!(one.avail.iter().filter(|a| **a > 0.5).count() > inputs.len() * 100);
+    assert!(one.avail.iter().filter(|a| **a != 0).count() > inputs.len() * 100);
 }
 
 /// Crowds on a 5 m grid around the ego (so many agents tie on distance), with track ids drawn

@@ -424,10 +424,7 @@ impl<'a> PathProjector<'a> {
                 }
             })
             .collect();
-        let runs = segments
-            .chunks(Self::RUN)
-            .map(box_union)
-            .collect();
+        let runs = segments.chunks(Self::RUN).map(box_union).collect();
         PathProjector { path, segments, runs }
     }
 
@@ -535,7 +532,8 @@ mod tests {
         };
         let mut rng = crate::rng::Rng::new(6);
         let tau = std::f64::consts::TAU;
-        let mut angles = vec![0.0, -0.0, std::f64::consts::PI, -std::f64::consts::PI, tau, -tau, f64::NAN, f64::INFINITY];
+        let mut angles =
+            vec![0.0, -0.0, std::f64::consts::PI, -std::f64::consts::PI, tau, -tau, f64::NAN, f64::INFINITY];
         for k in 0..22_000 {
             // Within a few ulps of ±2π (where the two forms could part), then anywhere.
             let near = tau * [1.0, -1.0][rng.below(2)] + rng.uniform(-1e-12, 1e-12);

@@ -2,6 +2,7 @@
 //! stop lines; and a box tree ([`crate::spatial`]) for "what is near this point" queries.
 
 use std::borrow::Cow;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::OnceLock;
 
 use serde::{Deserialize, Serialize};
@@ -10,7 +11,7 @@ use crate::geometry::{
     bounding_box, point_in_polygon, point_polyline_distance, point_polyline_distance_within, point_segment_distance,
     resample, rounding_reach, segment_runs, wrap_angle, Point,
 };
-use crate::spatial::BoxTree;
+use crate::spatial::{box_within, BoxTree};
 
 /// Index of a lane in [`Map::lanes`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -95,6 +96,9 @@ pub struct MapData {
 #[serde(from = "MapData", into = "MapData")]
 pub struct Map {
     data: MapData,
+    /// This map's number among the maps built in this process (a clone keeps it: same data,
+    /// same answers): what a [`Neighbourhood`] checks that it belongs to.
+    uid: u64,
     /// The lanes' centerline boxes.
     lane_index: BoxTree,
     /// The crosswalks' polygon boxes.
@@ -128,8 +132,7 @@ impl From<Map> for MapData {
 impl Map {
     /// Builds the spatial index over `data`. Lane ids must equal lane positions.
     pub fn new(data: MapData) -> Self {
-        let lane_boxes: Vec<[f64; 4]> =
-            data.lanes.iter().map(|l| bounding_box(l.centerline.iter().copied())).collect();
+        let lane_boxes: Vec<[f64; 4]> = data.lanes.iter().map(|l| bounding_box(l.centerline.iter().copied())).collect();
         let crosswalk_boxes: Vec<[f64; 4]> =
             data.crosswalks.iter().map(|c| bounding_box(c.polygon.iter().copied())).collect();
         let mut lane_runs = Vec::new();
@@ -138,8 +141,11 @@ impl Map {
             lane_runs.extend(segment_runs(&l.centerline));
             lane_run_starts.push(lane_runs.len());
         }
+        // Numbers only tell maps apart, so the order threads draw them in changes nothing.
+        static NEXT_UID: AtomicU64 = AtomicU64::new(1);
         Map {
             data,
+            uid: NEXT_UID.fetch_add(1, Ordering::Relaxed),
             lane_index: BoxTree::new(&lane_boxes),
             crosswalk_index: BoxTree::new(&crosswalk_boxes),
             lane_runs,
@@ -194,40 +200,108 @@ impl Map {
     pub fn nearest_lanes(&self, p: Point, radius_m: f64, k: usize) -> Vec<(LaneId, f64)> {
         // A lane whose box is out of reach is out of reach (the slack keeps rounding from
         // dropping a lane the exact distance keeps); the others are measured run by run.
-        let mut found: Vec<(LaneId, f64)> = Vec::new();
-        self.lane_index.for_each_within(p, rounding_reach(radius_m), |i| {
-            let i = i as usize;
-            let runs = &self.lane_runs[self.lane_run_starts[i]..self.lane_run_starts[i + 1]];
-            if let Some(d) = point_polyline_distance_within(p, &self.data.lanes[i].centerline, runs, radius_m) {
-                found.push((LaneId(i as u32), d));
+        let mut found = Vec::new();
+        self.lane_index
+            .for_each_within(p, rounding_reach(radius_m), |i, _| self.measure_lane(i, p, radius_m, &mut found));
+        nearest_first(found, k)
+    }
+
+    /// [`Map::nearest_lanes`], from the candidates of `near` (gathered again first where they
+    /// do not cover `p`): the same answer to the bit, without a walk down the box tree while
+    /// `p` stays near the neighbourhood's centre.
+    pub fn nearest_lanes_near(
+        &self,
+        near: &mut Neighbourhood,
+        p: Point,
+        radius_m: f64,
+        k: usize,
+    ) -> Vec<(LaneId, f64)> {
+        self.gather(near, p, radius_m);
+        let reach = rounding_reach(radius_m);
+        let mut found = Vec::new();
+        for (i, b) in &near.lanes {
+            if box_within(b, p, reach) {
+                self.measure_lane(*i, p, radius_m, &mut found);
             }
-        });
-        found.sort_unstable_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
-        found.truncate(k);
-        found
+        }
+        nearest_first(found, k)
+    }
+
+    /// Adds lane `i` and its distance from `p` to `found` where it is within `radius_m`.
+    fn measure_lane(&self, i: u32, p: Point, radius_m: f64, found: &mut Vec<(LaneId, f64)>) {
+        let i = i as usize;
+        let runs = &self.lane_runs[self.lane_run_starts[i]..self.lane_run_starts[i + 1]];
+        if let Some(d) = point_polyline_distance_within(p, &self.data.lanes[i].centerline, runs, radius_m) {
+            found.push((LaneId(i as u32), d));
+        }
     }
 
     /// Up to `k` crosswalks within `radius_m` of `p` (0 m when `p` is inside), nearest first.
     pub fn nearest_crosswalks(&self, p: Point, radius_m: f64, k: usize) -> Vec<(usize, f64)> {
-        let mut found: Vec<(usize, f64)> = Vec::new();
-        self.crosswalk_index.for_each_within(p, rounding_reach(radius_m), |i| {
-            let poly = &self.data.crosswalks[i as usize].polygon;
-            let d = if point_in_polygon(p, poly) {
-                0.0
-            } else if poly.len() < 2 {
-                point_polyline_distance(p, poly)
-            } else {
-                // The outline's edges, the closing one last.
-                let closing = point_segment_distance(p, poly[poly.len() - 1], poly[0]).0;
-                point_polyline_distance(p, poly).min(closing)
-            };
-            if d <= radius_m {
-                found.push((i as usize, d));
+        let mut found = Vec::new();
+        self.crosswalk_index
+            .for_each_within(p, rounding_reach(radius_m), |i, _| self.measure_crosswalk(i, p, radius_m, &mut found));
+        nearest_first(found, k)
+    }
+
+    /// [`Map::nearest_crosswalks`] from the candidates of `near`, as [`Map::nearest_lanes_near`].
+    pub fn nearest_crosswalks_near(
+        &self,
+        near: &mut Neighbourhood,
+        p: Point,
+        radius_m: f64,
+        k: usize,
+    ) -> Vec<(usize, f64)> {
+        self.gather(near, p, radius_m);
+        let reach = rounding_reach(radius_m);
+        let mut found = Vec::new();
+        for (i, b) in &near.crosswalks {
+            if box_within(b, p, reach) {
+                self.measure_crosswalk(*i, p, radius_m, &mut found);
             }
-        });
-        found.sort_unstable_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
-        found.truncate(k);
-        found
+        }
+        nearest_first(found, k)
+    }
+
+    /// Adds crosswalk `i` and its distance from `p` to `found` where it is within `radius_m`.
+    fn measure_crosswalk(&self, i: u32, p: Point, radius_m: f64, found: &mut Vec<(usize, f64)>) {
+        let poly = &self.data.crosswalks[i as usize].polygon;
+        let d = if point_in_polygon(p, poly) {
+            0.0
+        } else if poly.len() < 2 {
+            point_polyline_distance(p, poly)
+        } else {
+            // The outline's edges, the closing one last.
+            let closing = point_segment_distance(p, poly[poly.len() - 1], poly[0]).0;
+            point_polyline_distance(p, poly).min(closing)
+        };
+        if d <= radius_m {
+            found.push((i as usize, d));
+        }
+    }
+
+    /// Makes `near` hold every lane and crosswalk whose box the tree would find within
+    /// `rounding_reach(radius_m)` of `p`, unless it already does: it belongs to this map, was
+    /// gathered for `radius_m`, and `p` is within [`NEIGHBOURHOOD_REUSE_M`] of its centre.
+    fn gather(&self, near: &mut Neighbourhood, p: Point, radius_m: f64) {
+        let (dx, dy) = (p.x - near.centre.x, p.y - near.centre.y);
+        // NaN anywhere fails a comparison, so it gathers again.
+        let covered = near.map == self.uid
+            && near.radius_m == radius_m
+            && dx * dx + dy * dy <= NEIGHBOURHOOD_REUSE_M * NEIGHBOURHOOD_REUSE_M;
+        if covered {
+            return;
+        }
+        // A box within reach r of p is within r + |p − c| of the centre c (the triangle
+        // inequality); the metre between the gathering margin and the reuse distance is far
+        // more than rounding moves a gap at any real coordinate.
+        let reach = rounding_reach(radius_m) + NEIGHBOURHOOD_MARGIN_M;
+        (near.map, near.centre, near.radius_m) = (self.uid, p, radius_m);
+        let (lanes, crosswalks) = (&mut near.lanes, &mut near.crosswalks);
+        lanes.clear();
+        crosswalks.clear();
+        self.lane_index.for_each_within(p, reach, |i, b| lanes.push((i, *b)));
+        self.crosswalk_index.for_each_within(p, reach, |i, b| crosswalks.push((i, *b)));
     }
 
     /// The lane a vehicle at `p` heading `yaw_rad` is on: the nearest lane within `radius_m`
@@ -250,7 +324,7 @@ impl Map {
     /// The crosswalk that contains `p`, if any (the first in map order where several do).
     pub fn crosswalk_containing(&self, p: Point) -> Option<usize> {
         let mut first: Option<usize> = None;
-        self.crosswalk_index.for_each_within(p, rounding_reach(0.0), |i| {
+        self.crosswalk_index.for_each_within(p, rounding_reach(0.0), |i, _| {
             let i = i as usize;
             if first.is_none_or(|f| i < f) && point_in_polygon(p, &self.data.crosswalks[i].polygon) {
                 first = Some(i);
@@ -258,6 +332,42 @@ impl Map {
         });
         first
     }
+}
+
+/// Sorts `found` nearest first, ties by index, and keeps the first `k`.
+fn nearest_first<I: Ord>(mut found: Vec<(I, f64)>, k: usize) -> Vec<(I, f64)> {
+    found.sort_unstable_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+    found.truncate(k);
+    found
+}
+
+/// How far around its centre a [`Neighbourhood`] gathers beyond the query radius, m.
+pub const NEIGHBOURHOOD_MARGIN_M: f64 = 5.0;
+/// How far from its centre a [`Neighbourhood`] answers queries before it is gathered again, m:
+/// about half a second of driving at urban speeds. A metre less than the margin.
+pub const NEIGHBOURHOOD_REUSE_M: f64 = NEIGHBOURHOOD_MARGIN_M - 1.0;
+
+/// The lanes and crosswalks of one map whose boxes come within a query radius plus
+/// [`NEIGHBOURHOOD_MARGIN_M`] of a centre: every element a query of that radius can find from a
+/// point within [`NEIGHBOURHOOD_REUSE_M`] of the centre (a Verlet list).
+///
+/// A caller that asks from nearly the same place frame after frame (the ego at 10 Hz) keeps one
+/// and passes it to [`Map::nearest_lanes_near`] and [`Map::nearest_crosswalks_near`]; they walk
+/// the box tree again only when the point has moved beyond the reuse distance, or the map or
+/// the radius is another. Their answers are those of [`Map::nearest_lanes`] and
+/// [`Map::nearest_crosswalks`], to the bit.
+#[derive(Clone, Debug, Default)]
+pub struct Neighbourhood {
+    /// The map's `uid`; 0, which no map has, before the first gathering.
+    map: u64,
+    /// Where it was gathered.
+    centre: Point,
+    /// The query radius it was gathered for, m.
+    radius_m: f64,
+    /// Candidate lanes with their centerline boxes.
+    lanes: Vec<(u32, [f64; 4])>,
+    /// Candidate crosswalks with their polygon boxes.
+    crosswalks: Vec<(u32, [f64; 4])>,
 }
 
 /// A bare lane along `pts` (boundaries on the centerline, no topology) for tests.
@@ -394,6 +504,66 @@ mod tests {
             let inside = map.crosswalks().iter().position(|c| point_in_polygon(p, &c.polygon));
             assert_eq!(map.crosswalk_containing(p), inside, "query at {p:?}");
         }
+    }
+
+    #[test]
+    fn neighbourhood_answers_are_the_tree_answers() {
+        // Two maps of random-walk lanes and small crosswalks, one of them a million metres
+        // out; a point that walks (mostly under a metre a step, sometimes a jump), asks with
+        // one neighbourhood per map and switches radius and map now and then.
+        let mut rng = crate::rng::Rng::new(33);
+        let maps: Vec<Map> = [0.0, 1e6]
+            .into_iter()
+            .map(|offset| {
+                let lanes: Vec<Lane> = (0..120)
+                    .map(|i| {
+                        let mut q = Point::new(offset + rng.uniform(-200.0, 200.0), rng.uniform(-200.0, 200.0));
+                        let pts = (0..rng.below(40))
+                            .map(|_| {
+                                q = q + Point::new(rng.uniform(-4.0, 4.0), rng.uniform(-4.0, 4.0));
+                                q
+                            })
+                            .collect();
+                        lane(i, pts)
+                    })
+                    .collect();
+                let crosswalks = (0..40)
+                    .map(|_| {
+                        let c = Point::new(offset + rng.uniform(-200.0, 200.0), rng.uniform(-200.0, 200.0));
+                        let polygon = (0..rng.below(6))
+                            .map(|k| c + Point::from_heading(k as f64) * rng.uniform(1.0, 5.0))
+                            .collect();
+                        Crosswalk { polygon }
+                    })
+                    .collect();
+                Map::new(MapData { id: "n".into(), lanes, crosswalks, stop_lines: vec![] })
+            })
+            .collect();
+        let mut shared = Neighbourhood::default();
+        let mut own = [Neighbourhood::default(), Neighbourhood::default()];
+        let (mut p, mut m, mut radius) = (Point::new(0.0, 0.0), 0, 35.0);
+        for step in 0..3000 {
+            if rng.chance(0.01) {
+                m = 1 - m;
+                p = Point::new(p.x + if m == 1 { 1e6 } else { -1e6 }, p.y);
+            }
+            if rng.chance(0.02) {
+                radius = [35.0, rng.uniform(0.0, 60.0)][rng.below(2)];
+            }
+            let jump = if rng.chance(0.02) { 150.0 } else { 1.0 };
+            p = p + Point::new(rng.uniform(-jump, jump), rng.uniform(-jump, jump));
+            let map = &maps[m];
+            let lanes = map.nearest_lanes(p, radius, 30);
+            let crosswalks = map.nearest_crosswalks(p, radius, 20);
+            for near in [&mut own[m], &mut shared] {
+                assert_eq!(map.nearest_lanes_near(near, p, radius, 30), lanes, "step {step}: lanes at {p:?}");
+                assert_eq!(map.nearest_crosswalks_near(near, p, radius, 20), crosswalks, "step {step} at {p:?}");
+            }
+        }
+        // A point that is not a number finds nothing, by either path.
+        let nan = Point::new(f64::NAN, 0.0);
+        assert!(maps[0].nearest_lanes_near(&mut shared, nan, 35.0, 30).is_empty());
+        assert!(maps[0].nearest_lanes(nan, 35.0, 30).is_empty());
     }
 
     #[test]

@@ -58,8 +58,8 @@ impl BoxTree {
     }
 
     /// Calls `visit` once with every item whose box is within `reach` of `p`
-    /// ([`box_within`]), in the tree's order (not the items').
-    pub(crate) fn for_each_within(&self, p: Point, reach: f64, mut visit: impl FnMut(u32)) {
+    /// ([`box_within`]), with that box, in the tree's order (not the items').
+    pub(crate) fn for_each_within(&self, p: Point, reach: f64, mut visit: impl FnMut(u32, &[f64; 4])) {
         if let Some(top) = self.levels.len().checked_sub(1) {
             for node in 0..self.levels[top].len() {
                 self.descend(top, node, p, reach, &mut visit);
@@ -67,7 +67,7 @@ impl BoxTree {
         }
     }
 
-    fn descend(&self, level: usize, node: usize, p: Point, reach: f64, visit: &mut impl FnMut(u32)) {
+    fn descend(&self, level: usize, node: usize, p: Point, reach: f64, visit: &mut impl FnMut(u32, &[f64; 4])) {
         if !box_within(&self.levels[level][node], p, reach) {
             return;
         }
@@ -76,7 +76,7 @@ impl BoxTree {
             let last = (first + FANOUT).min(self.order.len());
             for k in first..last {
                 if box_within(&self.item_boxes[k], p, reach) {
-                    visit(self.order[k]);
+                    visit(self.order[k], &self.item_boxes[k]);
                 }
             }
         } else {
@@ -114,7 +114,10 @@ mod tests {
                 let p = Point::new(rng.uniform(-500.0, 500.0), rng.uniform(-500.0, 500.0));
                 let reach = rng.uniform(0.0, 60.0);
                 let mut got = Vec::new();
-                tree.for_each_within(p, reach, |i| got.push(i));
+                tree.for_each_within(p, reach, |i, b| {
+                    assert_eq!(b, &boxes[i as usize], "item {i} comes with its own box");
+                    got.push(i)
+                });
                 got.sort_unstable();
                 let want: Vec<u32> = (0..n as u32).filter(|i| box_within(&boxes[*i as usize], p, reach)).collect();
                 assert_eq!(got, want, "{n} boxes, query {p:?} reach {reach}");

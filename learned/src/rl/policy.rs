@@ -118,9 +118,14 @@ pub struct ClosedLoopPoint {
 }
 
 /// Drives `scenes` whole with the deterministic policy `planner` and scores it.
+///
+/// No step budget: the budget guards a benchmark against a planner that hangs, but here the
+/// planner is the training run's own policy, and a wall-clock limit would make the curve depend
+/// on the machine's load (a busy machine failed every validation scene of a frame).
 pub fn closed_loop_point(planner: &mut dyn Planner, scenes: &[Scene]) -> ClosedLoopPoint {
     let indexed: Vec<(usize, &Scene)> = scenes.iter().enumerate().collect();
-    let runs = simulate(planner, &indexed, 0, &SimConfig::default(), |_| {});
+    let config = SimConfig { step_budget: std::time::Duration::MAX, ..SimConfig::default() };
+    let runs = simulate(planner, &indexed, 0, &config, |_| {});
     let n = runs.len().max(1) as f64;
     let mut point =
         ClosedLoopPoint { scenes: runs.len(), failures: 0, collision_frames: 0, d2r_mean_m: 0.0, mean_return: 0.0 };
