@@ -161,7 +161,11 @@ impl Backbone {
             masked = avail * &self.ego_mask;
             &masked
         };
-        let invalid_point = avail.lt(0.5).unsqueeze(-1); // [B, E, P, 1]
+        // [B, E, P, 1]: 0 at the points that exist, −∞ at the others. Adding it masks a
+        // [B, E, P, d] tensor for the max over points as a fill of −∞ at the missing points
+        // does (x + 0 = x but for the sign of a zero, finite x − ∞ = −∞), in one vectorised add
+        // instead of a fill through a byte mask (a sixth of the cpu forward pass in `perf`).
+        let point_bias = Tensor::zeros_like(avail).masked_fill(&avail.lt(0.5), f64::NEG_INFINITY).unsqueeze(-1);
         let element_valid = avail.gt(0.5).any_dim(-1, false); // [B, E]
                                                               // The ego element is always valid.
         let _ = element_valid.narrow(1, 0, 1).fill_(1);
@@ -171,18 +175,12 @@ impl Backbone {
         let mut x = self.input.forward(&(points / &self.scale)) + &self.positional;
         for layer in &self.layers {
             let h = layer.norm.forward(&layer.project.forward(&x)).relu();
-            let pooled = h
-                .masked_fill(&invalid_point, f64::NEG_INFINITY)
-                .amax(&[2i64][..], true)
-                .masked_fill(&invalid_element4, 0.0);
+            let pooled = (&h + &point_bias).amax(&[2i64][..], true).masked_fill(&invalid_element4, 0.0);
             let pooled = pooled.expand_as(&h);
             x = layer.remap.forward(&Tensor::cat(&[h, pooled], -1));
         }
-        let element = x
-            .masked_fill(&invalid_point, f64::NEG_INFINITY)
-            .amax(&[2i64][..], false)
-            .masked_fill(&invalid_element.unsqueeze(-1), 0.0); // [B, E, d]
-                                                               // F.normalize(·)·√d; all-zero (invalid) elements stay zero.
+        let element = (x + &point_bias).amax(&[2i64][..], false).masked_fill(&invalid_element.unsqueeze(-1), 0.0); // [B, E, d]
+                                                                                                                   // F.normalize(·)·√d; all-zero (invalid) elements stay zero.
         let norm = element.norm_scalaropt_dim(2, &[-1i64][..], true).clamp_min(1e-12);
         let element = element / norm * (d as f64).sqrt();
 

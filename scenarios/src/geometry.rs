@@ -337,10 +337,13 @@ pub const SEGMENT_RUN: usize = 8;
 /// for fewer than two points), for [`point_polyline_distance_within`].
 pub fn segment_runs(points: &[Point]) -> impl Iterator<Item = [f64; 4]> + '_ {
     let segments = points.len().saturating_sub(1);
-    (0..segments.div_ceil(SEGMENT_RUN)).map(move |k| {
-        let last = ((k + 1) * SEGMENT_RUN).min(segments);
-        bounding_box(points[k * SEGMENT_RUN..=last].iter().copied())
-    })
+    (0..segments.div_ceil(SEGMENT_RUN)).map(move |k| bounding_box(run_points(points, k).iter().copied()))
+}
+
+/// The end points of the segments of run `k` of a polyline of at least two points.
+fn run_points(points: &[Point], k: usize) -> &[Point] {
+    let last = ((k + 1) * SEGMENT_RUN).min(points.len() - 1);
+    &points[k * SEGMENT_RUN..=last]
 }
 
 /// [`point_polyline_distance`] where it is at most `radius_m`, else `None`, to the bit. `runs`
@@ -357,8 +360,7 @@ pub fn point_polyline_distance_within(p: Point, points: &[Point], runs: &[[f64; 
     let mut nearest2 = f64::INFINITY;
     let mut limit2 = rounding_reach2(radius_m);
     let measure = |k: usize, nearest2: &mut f64, limit2: &mut f64| {
-        let last = ((k + 1) * SEGMENT_RUN).min(points.len() - 1);
-        for w in points[k * SEGMENT_RUN..=last].windows(2) {
+        for w in run_points(points, k).windows(2) {
             if box_gap2(&bounding_box(w.iter().copied()), p) > *limit2 {
                 continue;
             }
