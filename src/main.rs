@@ -627,7 +627,17 @@ fn train_jobs(jobs: &[(learned::Method, u64)], profile: &learned::Profile, m: &M
                     bar.set_position(done as u64);
                     bar.set_message(format!("{label} loss {loss:.4} val {last_val:.4}"));
                 }
-                learned::train::TrainEvent::Curve(p) => last_val = p.val_loss,
+                learned::train::TrainEvent::Curve(p) => {
+                    last_val = p.val_loss;
+                    // Without a terminal the bar is hidden: a line per curve point shows a long
+                    // job's progress in its log.
+                    if bar.is_hidden() {
+                        let closed_loop = p.closed_loop.as_ref().map_or(String::new(), |c| {
+                            format!(", closed loop: failures {}, colliding frames {}", c.failures, c.collision_frames)
+                        });
+                        eprintln!("{label}: step {}/{steps}, validation loss {:.4}{closed_loop}", p.step, p.val_loss);
+                    }
+                }
             })?;
         bar.finish_and_clear();
         let curve = &manifest.curve;

@@ -617,11 +617,16 @@ fn learned_planners_train_first_then_run_report_and_export() {
     let n = bytes.len();
     bytes[n - 1] ^= 1;
     std::fs::write(&w, &bytes).unwrap();
-    let text = ok(
+    let retrained = bench(
         &["train", "--planner", "bc-perturb", "--seeds", "0", "--profile", "smoke", "--models", models_s],
         dir.path(),
     );
+    assert!(retrained.status.success(), "{}", String::from_utf8_lossy(&retrained.stderr));
+    let text = String::from_utf8(retrained.stdout).unwrap();
     assert!(!text.contains("skipped"), "{text}");
+    // Not on a terminal, the progress bar is hidden and each curve point is a line instead.
+    let log = String::from_utf8_lossy(&retrained.stderr);
+    assert!(log.contains("bc-perturb seed 0: step 0/") && log.contains("validation loss"), "{log}");
     let m: Value =
         serde_json::from_str(&std::fs::read_to_string(models.join("bc-perturb-smoke-seed0.json")).unwrap()).unwrap();
     assert_eq!(m["weights_sha256"], manifest["checkpoints"]["bc-perturb"]["0"]["weights_sha256"]);
