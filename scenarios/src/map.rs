@@ -217,13 +217,8 @@ impl Map {
         k: usize,
     ) -> Vec<(LaneId, f64)> {
         self.gather(near, p, radius_m);
-        let reach = rounding_reach(radius_m);
         let mut found = Vec::new();
-        for (i, b) in &near.lanes {
-            if box_within(b, p, reach) {
-                self.measure_lane(*i, p, radius_m, &mut found);
-            }
-        }
+        for_each_candidate(&near.lanes, p, radius_m, |i| self.measure_lane(i, p, radius_m, &mut found));
         nearest_first(found, k)
     }
 
@@ -253,13 +248,8 @@ impl Map {
         k: usize,
     ) -> Vec<(usize, f64)> {
         self.gather(near, p, radius_m);
-        let reach = rounding_reach(radius_m);
         let mut found = Vec::new();
-        for (i, b) in &near.crosswalks {
-            if box_within(b, p, reach) {
-                self.measure_crosswalk(*i, p, radius_m, &mut found);
-            }
-        }
+        for_each_candidate(&near.crosswalks, p, radius_m, |i| self.measure_crosswalk(i, p, radius_m, &mut found));
         nearest_first(found, k)
     }
 
@@ -331,6 +321,17 @@ impl Map {
             }
         });
         first
+    }
+}
+
+/// Calls `visit` with each of a neighbourhood's `candidates` whose box the box tree would find
+/// within `radius_m` of `p` (the same test, `rounding_reach` of the radius).
+fn for_each_candidate(candidates: &[(u32, [f64; 4])], p: Point, radius_m: f64, mut visit: impl FnMut(u32)) {
+    let reach = rounding_reach(radius_m);
+    for (i, b) in candidates {
+        if box_within(b, p, reach) {
+            visit(*i);
+        }
     }
 }
 
