@@ -169,6 +169,11 @@ struct ReportArgs {
     dir: PathBuf,
 }
 
+/// `bench run --kinematics` when not given (and the kinematics of every `bench sweep` run).
+const DEFAULT_KINEMATICS: &str = "default";
+/// `bench run --step-budget-s` when not given (and the budget of every `bench sweep` run), s.
+const DEFAULT_STEP_BUDGET_S: f64 = 10.0;
+
 #[derive(Args, Debug)]
 struct RunArgs {
     /// Planners: names separated by commas, `baselines`, or `all` (the six learned planners).
@@ -187,10 +192,10 @@ struct RunArgs {
     #[arg(long)]
     out: PathBuf,
     /// Kinematic limits: `default` (45°/s, 6 m/s²) or `l5kit` (its per-step bounds, 60 m/s²).
-    #[arg(long, default_value = "default")]
+    #[arg(long, default_value = DEFAULT_KINEMATICS)]
     kinematics: String,
     /// Longest a planner may take for one lockstep call, s.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = DEFAULT_STEP_BUDGET_S)]
     step_budget_s: f64,
     /// Scenes per work unit (a unit is a planner, a seed and a block of this many scenes).
     #[arg(long, default_value_t = harness::shard::DEFAULT_SCENE_BLOCK)]
@@ -713,8 +718,8 @@ fn sweep(a: SweepArgs, cache: PathBuf) -> Result<()> {
                 scenes: a.scenes.clone(),
                 count: a.count,
                 out: a.out.join(&run_dir),
-                kinematics: "default".into(),
-                step_budget_s: 10.0,
+                kinematics: DEFAULT_KINEMATICS.into(),
+                step_budget_s: DEFAULT_STEP_BUDGET_S,
                 scene_block: harness::shard::DEFAULT_SCENE_BLOCK,
                 shard: None,
                 shards: None,

@@ -137,18 +137,39 @@ impl<'a> ObsInput<'a> {
     }
 }
 
+/// A chosen agent's sort key and what an observation keeps of it: (distance, age, track id,
+/// kind, dense track index).
+type Candidate = (f64, usize, u64, AgentKind, u32);
+
+/// Working memory for choosing an observation's agents, kept per batch slot so that a batch
+/// rebuilt frame after frame allocates nothing for it. Between uses every `place` entry is
+/// `u32::MAX` and every `element` entry 0, whatever the length.
+#[derive(Clone, Debug, Default)]
+struct AgentScratch {
+    /// Per dense track, its place in `nearest`.
+    place: Vec<u32>,
+    /// Each track's nearest sighting; after [`ObsInput::choose_agents`], the chosen ones in order.
+    nearest: Vec<Candidate>,
+    /// Per dense track, the element of a chosen track (0 for a track not chosen).
+    element: Vec<u8>,
+}
+
 impl ObsInput<'_> {
     /// What [`select_agents`] gives for this input, found through the agents' columns: each
     /// track's nearest sighting is kept by its dense index, and only those (not every sighting)
     /// are sorted. Also returns, for each chosen agent, its dense track index.
     pub fn select_agents(&self) -> Vec<(u64, AgentKind, u32)> {
+        let mut scratch = AgentScratch::default();
+        self.choose_agents(&mut scratch).iter().map(|&(_, _, id, kind, dense)| (id, kind, dense)).collect()
+    }
+
+    /// [`ObsInput::select_agents`] in `scratch`'s memory: the chosen agents, nearest first.
+    fn choose_agents<'s>(&self, scratch: &'s mut AgentScratch) -> &'s [Candidate] {
         let centre = scenarios::Point::new(self.ego.x, self.ego.y);
-        let tracks =
-            self.agent_columns.iter().flatten().flat_map(|c| c.track.iter()).max().map_or(0, |m| *m as usize + 1);
         // Per dense track, its place in `nearest`; each entry the track's least (distance, age),
         // the first such sighting in scan order (the plain sort is stable, so it keeps that one).
-        let mut place = vec![u32::MAX; tracks];
-        let mut nearest: Vec<(f64, usize, u64, AgentKind, u32)> = Vec::new();
+        let AgentScratch { place, nearest, .. } = scratch;
+        nearest.clear();
         for (age, (rows, columns)) in self.agents.iter().zip(&self.agent_columns).enumerate() {
             let (Some(rows), Some(c)) = (rows, columns) else { continue };
             for r in 0..c.len() {
@@ -168,6 +189,9 @@ impl ObsInput<'_> {
                     continue;
                 }
                 let dense = c.track[r];
+                if dense as usize >= place.len() {
+                    place.resize(dense as usize + 1, u32::MAX);
+                }
                 match place[dense as usize] {
                     u32::MAX => {
                         place[dense as usize] = nearest.len() as u32;
@@ -182,15 +206,17 @@ impl ObsInput<'_> {
                 }
             }
         }
-        let order = |x: &(f64, usize, u64, AgentKind, u32), y: &(f64, usize, u64, AgentKind, u32)| {
-            x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2))
-        };
+        // Every track met is in `nearest`: clear their places for the next use.
+        for n in nearest.iter() {
+            place[n.4 as usize] = u32::MAX;
+        }
+        let order = |x: &Candidate, y: &Candidate| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2));
         if nearest.len() > AGENTS {
             nearest.select_nth_unstable_by(AGENTS - 1, order);
             nearest.truncate(AGENTS);
         }
         nearest.sort_unstable_by(order);
-        nearest.into_iter().map(|(_, _, id, kind, dense)| (id, kind, dense)).collect()
+        nearest
     }
 }
 
@@ -250,9 +276,12 @@ pub struct ObservationBatch {
     /// after frame for the same scenes finds lanes and crosswalks without a walk down the
     /// map's box tree each frame ([`Neighbourhood`]; the observations are the same either way).
     near: Vec<Neighbourhood>,
+    /// Per observation, the memory its agents are chosen in.
+    scratch: Vec<AgentScratch>,
 }
 
-/// Batches are equal when their observations are (whatever their neighbourhoods hold).
+/// Batches are equal when their observations are (whatever their neighbourhoods and scratch
+/// memory hold).
 impl PartialEq for ObservationBatch {
     fn eq(&self, other: &Self) -> bool {
         (self.len, &self.points, &self.avail, &self.types, &self.speed_mps)
@@ -274,6 +303,7 @@ impl ObservationBatch {
             types: vec![0; len * ELEMENTS],
             speed_mps: vec![0.0; len],
             near: Vec::new(),
+            scratch: Vec::new(),
         }
     }
 
@@ -295,6 +325,7 @@ impl ObservationBatch {
         self.avail.resize(n * AVAIL_LEN, 0);
         self.types.resize(n * ELEMENTS, 0);
         self.near.resize_with(n, Neighbourhood::default);
+        self.scratch.resize_with(n, AgentScratch::default);
         // Each observation is zeroed by the thread that fills it, just before: one pass over
         // memory that stays in that core's cache, not a whole-batch pass first.
         self.points
@@ -303,11 +334,12 @@ impl ObservationBatch {
             .zip(self.types.par_chunks_mut(ELEMENTS))
             .zip(self.speed_mps.par_iter_mut())
             .zip(self.near.par_iter_mut())
+            .zip(self.scratch.par_iter_mut())
             .zip(inputs.par_iter())
-            .for_each(|(((((p, a), t), s), near), input)| {
+            .for_each(|((((((p, a), t), s), near), scratch), input)| {
                 p.fill(0.0);
                 a.fill(0);
-                fill(input, near, p, a, t, s)
+                fill(input, near, scratch, p, a, t, s)
             });
     }
 
@@ -367,19 +399,19 @@ pub fn select_lanes(
     near: &mut Neighbourhood,
 ) -> Vec<(scenarios::LaneId, i64)> {
     map.nearest_lanes_near(near, scenarios::Point::new(ego.x, ego.y), RADIUS_M, LANES)
-        .into_iter()
-        .map(|(id, _)| {
-            // Only a signalised lane reads its light: the frame's lights are not searched for
-            // the others (`light_feature` ignores the light of those).
-            let control = map.lane(id).traffic_control;
-            let light = if control == TrafficControl::Signal {
-                lights.iter().find(|l| l.lane == id).map(|l| l.state)
-            } else {
-                None
-            };
-            (id, light_feature(control, light))
-        })
+        .iter()
+        .map(|&(id, _)| (id, lane_light(map, lights, id)))
         .collect()
+}
+
+/// The light feature of lane `id` under the frame's `lights`. Only a signalised lane reads its
+/// light: the frame's lights are not searched for the others (`light_feature` ignores the light
+/// of those).
+fn lane_light(map: &Map, lights: &[LaneLight], id: scenarios::LaneId) -> i64 {
+    let control = map.lane(id).traffic_control;
+    let light =
+        if control == TrafficControl::Signal { lights.iter().find(|l| l.lane == id).map(|l| l.state) } else { None };
+    light_feature(control, light)
 }
 
 /// `hypot(x, y) < RADIUS_M`, with the square root only for points within a micrometre of the
@@ -402,6 +434,7 @@ fn within_radius(x: f64, y: f64) -> bool {
 fn fill(
     input: &ObsInput<'_>,
     near: &mut Neighbourhood,
+    scratch: &mut AgentScratch,
     points: &mut [f32],
     avail: &mut [u8],
     types: &mut [u8],
@@ -428,12 +461,14 @@ fn fill(
     types[FIRST_AGENT..FIRST_LANE].fill(1);
     // One pass over each frame's rows, each looked up by its dense track in the chosen ones; the
     // first row of a track in a frame is the one used.
-    let chosen = input.select_agents();
-    let tracks = chosen.iter().map(|c| c.2 as usize + 1).max().unwrap_or(0);
-    let mut element = vec![0u8; tracks];
-    for (j, (_, kind, dense)) in chosen.iter().enumerate() {
-        types[FIRST_AGENT + j] = agent_type(*kind) as u8;
-        element[*dense as usize] = (FIRST_AGENT + j) as u8;
+    input.choose_agents(scratch);
+    let AgentScratch { nearest: chosen, element, .. } = scratch;
+    for (j, &(_, _, _, kind, dense)) in chosen.iter().enumerate() {
+        types[FIRST_AGENT + j] = agent_type(kind) as u8;
+        if dense as usize >= element.len() {
+            element.resize(dense as usize + 1, 0);
+        }
+        element[dense as usize] = (FIRST_AGENT + j) as u8;
     }
     let mut filled = [[false; AGENT_FRAMES]; FIRST_LANE];
     for (age, (rows, columns)) in input.agents.iter().zip(&input.agent_columns).enumerate() {
@@ -448,11 +483,16 @@ fn fill(
             }
         }
     }
+    // Leave `element` all 0 for the next use.
+    for &(_, _, _, _, dense) in chosen.iter() {
+        element[dense as usize] = 0;
+    }
     // Lanes: the centerline at 20 evenly spaced points, with the lane's light as its type.
     types[FIRST_LANE..FIRST_CROSSWALK].fill(5);
-    for (j, (id, light)) in select_lanes(input.ego, input.map, input.lights, near).into_iter().enumerate() {
+    let lanes = input.map.nearest_lanes_near(near, scenarios::Point::new(input.ego.x, input.ego.y), RADIUS_M, LANES);
+    for (j, &(id, _)) in lanes.iter().enumerate() {
         let e = FIRST_LANE + j;
-        types[e] = (5 + light) as u8;
+        types[e] = (5 + lane_light(input.map, input.lights, id)) as u8;
         for (p, q) in input.map.resampled_centerline(id, POINTS).iter().enumerate() {
             let l = ego_frame.point(*q);
             if within_radius(l.x, l.y) {
@@ -464,7 +504,7 @@ fn fill(
     types[FIRST_CROSSWALK..ELEMENTS].fill(10);
     let centre = scenarios::Point::new(ego.position.x, ego.position.y);
     let crosswalks = input.map.nearest_crosswalks_near(near, centre, RADIUS_M, CROSSWALKS);
-    for (j, (index, _)) in crosswalks.into_iter().enumerate() {
+    for (j, &(index, _)) in crosswalks.iter().enumerate() {
         let e = FIRST_CROSSWALK + j;
         for (p, q) in input.map.crosswalks()[index].polygon.iter().take(POINTS).enumerate() {
             let l = ego_frame.point(*q);

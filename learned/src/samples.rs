@@ -196,13 +196,17 @@ pub fn unroll_batch(scenes: &[Scene], refs: &[SampleRef], future: usize) -> Unro
         let scene = &scenes[r.scene];
         let now = input.ego.ego_pose();
         let chosen = input.select_agents();
-        for (j, (id, _, _)) in chosen.iter().enumerate() {
+        for (j, &(_, _, dense)) in chosen.iter().enumerate() {
             for k in 0..frames {
                 // Timeline slot k is frame t0 − 3 + k.
                 let Some(f) = (r.frame + k).checked_sub(AGENT_FRAMES - 1) else { continue };
-                let Some(a) = scene.frames.get(f).and_then(|fr| fr.agents.iter().find(|a| a.track_id == *id)) else {
+                if f >= scene.frames.len() {
                     continue;
-                };
+                }
+                // The track's first row in the frame, found in the dense track column (4 bytes a
+                // row) rather than among the 72-byte rows; dense tracks and ids are one to one.
+                let Some(row) = scene.frame_columns(f).track.iter().position(|d| *d == dense) else { continue };
+                let a = &scene.frames[f].agents[row];
                 let l = to_local(&now, a.centroid, a.yaw_rad);
                 let at = (i * AGENTS + j) * frames + k;
                 agents[at * 3..at * 3 + 3].copy_from_slice(&[l.x as f32, l.y as f32, l.yaw_rad as f32]);
@@ -294,5 +298,45 @@ mod tests {
             assert!((step - logged).abs() < 1e-3, "{step} vs {logged}");
         }
         assert_eq!(b.obs.element_type(0, FIRST_AGENT), b.obs.element_type(1, FIRST_AGENT));
+    }
+
+    /// The unroll's agent timeline holds each chosen track's first row in each frame (none
+    /// before the scene starts), in the frame of the ego at t0; its history slots are the
+    /// observation's agent points.
+    #[test]
+    fn unroll_agents_are_the_chosen_tracks_first_rows() {
+        let scenes = scenarios::set::generate_range(scenarios::generated::Split::Train, 0, 1).unwrap();
+        let s = &scenes[0];
+        let future = 12;
+        let last = s.frames.len() - 1 - future;
+        let refs = [moving_frame(s), 2, last].map(|frame| SampleRef { scene: 0, frame });
+        let b = unroll_batch(&scenes, &refs, future);
+        let frames = AGENT_FRAMES - 1 + future;
+        let mut rows = 0;
+        for (i, r) in refs.iter().enumerate() {
+            let input = ObsInput::from_log(s, r.frame);
+            let now = input.ego.ego_pose();
+            let chosen = input.select_agents();
+            for j in 0..AGENTS {
+                for k in 0..frames {
+                    let at = (i * AGENTS + j) * frames + k;
+                    let row = chosen.get(j).and_then(|(id, _, _)| {
+                        let f = (r.frame + k).checked_sub(AGENT_FRAMES - 1)?;
+                        s.frames[f].agents.iter().find(|a| a.track_id == *id)
+                    });
+                    assert_eq!(b.agents_avail[at] == 1.0, row.is_some(), "sample {i}, agent {j}, slot {k}");
+                    if let Some(a) = row {
+                        let l = to_local(&now, a.centroid, a.yaw_rad);
+                        assert_eq!(b.agents[at * 3..at * 3 + 3], [l.x as f32, l.y as f32, l.yaw_rad as f32]);
+                        rows += 1;
+                    }
+                }
+                for age in 0..AGENT_FRAMES {
+                    let at = (i * AGENTS + j) * frames + AGENT_FRAMES - 1 - age;
+                    assert_eq!(b.agents_avail[at] == 1.0, b.obs.available(i, FIRST_AGENT + j, age));
+                }
+            }
+        }
+        assert!(rows > 100, "the samples see agents ({rows} rows)");
     }
 }

@@ -176,10 +176,14 @@ fn batches_do_not_depend_on_the_thread_count() {
     let two =
         rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap().install(|| ObservationBatch::build(&inputs));
     assert_eq!(one, two);
-    // A batch rebuilt in place keeps nothing of what it held before.
+    // A batch rebuilt in place keeps nothing of what it held before: each slot here holds frame
+    // after frame of both scenes in turn, its neighbourhood and agent memory reused throughout.
     let mut reused = one.clone();
-    reused.rebuild(&inputs[1..]);
-    assert_eq!(reused, ObservationBatch::build(&inputs[1..]));
+    for start in 1..inputs.len() {
+        let window = &inputs[start..(start + 5).min(inputs.len())];
+        reused.rebuild(window);
+        assert_eq!(reused, ObservationBatch::build(window), "window from input {start}");
+    }
     // Real scenes fill the observation: agents and lanes are present.
     assert!(one.avail.iter().filter(|a| **a != 0).count() > inputs.len() * 100);
 }
@@ -202,6 +206,8 @@ fn the_columns_choose_the_agents_the_plain_sort_chooses() {
             .collect();
     }
     let mut full = 0;
+    // One batch rebuilt for every input, as a planner keeps it: the same as a fresh one each time.
+    let mut reused = ObservationBatch::default();
     for t in 0..s.frames.len() {
         for shift in [0.0, 2.5, 7.0] {
             let ego = WorldPose { x: 10.0 + shift, y: 5.0 - shift, yaw_rad: 0.3 * shift };
@@ -212,6 +218,8 @@ fn the_columns_choose_the_agents_the_plain_sort_chooses() {
             assert_eq!(ids, plain, "frame {t}, shift {shift}");
             full += (chosen.len() == AGENTS) as usize;
             let b = ObservationBatch::build(&[input]);
+            reused.rebuild(&[ObsInput::at_frame(&s, t, ego, None, 5.0)]);
+            assert_eq!(reused, b, "frame {t}, shift {shift}: the reused batch");
             let now = harness::kinematics::LocalFrame::of(&ego.ego_pose());
             for (j, (id, _, _)) in chosen.iter().enumerate() {
                 for age in 0..AGENT_FRAMES {

@@ -208,18 +208,21 @@ impl Map {
 
     /// [`Map::nearest_lanes`], from the candidates of `near` (gathered again first where they
     /// do not cover `p`): the same answer to the bit, without a walk down the box tree while
-    /// `p` stays near the neighbourhood's centre.
-    pub fn nearest_lanes_near(
+    /// `p` stays near the neighbourhood's centre. The answer is held by `near` (until its next
+    /// lane query), so a query frame after frame allocates nothing.
+    pub fn nearest_lanes_near<'n>(
         &self,
-        near: &mut Neighbourhood,
+        near: &'n mut Neighbourhood,
         p: Point,
         radius_m: f64,
         k: usize,
-    ) -> Vec<(LaneId, f64)> {
+    ) -> &'n [(LaneId, f64)] {
         self.gather(near, p, radius_m);
-        let mut found = Vec::new();
-        for_each_candidate(&near.lanes, p, radius_m, |i| self.measure_lane(i, p, radius_m, &mut found));
-        nearest_first(found, k)
+        let found = &mut near.found_lanes;
+        found.clear();
+        for_each_candidate(&near.lanes, p, radius_m, |i| self.measure_lane(i, p, radius_m, found));
+        nearest_first_in(found, k);
+        found
     }
 
     /// Adds lane `i` and its distance from `p` to `found` where it is within `radius_m`.
@@ -240,17 +243,19 @@ impl Map {
     }
 
     /// [`Map::nearest_crosswalks`] from the candidates of `near`, as [`Map::nearest_lanes_near`].
-    pub fn nearest_crosswalks_near(
+    pub fn nearest_crosswalks_near<'n>(
         &self,
-        near: &mut Neighbourhood,
+        near: &'n mut Neighbourhood,
         p: Point,
         radius_m: f64,
         k: usize,
-    ) -> Vec<(usize, f64)> {
+    ) -> &'n [(usize, f64)] {
         self.gather(near, p, radius_m);
-        let mut found = Vec::new();
-        for_each_candidate(&near.crosswalks, p, radius_m, |i| self.measure_crosswalk(i, p, radius_m, &mut found));
-        nearest_first(found, k)
+        let found = &mut near.found_crosswalks;
+        found.clear();
+        for_each_candidate(&near.crosswalks, p, radius_m, |i| self.measure_crosswalk(i, p, radius_m, found));
+        nearest_first_in(found, k);
+        found
     }
 
     /// Adds crosswalk `i` and its distance from `p` to `found` where it is within `radius_m`.
@@ -337,9 +342,14 @@ fn for_each_candidate(candidates: &[(u32, [f64; 4])], p: Point, radius_m: f64, m
 
 /// Sorts `found` nearest first, ties by index, and keeps the first `k`.
 fn nearest_first<I: Ord>(mut found: Vec<(I, f64)>, k: usize) -> Vec<(I, f64)> {
+    nearest_first_in(&mut found, k);
+    found
+}
+
+/// [`nearest_first`] in place.
+fn nearest_first_in<I: Ord>(found: &mut Vec<(I, f64)>, k: usize) {
     found.sort_unstable_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
     found.truncate(k);
-    found
 }
 
 /// How far around its centre a [`Neighbourhood`] gathers beyond the query radius, m.
@@ -369,6 +379,10 @@ pub struct Neighbourhood {
     lanes: Vec<(u32, [f64; 4])>,
     /// Candidate crosswalks with their polygon boxes.
     crosswalks: Vec<(u32, [f64; 4])>,
+    /// The last answer of [`Map::nearest_lanes_near`], kept for its memory.
+    found_lanes: Vec<(LaneId, f64)>,
+    /// The last answer of [`Map::nearest_crosswalks_near`], kept for its memory.
+    found_crosswalks: Vec<(usize, f64)>,
 }
 
 /// A bare lane along `pts` (boundaries on the centerline, no topology) for tests.
