@@ -262,6 +262,8 @@ pub struct ObservationBatch {
     /// Number of observations.
     pub len: usize,
     /// `[len, ELEMENTS, POINTS, FEATURES]` f32: x, y (m) and yaw (rad) in the ego frame.
+    /// [`ObservationBatch::rebuild`] clears only the points its last build wrote, so a point
+    /// written by hand stays until the batch is built afresh.
     pub points: Vec<f32>,
     /// `[len, ELEMENTS, POINTS]`: 1 where the point exists, else 0. Bytes, not the model's f32:
     /// a quarter of the memory to write per frame; [`crate::model::observation_tensors`] widens
@@ -278,6 +280,11 @@ pub struct ObservationBatch {
     near: Vec<Neighbourhood>,
     /// Per observation, the memory its agents are chosen in.
     scratch: Vec<AgentScratch>,
+    /// Per observation and element, how many leading points its last build may have written:
+    /// a rebuild zeroes those, not the whole 21 KB. Most of an observation (the points beyond an
+    /// agent's 4 frames, lanes and crosswalks out of reach, slots with no agent) is never
+    /// written, so a batch rebuilt frame after frame does not pass over it at all.
+    written: Vec<[u8; ELEMENTS]>,
 }
 
 /// Batches are equal when their observations are (whatever their neighbourhoods and scratch
@@ -304,6 +311,7 @@ impl ObservationBatch {
             speed_mps: vec![0.0; len],
             near: Vec::new(),
             scratch: Vec::new(),
+            written: Vec::new(),
         }
     }
 
@@ -326,8 +334,11 @@ impl ObservationBatch {
         self.types.resize(n * ELEMENTS, 0);
         self.near.resize_with(n, Neighbourhood::default);
         self.scratch.resize_with(n, AgentScratch::default);
-        // Each observation is zeroed by the thread that fills it, just before: one pass over
-        // memory that stays in that core's cache, not a whole-batch pass first.
+        // A slot new to the batch is all zeros (`resize`) with nothing written; a kept slot
+        // keeps its record of what its last build wrote.
+        self.written.resize(n, [0; ELEMENTS]);
+        // Each observation is cleared by the thread that fills it, just before: what its last
+        // build wrote is zeroed, in memory that then stays in that core's cache for the fill.
         self.points
             .par_chunks_mut(POINT_LEN)
             .zip(self.avail.par_chunks_mut(AVAIL_LEN))
@@ -335,11 +346,17 @@ impl ObservationBatch {
             .zip(self.speed_mps.par_iter_mut())
             .zip(self.near.par_iter_mut())
             .zip(self.scratch.par_iter_mut())
+            .zip(self.written.par_iter_mut())
             .zip(inputs.par_iter())
-            .for_each(|((((((p, a), t), s), near), scratch), input)| {
-                p.fill(0.0);
-                a.fill(0);
-                fill(input, near, scratch, p, a, t, s)
+            .for_each(|(((((((p, a), t), s), near), scratch), written), input)| {
+                for (e, w) in written.iter_mut().enumerate() {
+                    let w = std::mem::take(w) as usize;
+                    if w > 0 {
+                        p[e * POINTS * FEATURES..(e * POINTS + w) * FEATURES].fill(0.0);
+                        a[e * POINTS..e * POINTS + w].fill(0);
+                    }
+                }
+                fill(input, near, scratch, p, a, t, s, written)
             });
     }
 
@@ -390,20 +407,6 @@ pub fn select_agents(ego: WorldPose, agents: &[Option<&[AgentState]>]) -> Vec<(u
     out
 }
 
-/// The lanes an observation holds, nearest first, with their light feature; `near` is the
-/// neighbourhood kept for this observation's slot (any one gives the same lanes).
-pub fn select_lanes(
-    ego: WorldPose,
-    map: &Map,
-    lights: &[LaneLight],
-    near: &mut Neighbourhood,
-) -> Vec<(scenarios::LaneId, i64)> {
-    map.nearest_lanes_near(near, scenarios::Point::new(ego.x, ego.y), RADIUS_M, LANES)
-        .iter()
-        .map(|&(id, _)| (id, lane_light(map, lights, id)))
-        .collect()
-}
-
 /// The light feature of lane `id` under the frame's `lights`. Only a signalised lane reads its
 /// light: the frame's lights are not searched for the others (`light_feature` ignores the light
 /// of those).
@@ -430,7 +433,9 @@ fn within_radius(x: f64, y: f64) -> bool {
 }
 
 /// Writes observation `input` into its slices: every type and the speed, and the points that
-/// exist (the caller has zeroed `points` and `avail`).
+/// exist (the caller has zeroed `points` and `avail`). Each element's entry in `written` is
+/// raised to one past the last point written (it comes in at 0).
+#[allow(clippy::too_many_arguments)]
 fn fill(
     input: &ObsInput<'_>,
     near: &mut Neighbourhood,
@@ -439,6 +444,7 @@ fn fill(
     avail: &mut [u8],
     types: &mut [u8],
     speed: &mut f32,
+    written: &mut [u8; ELEMENTS],
 ) {
     let ego = input.ego.ego_pose();
     let ego_frame = LocalFrame::of(&ego);
@@ -449,6 +455,7 @@ fn fill(
             points[at + k] = *v as f32;
         }
         avail[e * POINTS + p] = 1;
+        written[e] = written[e].max(p as u8 + 1);
     };
     // The ego: now (the origin of the frame) and the frame before.
     put(0, 0, [0.0, 0.0, 0.0]);

@@ -186,6 +186,16 @@ fn batches_do_not_depend_on_the_thread_count() {
     }
     // Real scenes fill the observation: agents and lanes are present.
     assert!(one.avail.iter().filter(|a| **a != 0).count() > inputs.len() * 100);
+    // A rebuild clears what the slot's last build wrote: after a full observation, an ego far
+    // from everything leaves only its own two points.
+    let far = WorldPose { x: 1e6, y: 1e6, yaw_rad: 0.0 };
+    let empty = [ObsInput::at_frame(&scenes[0], 40, far, Some(far), 3.0)];
+    reused.rebuild(&inputs[2..3]);
+    assert!(reused.avail.iter().filter(|a| **a != 0).count() > 100);
+    reused.rebuild(&empty);
+    assert_eq!(reused, ObservationBatch::build(&empty));
+    assert_eq!(reused.avail.iter().filter(|a| **a != 0).count(), 2);
+    assert!(reused.points.iter().all(|p| *p == 0.0), "the ego's points are the origin, the rest cleared");
 }
 
 /// Crowds on a 5 m grid around the ego (so many agents tie on distance), with track ids drawn
