@@ -387,9 +387,21 @@ fn named_set(name: &str, count: Option<usize>, cache: Option<PathBuf>) -> Result
             if count.is_some() {
                 bail!("--count applies to generated sets only");
             }
-            SceneSet::from_source(source)
+            SceneSet::from_source(&absolute_source(source)?)
         }
     })
+}
+
+/// A scene source with its path made absolute (`l5kit:data/x` → `l5kit:/home/me/data/x`), so a
+/// run's manifest names the scenes wherever `bench report` or `bench replay` is started from.
+fn absolute_source(source: &str) -> Result<String> {
+    let absolute = |p: &str| -> Result<String> {
+        Ok(std::path::absolute(p).with_context(|| format!("resolving the scene path {p}"))?.display().to_string())
+    };
+    match source.split_once(':') {
+        Some((format @ ("l5kit" | "lyft" | "waymo" | "av2"), path)) => Ok(format!("{format}:{}", absolute(path)?)),
+        _ => absolute(source),
+    }
 }
 
 fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
@@ -397,7 +409,11 @@ fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
     if names.is_empty() {
         bail!("--planners names no planner");
     }
-    let registry = registry(&a.model)?;
+    if a.seeds == 0 {
+        bail!("--seeds 0 runs nothing: give the number of seeds, 1 or more (seeds 0 … N−1)");
+    }
+    let step_budget = planners::exec::wait_from_secs("--step-budget-s", a.step_budget_s).map_err(anyhow::Error::msg)?;
+    let registry = registry(&a.model, step_budget)?;
     // Fail on a planner that cannot be built before loading scenes.
     for n in &names {
         registry.create(n)?;
@@ -462,6 +478,15 @@ fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
             checkpoints.insert(m.name().to_string(), serde_json::Value::Object(per_seed));
         }
     }
+    // A TorchScript planner is its module file: the run records the file's SHA-256, so results of
+    // a file changed under the same name are refused rather than mixed.
+    for n in names.iter().filter(|n| n.starts_with(learned::torchscript::PREFIX)) {
+        let path = Path::new(&n[learned::torchscript::PREFIX.len()..]);
+        let sha = learned::checkpoint::sha256_file(path)?;
+        let per_seed: serde_json::Map<String, serde_json::Value> =
+            seeds.iter().map(|s| (s.to_string(), serde_json::json!({ "module_sha256": sha }))).collect();
+        checkpoints.insert(n.clone(), serde_json::Value::Object(per_seed));
+    }
     let spec = harness::experiment::RunSpec {
         dir: &a.out,
         set_name: set.name(),
@@ -469,7 +494,7 @@ fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
         scenes: &scenes,
         planners: &names,
         seeds: &seeds,
-        config: harness::runner::SimConfig { limits, step_budget: std::time::Duration::from_secs_f64(a.step_budget_s) },
+        config: harness::runner::SimConfig { limits, step_budget },
         command: std::env::args().collect(),
         scene_block: a.scene_block,
         shard: match (&a.shard, a.shards) {
@@ -485,6 +510,8 @@ fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
             serde_json::Value::Object(checkpoints)
         },
     };
+    // Held over the simulation and the report, so no other process writes the directory between.
+    let _lock = harness::experiment::RunLock::acquire(&a.out)?;
     let planned = harness::experiment::planned_units(&spec);
     let total: usize = planned
         .iter()
@@ -517,15 +544,26 @@ fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
     };
     print_summary(&summary, &names);
     let failures = summary["planner_failures"].as_array().map(Vec::len).unwrap_or(0);
+    report(&a.out)?;
     if failures > 0 {
-        println!("{failures} scene(s) failed in the planner; see planner_failures in summary.json");
+        eprintln!(
+            "{failures} scene(s) failed in the planner (counted as failed scenes, marked † in the tables); \
+             see planner_failures in summary.json"
+        );
+        std::process::exit(EXIT_PLANNER_ERRORS);
     }
-    report(&a.out)
+    Ok(())
 }
 
-fn registry(m: &ModelArgs) -> Result<planners::Registry> {
+/// Exit status of a `bench run` that finished and reported, but in which some planner failed
+/// some scene (an error, a panic, a non-finite plan, over the step budget): scripts can tell it
+/// from success (0) and from a run that could not be done (1).
+const EXIT_PLANNER_ERRORS: i32 = 3;
+
+fn registry(m: &ModelArgs, step_budget: std::time::Duration) -> Result<planners::Registry> {
     learned::Profile::named(&m.profile)?;
     Ok(planners::Registry {
+        step_budget,
         models: m.models.clone(),
         profile: m.profile.clone(),
         device: learned::parse_device(&m.device).map_err(anyhow::Error::msg)?,
@@ -832,10 +870,10 @@ fn print_summary(summary: &serde_json::Value, names: &[String]) {
         print!("{n:20}");
         for (k, _) in cols {
             let v = &summary["planners"][n][k];
-            let mean = v["mean"].as_f64().unwrap_or(f64::NAN);
-            match v["std"].as_f64() {
-                Some(sd) => print!(" {:>16}", format!("{mean:.2} ± {sd:.2}")),
-                None => print!(" {mean:>16.2}"),
+            match (v["mean"].as_f64(), v["std"].as_f64()) {
+                (None, _) => print!(" {:>16}", "–"),
+                (Some(mean), Some(sd)) => print!(" {:>16}", format!("{mean:.2} ± {sd:.2}")),
+                (Some(mean), None) => print!(" {mean:>16.2}"),
             }
         }
         println!();
@@ -868,6 +906,21 @@ fn score(a: ScoreArgs, cache: PathBuf) -> Result<()> {
     }
     if let Some(i) = (0..n).find(|&i| !(t.x[i].is_finite() && t.y[i].is_finite() && t.yaw[i].is_finite())) {
         bail!("{}: pose {i} is not finite", a.trajectory.display());
+    }
+    // Poses are world coordinates of the scene's frame: one far from the logged ego (further than
+    // any drive of a scene goes) is in another frame or in other units, and its metrics would
+    // overflow into nonsense.
+    const FARTHEST_M: f64 = 100_000.0;
+    for (i, f) in scene.frames.iter().enumerate() {
+        let d = (t.x[i] - f.ego.position.x).hypot(t.y[i] - f.ego.position.y);
+        if !(d <= FARTHEST_M) {
+            bail!(
+                "{}: pose {i} is {d:.3e} m from the logged ego of scene {} (at most {FARTHEST_M} m): poses must be in \
+                 the scene's world frame, in metres",
+                a.trajectory.display(),
+                scene.id
+            );
+        }
     }
     let poses: Vec<harness::kinematics::EgoPose> = (0..n)
         .map(|i| harness::kinematics::EgoPose {

@@ -700,3 +700,138 @@ fn a_sweep_trains_and_runs_each_point_then_reports_it() {
     ok(&["report", out.to_str().unwrap()], dir.path());
     assert!(out.join("sweep.md").exists());
 }
+
+#[test]
+fn a_planner_that_fails_every_scene_is_a_marked_row_and_a_nonzero_exit() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("r");
+    let args = ["run", "--planners", "idm,exec:true", "--seeds", "1", "--count", "5", "--out", out.to_str().unwrap()];
+    let done = bench(&args, dir.path());
+    assert_eq!(done.status.code(), Some(3), "{}", String::from_utf8_lossy(&done.stderr));
+    assert!(String::from_utf8_lossy(&done.stderr).contains("5 scene(s) failed in the planner"));
+    // The report was written all the same, with the failed planner marked and never bold.
+    let tables = std::fs::read_to_string(out.join("tables.md")).unwrap();
+    let rows: Vec<&str> = tables.lines().filter(|l| l.starts_with("| exec:true")).collect();
+    assert_eq!(rows.len(), 3, "{tables}");
+    assert!(rows.iter().all(|r| r.starts_with("| exec:true † |") && !r.contains("**")), "{rows:?}");
+    let summary: Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let failed = &summary["planners"]["exec:true"];
+    assert_eq!(failed["failed_scenes_unique"]["mean"], 5.0);
+    assert_eq!(failed["failure"]["mean"], 5.0);
+    assert!(failed["ade_m"]["mean"].is_null(), "{failed}");
+    // Resumed, the same exit status and the same tables.
+    let again = bench(&args, dir.path());
+    assert_eq!(again.status.code(), Some(3));
+    assert_eq!(std::fs::read_to_string(out.join("tables.md")).unwrap(), tables);
+}
+
+#[test]
+fn bad_durations_and_seed_counts_are_errors_not_panics() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("r");
+    let base = ["run", "--planners", "idm", "--seeds", "1", "--count", "1", "--out", out.to_str().unwrap()];
+    for budget in ["-1", "NaN", "inf", "1e30", "0"] {
+        let flag = format!("--step-budget-s={budget}");
+        let mut args = base.to_vec();
+        args.push(&flag);
+        let r = bench(&args, dir.path());
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(1), "--step-budget-s {budget}: {err}");
+        assert!(err.contains("--step-budget-s"), "{err}");
+    }
+    let r = Command::new(env!("CARGO_BIN_EXE_bench"))
+        .args(["run", "--planners", "exec:true", "--seeds", "1", "--count", "1", "--out", out.to_str().unwrap()])
+        .env("BENCH_CACHE_DIR", dir.path())
+        .env("BENCH_EXEC_TIMEOUT_S", "inf")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(1), "{err}");
+    assert!(err.contains("BENCH_EXEC_TIMEOUT_S"), "{err}");
+    let mut args = base.to_vec();
+    args[4] = "0";
+    let r = bench(&args, dir.path());
+    assert_eq!(r.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("--seeds 0"));
+    assert!(!out.exists(), "no half-made run directory is left");
+}
+
+#[test]
+fn export_refuses_to_replace_what_is_not_a_regular_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let r = bench(&["scenes", "export", "--set", "heldout", "--count", "1", "--out", "/dev/full"], dir.path());
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(1), "{err}");
+    assert!(err.contains("/dev/full") && err.contains("not a regular file"), "{err}");
+    assert!(std::fs::metadata("/dev/full").is_ok_and(|m| !m.is_file()), "the device is still there");
+    assert!(!Path::new("/dev/full.tmp").exists());
+}
+
+#[test]
+fn runs_on_a_relative_scene_path_report_from_anywhere_and_a_hung_planner_gets_the_step_budget() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let export = bench(
+        &["scenes", "export", "--set", "heldout", "--count", "1", "--out", &d.join("s.mcap").display().to_string()],
+        d,
+    );
+    assert!(export.status.success(), "{}", String::from_utf8_lossy(&export.stderr));
+    // `--scenes s.mcap` relative to the working folder; the manifest keeps the absolute path.
+    let started = std::time::Instant::now();
+    let out = Command::new(env!("CARGO_BIN_EXE_bench"))
+        .current_dir(d)
+        .env("BENCH_CACHE_DIR", d)
+        .args(["run", "--planners", "idm,exec:sleep 60", "--seeds", "1", "--scenes", "s.mcap", "--out", "r"])
+        .args(["--step-budget-s", "0.5"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(3), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        started.elapsed() < std::time::Duration::from_secs(25),
+        "the hung planner was waited on for {:?}",
+        started.elapsed()
+    );
+    let summary: Value = serde_json::from_str(&std::fs::read_to_string(d.join("r/summary.json")).unwrap()).unwrap();
+    let set = summary["manifest"]["scenes"]["set"].as_str().unwrap();
+    assert_eq!(Path::new(set), d.join("s.mcap"), "absolute: {set}");
+    assert!(summary["planner_failures"][0].as_str().unwrap().contains("no answer within 0.5 s"), "{summary}");
+    // `bench replay` reads the scenes again, from another working folder.
+    let elsewhere = tempfile::tempdir().unwrap();
+    let replay = Command::new(env!("CARGO_BIN_EXE_bench"))
+        .current_dir(elsewhere.path())
+        .args(["replay", &d.join("r").display().to_string(), "--worst", "1"])
+        .output()
+        .unwrap();
+    assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stderr));
+}
+
+#[test]
+fn score_refuses_poses_in_another_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    let n = 248;
+    let traj = serde_json::json!({ "x": vec![1e308; n], "y": vec![0.0; n], "yaw": vec![0.0; n] });
+    let file = dir.path().join("t.json");
+    std::fs::write(&file, traj.to_string()).unwrap();
+    let r = bench(
+        &["score", "--scenes", "heldout", "--scene", "0", "--trajectory", file.to_str().unwrap(), "--json"],
+        dir.path(),
+    );
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(1), "{err}");
+    assert!(err.contains("pose 0") && err.contains("world frame"), "{err}");
+}
+
+#[test]
+fn a_failed_import_leaves_no_temporary_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let broken = dir.path().join("broken.tfrecord");
+    std::fs::write(&broken, b"\x10\x00\x00\x00\x00\x00\x00\x00garbage that is no record").unwrap();
+    let out = dir.path().join("out.mcap");
+    let r = bench(
+        &["scenes", "import", "--format", "waymo", "--input", broken.to_str().unwrap(), "--out", out.to_str().unwrap()],
+        dir.path(),
+    );
+    assert_eq!(r.status.code(), Some(1), "{}", String::from_utf8_lossy(&r.stderr));
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().flatten().map(|e| e.file_name()).collect();
+    assert!(!out.exists() && left.iter().all(|n| !n.to_string_lossy().ends_with(".tmp")), "{left:?}");
+}

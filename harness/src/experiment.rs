@@ -30,6 +30,14 @@ pub enum RunError {
     /// A result file could not be read or written.
     #[error(transparent)]
     Results(#[from] ResultsError),
+    /// Another process is using the run directory.
+    #[error("{path}: {what}")]
+    Locked {
+        /// The lock file.
+        path: PathBuf,
+        /// Who holds it.
+        what: String,
+    },
     /// The run directory holds another run.
     #[error("{path}: {what}")]
     Mismatch {
@@ -62,10 +70,90 @@ pub struct RunSpec<'a> {
     pub scene_block: usize,
     /// The part of the work this process does; `None` for all of it.
     pub shard: Option<Shard>,
-    /// What the learned planners run from: `{planner: {seed: {...checkpoint identity...}}}`
-    /// (`Value::Null` when none). A directory whose manifest names other checkpoints for the same
-    /// (planner, seed) is refused, so results of two checkpoints never mix.
+    /// What the learned and TorchScript planners run from: `{planner: {seed: {...identity...}}}`
+    /// (a checkpoint's, or a module file's SHA-256; `Value::Null` when none). A directory whose
+    /// manifest names another identity for the same (planner, seed) is refused, so results of two
+    /// checkpoints, or of a module file changed under the same name, never mix.
     pub checkpoints: Value,
+}
+
+/// The lock file of a run directory.
+pub const LOCK_FILE: &str = ".bench.lock";
+
+/// An exclusive hold on a run directory: an advisory lock (`flock`) on `DIR/.bench.lock`, so two
+/// processes never write one directory at once (`run`, `merge` and `report` take it). The kernel
+/// releases the lock when its process ends however it ends, so a lock left by a dead process is
+/// simply taken over; the file keeps the holder's process id for the message another process
+/// gets. Within one process the hold is shared: the binary holds it over a whole `bench run`
+/// (simulation, then report) while the library calls inside take it again.
+pub struct RunLock {
+    key: PathBuf,
+}
+
+fn held_locks() -> &'static std::sync::Mutex<std::collections::HashMap<PathBuf, (std::fs::File, usize)>> {
+    static HELD: std::sync::OnceLock<std::sync::Mutex<std::collections::HashMap<PathBuf, (std::fs::File, usize)>>> =
+        std::sync::OnceLock::new();
+    HELD.get_or_init(Default::default)
+}
+
+impl RunLock {
+    /// Takes the lock of `dir` (created if missing), or says which process holds it.
+    pub fn acquire(dir: &Path) -> Result<RunLock, RunError> {
+        use std::io::{Read, Seek, Write};
+        let path = dir.join(LOCK_FILE);
+        let io = |source| RunError::Results(ResultsError::Io { path: path.clone(), source });
+        std::fs::create_dir_all(dir).map_err(io)?;
+        let key = std::fs::canonicalize(dir).map_err(io)?;
+        let mut held = held_locks().lock().unwrap_or_else(|p| p.into_inner());
+        if let Some((_, count)) = held.get_mut(&key) {
+            *count += 1;
+            return Ok(RunLock { key });
+        }
+        let mut file =
+            std::fs::OpenOptions::new().read(true).write(true).create(true).truncate(false).open(&path).map_err(io)?;
+        let mut before = String::new();
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                let _ = file.read_to_string(&mut before);
+                let holder = before.trim();
+                return Err(RunError::Locked {
+                    path: path.clone(),
+                    what: format!(
+                        "another bench process{} is using this run directory; wait for it to end, or use another --out",
+                        if holder.is_empty() { String::new() } else { format!(" (pid {holder})") }
+                    ),
+                });
+            }
+            Err(std::fs::TryLockError::Error(e)) => return Err(io(e)),
+        }
+        let _ = file.read_to_string(&mut before);
+        if !before.trim().is_empty() && before.trim() != std::process::id().to_string() {
+            tracing::info!(
+                "{}: taking over the lock left by process {}, which has ended",
+                path.display(),
+                before.trim()
+            );
+        }
+        file.set_len(0).map_err(io)?;
+        file.seek(std::io::SeekFrom::Start(0)).map_err(io)?;
+        writeln!(file, "{}", std::process::id()).map_err(io)?;
+        held.insert(key.clone(), (file, 1));
+        Ok(RunLock { key })
+    }
+}
+
+impl Drop for RunLock {
+    fn drop(&mut self) {
+        let mut held = held_locks().lock().unwrap_or_else(|p| p.into_inner());
+        if let Some((_, count)) = held.get_mut(&self.key) {
+            *count -= 1;
+            if *count == 0 {
+                // Closing the file releases the lock.
+                held.remove(&self.key);
+            }
+        }
+    }
 }
 
 /// Builds a planner by its registry name.
@@ -93,6 +181,7 @@ fn manifest_json(spec: &RunSpec<'_>) -> Value {
         },
         "scene_block": spec.scene_block,
         "planners": spec.planners,
+        "planner_files": spec.planners.iter().map(|p| (p.clone(), json!(results::file_key(p)))).collect::<serde_json::Map<_, _>>(),
         "seeds": spec.seeds,
         "shard": spec.shard.map(|s| json!({ "index": s.index, "count": s.count })),
         "checkpoints": spec.checkpoints,
@@ -119,6 +208,19 @@ fn check_manifest(spec: &RunSpec<'_>) -> Result<(), RunError> {
             });
         }
     }
+    if let (Some(old), Some(new)) = (old["planner_files"].as_object(), new["planner_files"].as_object()) {
+        for (planner, key) in new {
+            if old.get(planner).is_some_and(|k| k != key) {
+                return Err(RunError::Mismatch {
+                    path,
+                    what: format!(
+                        "this directory keeps the results of {planner} under another file key ({} vs {key}); use another --out",
+                        old[planner]
+                    ),
+                });
+            }
+        }
+    }
     if let (Some(old), Some(new)) = (old["checkpoints"].as_object(), new["checkpoints"].as_object()) {
         for (planner, seeds) in new {
             for (seed, id) in seeds.as_object().into_iter().flatten() {
@@ -140,18 +242,81 @@ fn check_manifest(spec: &RunSpec<'_>) -> Result<(), RunError> {
 }
 
 fn write_json(path: &Path, v: &Value) -> Result<(), RunError> {
-    let tmp = path.with_extension("json.tmp");
-    let io = |source| RunError::Results(ResultsError::Io { path: path.to_path_buf(), source });
-    std::fs::create_dir_all(path.parent().unwrap_or(Path::new("."))).map_err(io)?;
-    std::fs::write(&tmp, serde_json::to_string_pretty(v).expect("JSON values serialise")).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(io)
+    let text = serde_json::to_string_pretty(v).expect("JSON values serialise");
+    scenarios::atomic::write(path, text.as_bytes())
+        .map_err(|source| RunError::Results(ResultsError::Io { path: path.to_path_buf(), source }))
 }
 
-/// Loads a finished work unit if its scenes file exists and holds the block's scenes.
-fn load_block(dir: &Path, scenes: &[Scene], planner: &str, seed: u64, block: Block) -> Option<Vec<SceneRow>> {
+/// The manifest's `checksums`: the SHA-256 of every result file (block and unit files, keyed by
+/// their path inside the run directory), recorded when the file is written and checked before it
+/// is read again, so a damaged file is run again or refused, never read as numbers.
+#[derive(Clone, Debug, Default)]
+pub struct Checksums(serde_json::Map<String, Value>);
+
+impl Checksums {
+    /// The checksums of a manifest (none in a manifest written before they were kept).
+    pub fn of(manifest: &Value) -> Checksums {
+        Checksums(manifest["checksums"].as_object().cloned().unwrap_or_default())
+    }
+
+    fn key(dir: &Path, path: &Path) -> String {
+        let rel = path.strip_prefix(dir).unwrap_or(path);
+        rel.components().map(|c| c.as_os_str().to_string_lossy()).collect::<Vec<_>>().join("/")
+    }
+
+    /// Records the checksum of `path` (a file inside `dir`) as it is now.
+    pub fn record(&mut self, dir: &Path, path: &Path) -> Result<(), ResultsError> {
+        let sha = results::file_sha256(path)?;
+        self.0.insert(Checksums::key(dir, path), Value::String(sha));
+        Ok(())
+    }
+
+    /// Checks that `path` is the file that was written: an error names the file and says why not.
+    pub fn verify(&self, dir: &Path, path: &Path) -> Result<(), ResultsError> {
+        let invalid = |what: String| ResultsError::Invalid { path: path.to_path_buf(), what };
+        let Some(want) = self.0.get(&Checksums::key(dir, path)).and_then(Value::as_str) else {
+            return Err(invalid(
+                "no checksum in the run's manifest: not written by this run (or written before checksums were kept)"
+                    .into(),
+            ));
+        };
+        let got = results::file_sha256(path)?;
+        if got != want {
+            return Err(invalid(format!("damaged: its SHA-256 is {got}, but {want} was recorded when it was written")));
+        }
+        Ok(())
+    }
+
+    fn into_value(self) -> Value {
+        Value::Object(self.0)
+    }
+}
+
+/// Checks a result file of the run in `dir` against the checksum its manifest recorded, before a
+/// report or a replay reads it.
+pub fn verify_result_file(dir: &Path, path: &Path) -> Result<(), RunError> {
+    Ok(Checksums::of(&read_manifest(dir)?).verify(dir, path)?)
+}
+
+/// Loads a finished work unit if its files exist, match their recorded checksums and hold the
+/// block's scenes.
+fn load_block(
+    dir: &Path,
+    sums: &Checksums,
+    scenes: &[Scene],
+    planner: &str,
+    seed: u64,
+    block: Block,
+) -> Option<Vec<SceneRow>> {
     let (scenes_file, frames_file) = results::block_files(dir, planner, seed, block);
     if !scenes_file.exists() || !frames_file.exists() {
         return None;
+    }
+    for f in [&scenes_file, &frames_file] {
+        if let Err(e) = sums.verify(dir, f) {
+            tracing::warn!("{e}; running the unit again");
+            return None;
+        }
     }
     match results::read_scenes(&scenes_file) {
         Ok(rows)
@@ -202,20 +367,37 @@ pub fn run(
     // Build every planner first, so an unknown or unavailable one fails before anything is
     // written or simulated.
     let mut planners: Vec<Box<dyn Planner>> = spec.planners.iter().map(|n| make(n)).collect::<Result<_, _>>()?;
+    let _lock = RunLock::acquire(spec.dir)?;
     check_manifest(spec)?;
-    write_json(&spec.dir.join("manifest.json"), &manifest_json(spec))?;
+    let manifest_path = spec.dir.join("manifest.json");
+    // The checksums of the files already in the directory carry over to the new manifest.
+    let mut sums = std::fs::read_to_string(&manifest_path)
+        .ok()
+        .and_then(|t| serde_json::from_str::<Value>(&t).ok())
+        .map(|m| Checksums::of(&m))
+        .unwrap_or_default();
+    let mut manifest = manifest_json(spec);
+    let write_manifest = |manifest: &mut Value, sums: &Checksums| {
+        manifest["checksums"] = sums.clone().into_value();
+        write_json(&manifest_path, manifest)
+    };
+    write_manifest(&mut manifest, &sums)?;
     let mut done = 0usize;
     // Units known complete in the directory: this process's, checked or written just now.
     let mut present = std::collections::HashSet::new();
     for (name, seed, block) in planned_units(spec) {
         let k = spec.planners.iter().position(|p| *p == name).expect("planned from the list");
-        if load_block(spec.dir, spec.scenes, &name, seed, block).is_some() {
+        if load_block(spec.dir, &sums, spec.scenes, &name, seed, block).is_some() {
             on_unit(&name, seed, &UnitStatus::Resumed);
         } else {
             on_unit(&name, seed, &UnitStatus::Ran);
             let indexed: Vec<(usize, &Scene)> = (block.first..block.end).map(|i| (i, &spec.scenes[i])).collect();
             let runs = simulate(planners[k].as_mut(), &indexed, seed, &spec.config, |n| progress(done + n));
             results::write_block(spec.dir, &name, seed, block, &runs)?;
+            let (scenes_file, frames_file) = results::block_files(spec.dir, &name, seed, block);
+            sums.record(spec.dir, &frames_file)?;
+            sums.record(spec.dir, &scenes_file)?;
+            write_manifest(&mut manifest, &sums)?;
         }
         present.insert((name.clone(), seed, block));
         done += spec.scenes[block.first..block.end].iter().map(|s| s.frames.len().saturating_sub(1)).sum::<usize>();
@@ -228,15 +410,19 @@ pub fn run(
             // Blocks of other shards are validated here; this process's are known already.
             let have = |b: &Block| {
                 present.contains(&(name.clone(), seed, *b))
-                    || load_block(spec.dir, spec.scenes, name, seed, *b).is_some()
+                    || load_block(spec.dir, &sums, spec.scenes, name, seed, *b).is_some()
             };
             if blocks.iter().all(have) {
                 results::assemble_unit(spec.dir, name, seed, &blocks)?;
+                let (scenes_file, frames_file) = results::unit_files(spec.dir, name, seed);
+                sums.record(spec.dir, &frames_file)?;
+                sums.record(spec.dir, &scenes_file)?;
             } else {
                 complete = false;
             }
         }
     }
+    write_manifest(&mut manifest, &sums)?;
     if complete {
         summarise_dir(spec.dir).map(Some)
     } else {
@@ -254,6 +440,7 @@ pub fn merge(inputs: &[PathBuf], out: &Path, command: Vec<String>) -> Result<Val
         what: "nothing to merge: name at least one run directory".into(),
     })?;
     let base = read_manifest(first)?;
+    let _lock = RunLock::acquire(out)?;
     let (mut planners, mut seeds) = (Vec::<String>::new(), Vec::<u64>::new());
     for dir in inputs {
         let m = read_manifest(dir)?;
@@ -281,13 +468,17 @@ pub fn merge(inputs: &[PathBuf], out: &Path, command: Vec<String>) -> Result<Val
     };
     let out_blocks = out.join("blocks");
     std::fs::create_dir_all(&out_blocks).map_err(io(&out_blocks))?;
+    let mut sums = Checksums::default();
     for dir in inputs {
+        let input_sums = Checksums::of(&read_manifest(dir)?);
         let from = dir.join("blocks");
         let Ok(entries) = std::fs::read_dir(&from) else { continue };
         let mut names: Vec<_> = entries.flatten().map(|e| e.file_name()).collect();
         names.sort();
         for name in names.into_iter().filter(|n| n.to_string_lossy().ends_with(".parquet")) {
             let (src, dst) = (from.join(&name), out_blocks.join(&name));
+            // A damaged block is refused here, where it can still be told which shard to rerun.
+            input_sums.verify(dir, &src)?;
             let bytes = std::fs::read(&src).map_err(io(&src))?;
             match std::fs::read(&dst) {
                 Ok(existing) if existing == bytes => {}
@@ -297,16 +488,15 @@ pub fn merge(inputs: &[PathBuf], out: &Path, command: Vec<String>) -> Result<Val
                         what: format!("differs from the same work unit in another input ({})", dst.display()),
                     })
                 }
-                Err(_) => {
-                    let tmp = dst.with_extension("parquet.tmp");
-                    std::fs::write(&tmp, &bytes).map_err(io(&tmp))?;
-                    std::fs::rename(&tmp, &dst).map_err(io(&dst))?;
-                }
+                Err(_) => scenarios::atomic::write(&dst, &bytes).map_err(io(&dst))?,
             }
+            sums.record(out, &dst)?;
         }
     }
     let mut manifest = base.clone();
     manifest["planners"] = json!(planners);
+    manifest["planner_files"] =
+        planners.iter().map(|p| (p.clone(), json!(results::file_key(p)))).collect::<serde_json::Map<_, _>>().into();
     manifest["seeds"] = json!(seeds);
     manifest["shard"] = Value::Null;
     manifest["command"] = json!(command);
@@ -322,11 +512,16 @@ pub fn merge(inputs: &[PathBuf], out: &Path, command: Vec<String>) -> Result<Val
                 blocks.iter().copied().filter(|b| !results::block_files(out, name, seed, *b).0.exists()).collect();
             if lacking.is_empty() {
                 results::assemble_unit(out, name, seed, &blocks)?;
+                let (scenes_file, frames_file) = results::unit_files(out, name, seed);
+                sums.record(out, &frames_file)?;
+                sums.record(out, &scenes_file)?;
             } else {
                 missing.extend(lacking.iter().map(|b| format!("{name} seed {seed} scenes {}-{}", b.first, b.end)));
             }
         }
     }
+    manifest["checksums"] = sums.into_value();
+    write_json(&out.join("manifest.json"), &manifest)?;
     if !missing.is_empty() {
         return Err(RunError::Mismatch {
             path: out.to_path_buf(),
@@ -383,6 +578,7 @@ pub fn manifest_units(manifest: &Value, path: &Path) -> Result<(Vec<String>, Vec
 pub fn summarise_dir(dir: &Path) -> Result<Value, RunError> {
     let manifest = read_manifest(dir)?;
     let (planners, seeds) = manifest_units(&manifest, dir)?;
+    let sums = Checksums::of(&manifest);
     let mut units = Vec::new();
     let mut failures = Vec::new();
     for name in &planners {
@@ -396,6 +592,7 @@ pub fn summarise_dir(dir: &Path) -> Result<Value, RunError> {
                     ),
                 });
             }
+            sums.verify(dir, &scenes_file)?;
             let rows = results::read_scenes(&scenes_file)?;
             for r in rows.iter().filter(|r| r.error.is_some()) {
                 failures.push(format!("{name} seed {seed} scene {}: {}", r.scene_id, r.error.as_deref().unwrap_or("")));

@@ -1,6 +1,10 @@
 //! The results schema: one parquet file of scene rows and one of frame rows per
 //! (planner, seed) unit, written atomically, read back for resuming and reporting.
 //!
+//! `{planner}` in a file name is [`file_key`]: the planner's name where it is short and made of
+//! `[A-Za-z0-9_-]` alone, else a readable form of it with a hash of the whole name, so two
+//! planners never share files (`exec:p.py a b` and `exec:p.py a_b` are two planners).
+//!
 //! `DIR/blocks/{planner}-seed{seed}-scenes{first}-{end}.{scenes,frames}.parquet` — the same two
 //! files for one work unit (a block of consecutive scenes), written as each unit finishes; the
 //! unit files below are assembled from them once every block of a (planner, seed) is there.
@@ -54,30 +58,79 @@ pub struct SceneRow {
     pub metrics: SceneMetrics,
 }
 
-fn safe_name(planner: &str) -> String {
-    planner.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect()
+/// Longest planner name used as its own file key; longer ones are shortened and hashed.
+const PLAIN_KEY_MAX: usize = 64;
+
+/// The key of `planner`'s files: one key per planner name, never shared by two names. A name of
+/// at most 64 characters of `[A-Za-z0-9_-]` is its own key (`idm`, `bc-perturb`); any other is
+/// its first 48 characters with the others mapped to `_`, then `.` and the first 16 hex digits of
+/// the SHA-256 of the whole name. No plain key holds a `.`, so the two kinds never meet.
+pub fn file_key(planner: &str) -> String {
+    let plain = |c: char| c.is_ascii_alphanumeric() || c == '-' || c == '_';
+    if !planner.is_empty() && planner.len() <= PLAIN_KEY_MAX && planner.chars().all(plain) {
+        return planner.to_string();
+    }
+    use sha2::{Digest, Sha256};
+    let digest = Sha256::digest(planner.as_bytes());
+    let hex: String = digest[..8].iter().map(|b| format!("{b:02x}")).collect();
+    let readable: String = planner.chars().take(48).map(|c| if plain(c) { c } else { '_' }).collect();
+    format!("{readable}.{hex}")
 }
 
 /// File names of a (planner, seed) unit: every scene of the set, assembled from its blocks.
 pub fn unit_files(dir: &Path, planner: &str, seed: u64) -> (PathBuf, PathBuf) {
-    let safe = safe_name(planner);
+    let safe = file_key(planner);
     let base = dir.join("units");
     (base.join(format!("{safe}-seed{seed}.scenes.parquet")), base.join(format!("{safe}-seed{seed}.frames.parquet")))
 }
 
 /// File names of one work unit (a block of scenes of a planner and seed), under `DIR/blocks/`.
 pub fn block_files(dir: &Path, planner: &str, seed: u64, block: Block) -> (PathBuf, PathBuf) {
-    let stem = format!("{}-seed{seed}-scenes{:05}-{:05}", safe_name(planner), block.first, block.end);
+    let stem = format!("{}-seed{seed}-scenes{:05}-{:05}", file_key(planner), block.first, block.end);
     let base = dir.join("blocks");
     (base.join(format!("{stem}.scenes.parquet")), base.join(format!("{stem}.frames.parquet")))
 }
 
-fn read_frame(path: &Path) -> Result<DataFrame, ResultsError> {
+/// The SHA-256 of a file, as lowercase hex: what a run's manifest records of each result file
+/// when it is written, and checks before the file is read again.
+pub fn file_sha256(path: &Path) -> Result<String, ResultsError> {
+    use sha2::{Digest, Sha256};
+    use std::io::Read;
+    let io = |source| ResultsError::Io { path: path.to_path_buf(), source };
+    let mut f = File::open(path).map_err(io)?;
+    let mut hasher = Sha256::new();
+    let mut buf = vec![0u8; 1 << 16];
+    loop {
+        let n = f.read(&mut buf).map_err(io)?;
+        if n == 0 {
+            break;
+        }
+        hasher.update(&buf[..n]);
+    }
+    Ok(hasher.finalize().iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// Reads a parquet file whole. A damaged file is an error naming it: polars' own panics on some
+/// damaged footers are caught here, so no bit flip can end the process.
+pub fn read_parquet(path: &Path) -> Result<DataFrame, ResultsError> {
+    read_parquet_columns(path, None)
+}
+
+/// [`read_parquet`] of the columns named (all with `None`).
+pub fn read_parquet_columns(path: &Path, columns: Option<&[&str]>) -> Result<DataFrame, ResultsError> {
     let f = File::open(path).map_err(|source| ResultsError::Io { path: path.to_path_buf(), source })?;
-    ParquetReader::new(f).finish().map_err(|e| ResultsError::Invalid {
-        path: path.to_path_buf(),
-        what: format!("not a readable parquet file: {e}"),
-    })
+    let invalid = |what: String| ResultsError::Invalid { path: path.to_path_buf(), what };
+    let read =
+        || ParquetReader::new(f).with_columns(columns.map(|c| c.iter().map(|n| n.to_string()).collect())).finish();
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(read)) {
+        Ok(Ok(df)) => Ok(df),
+        Ok(Err(e)) => Err(invalid(format!("not a readable parquet file: {e}"))),
+        Err(_) => Err(invalid("not a readable parquet file (its metadata is damaged)".into())),
+    }
+}
+
+fn read_frame(path: &Path) -> Result<DataFrame, ResultsError> {
+    read_parquet(path)
 }
 
 /// Writes the (planner, seed) unit files by concatenating its block files in order (frames first,
@@ -107,17 +160,10 @@ pub fn assemble_unit(dir: &Path, planner: &str, seed: u64, blocks: &[Block]) -> 
 }
 
 fn write_atomic(path: &Path, df: &mut DataFrame) -> Result<(), ResultsError> {
-    let io = |source| ResultsError::Io { path: path.to_path_buf(), source };
-    if let Some(d) = path.parent() {
-        std::fs::create_dir_all(d).map_err(io)?;
-    }
-    let tmp = path.with_extension("parquet.tmp");
-    let mut f = File::create(&tmp).map_err(|source| ResultsError::Io { path: tmp.clone(), source })?;
-    ParquetWriter::new(&mut f)
-        .finish(df)
-        .map_err(|e| ResultsError::Invalid { path: tmp.clone(), what: format!("writing parquet: {e}") })?;
-    f.sync_all().map_err(|source| ResultsError::Io { path: tmp.clone(), source })?;
-    std::fs::rename(&tmp, path).map_err(io)
+    scenarios::atomic::write_with(path, |f| {
+        ParquetWriter::new(f).finish(df).map(|_| ()).map_err(|e| std::io::Error::other(format!("writing parquet: {e}")))
+    })
+    .map_err(|source| ResultsError::Io { path: path.to_path_buf(), source })
 }
 
 macro_rules! col {
@@ -204,8 +250,7 @@ fn write_runs(scenes_path: &Path, frames_path: &Path, runs: &[SceneRun]) -> Resu
 /// Reads the scene rows of a unit file.
 pub fn read_scenes(path: &Path) -> Result<Vec<SceneRow>, ResultsError> {
     let invalid = |what: String| ResultsError::Invalid { path: path.to_path_buf(), what };
-    let f = File::open(path).map_err(|source| ResultsError::Io { path: path.to_path_buf(), source })?;
-    let df = ParquetReader::new(f).finish().map_err(|e| invalid(format!("not a readable parquet file: {e}")))?;
+    let df = read_parquet(path)?;
     let err = |e: PolarsError| invalid(e.to_string());
     // Every column but `error` must be complete: a unit with holes is not a finished unit.
     fn complete<T>(name: &str, values: Vec<Option<T>>) -> Result<Vec<T>, String> {

@@ -145,7 +145,19 @@ fn unit_files_round_trip_and_runs_resume() {
         checkpoints: serde_json::Value::Null,
     };
     // A finished work unit found in the directory is resumed, not run again.
-    write_block(dir.path(), "coast", 7, Block { first: 0, end: 3 }, &runs).unwrap();
+    let seed7 = RunSpec {
+        seeds: &[7],
+        set_name: spec.set_name.clone(),
+        set_hash: spec.set_hash.clone(),
+        command: vec![],
+        checkpoints: serde_json::Value::Null,
+        ..spec
+    };
+    run(&seed7, &make, |_, _, _| {}, |_| {}).unwrap().unwrap();
+    let (block7, _) = block_files(dir.path(), "coast", 7, Block { first: 0, end: 3 });
+    assert_eq!(read_scenes(&block7).unwrap(), rows_of(&runs), "the same rows as simulated above");
+    // A block file the run did not write (no checksum of it in the manifest) is not trusted.
+    write_block(dir.path(), "coast", 6, Block { first: 0, end: 3 }, &runs).unwrap();
     let mut statuses = Vec::new();
     let summary = run(&spec, &make, |_, seed, st| statuses.push((seed, st.clone())), |_| {}).unwrap().unwrap();
     assert_eq!(statuses, vec![(6, UnitStatus::Ran), (7, UnitStatus::Resumed)]);
@@ -162,4 +174,127 @@ fn unit_files_round_trip_and_runs_resume() {
     // Another scene set in the same directory is refused.
     let other = RunSpec { set_hash: "other".into(), ..spec };
     assert!(run(&other, &make, |_, _, _| {}, |_| {}).unwrap_err().to_string().contains("another --out"));
+}
+
+/// Fails every scene at `frame` (a planner that breaks part way through).
+struct FailsAt {
+    name: String,
+    frame: usize,
+}
+
+impl Planner for FailsAt {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn reset(&mut self, _: &[SceneInfo], _: u64) -> Result<(), PlannerError> {
+        Ok(())
+    }
+    fn plan(&mut self, views: &[EgoView<'_>]) -> Result<Vec<Plan>, PlannerError> {
+        if views[0].frame_index() >= self.frame {
+            return Err(PlannerError::Failed { name: self.name.clone(), reason: "broken on purpose".into() });
+        }
+        Ok(views.iter().map(|_| Plan::FollowLog).collect())
+    }
+}
+
+fn spec<'a>(dir: &'a std::path::Path, s: &'a [Scene], names: &'a [String]) -> RunSpec<'a> {
+    RunSpec {
+        dir,
+        set_name: "test".into(),
+        set_hash: "h".into(),
+        scenes: s,
+        planners: names,
+        seeds: &[0],
+        config: SimConfig::default(),
+        command: vec![],
+        scene_block: DEFAULT_SCENE_BLOCK,
+        shard: None,
+        checkpoints: serde_json::Value::Null,
+    }
+}
+
+#[test]
+fn scenes_a_planner_failed_on_are_failures_and_never_zero_metrics() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = scenes(3);
+    // "broken" fails at frame 0 (no frame of its own), "late" at frame 4 (frames that are all on
+    // the log): before, both scored ADE 0 and Failure 0, better than any planner that drives.
+    let names = vec!["broken".to_string(), "late".to_string(), "replay".to_string()];
+    let make = |n: &str| -> Result<Box<dyn Planner>, PlannerError> {
+        Ok(match n {
+            "broken" => Box::new(FailsAt { name: n.into(), frame: 0 }),
+            "late" => Box::new(FailsAt { name: n.into(), frame: 4 }),
+            _ => Box::new(Scripted { name: "replay", plan: |_| Plan::FollowLog }),
+        })
+    };
+    let summary = run(&spec(dir.path(), &s, &names), &make, |_, _, _| {}, |_| {}).unwrap().unwrap();
+    let get = |p: &str, k: &str| summary["planners"][p][k]["mean"].clone();
+    for p in ["broken", "late"] {
+        assert_eq!(get(p, "failure"), 3.0, "{p}: each errored scene is one failure");
+        assert_eq!(get(p, "failed_scenes_unique"), 3.0);
+        assert_eq!(get(p, "planner_errors"), 3.0);
+        assert_eq!(get(p, "scenes_scored"), 0.0);
+        for k in ["ade_m", "d2r_mean_m", "cl_frames", "acc_abs_mean_mps2", "acc_over_2_pct"] {
+            assert!(get(p, k).is_null(), "{p} {k} is missing, not {}", get(p, k));
+        }
+    }
+    assert_eq!(get("replay", "failure"), 0.0);
+    assert_eq!(get("replay", "scenes_scored"), 3.0);
+    assert_eq!(get("replay", "ade_m"), 0.0);
+}
+
+#[test]
+fn planners_whose_names_differ_only_in_punctuation_keep_their_own_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = scenes(2);
+    // Both names mapped to `exec_p_crash_mid` before, so the second reused the first's results.
+    let names = vec!["exec:p crash mid".to_string(), "exec:p crash_mid".to_string()];
+    let make = |n: &str| -> Result<Box<dyn Planner>, PlannerError> {
+        Ok(if n.ends_with(" mid") {
+            Box::new(FailsAt { name: n.into(), frame: 2 })
+        } else {
+            Box::new(Scripted { name: "replay", plan: |_| Plan::FollowLog })
+        })
+    };
+    let summary = run(&spec(dir.path(), &s, &names), &make, |_, _, _| {}, |_| {}).unwrap().unwrap();
+    assert_eq!(summary["planners"][&names[0]]["planner_errors"]["mean"], 2.0);
+    assert_eq!(summary["planners"][&names[1]]["planner_errors"]["mean"], 0.0);
+    assert_ne!(unit_files(dir.path(), &names[0], 0).0, unit_files(dir.path(), &names[1], 0).0);
+    let files = &summary["manifest"]["planner_files"];
+    assert_ne!(files[&names[0]], files[&names[1]]);
+    assert_eq!(harness::results::file_key("bc-perturb"), "bc-perturb", "plain names keep their files");
+    // A very long command still gives a file name well inside the usual 255-byte limit.
+    let long = format!("exec:{}", "x ".repeat(500));
+    assert!(harness::results::file_key(&long).len() < 80);
+}
+
+#[test]
+fn a_run_directory_in_use_is_refused_and_a_dead_holder_is_taken_over() {
+    use harness::experiment::{RunLock, LOCK_FILE};
+    let dir = tempfile::tempdir().unwrap();
+    let s = scenes(1);
+    let names = vec!["replay".to_string()];
+    let make = |_: &str| -> Result<Box<dyn Planner>, PlannerError> {
+        Ok(Box::new(Scripted { name: "replay", plan: |_| Plan::FollowLog }))
+    };
+    // Another holder of the lock (as another process would hold it): the run is refused and
+    // nothing is written.
+    let lock_path = dir.path().join(LOCK_FILE);
+    std::fs::write(&lock_path, "4242\n").unwrap();
+    let other = std::fs::OpenOptions::new().read(true).write(true).open(&lock_path).unwrap();
+    other.lock().unwrap();
+    let err = run(&spec(dir.path(), &s, &names), &make, |_, _, _| {}, |_| {}).unwrap_err().to_string();
+    assert!(err.contains("another bench process (pid 4242)"), "{err}");
+    assert!(!dir.path().join("manifest.json").exists());
+    // The holder ends (its lock goes with it); the file it left is taken over.
+    drop(other);
+    run(&spec(dir.path(), &s, &names), &make, |_, _, _| {}, |_| {}).unwrap().unwrap();
+    assert_eq!(std::fs::read_to_string(&lock_path).unwrap().trim(), std::process::id().to_string());
+    // Within one process the hold is shared, and released with its last holder.
+    let outer = RunLock::acquire(dir.path()).unwrap();
+    run(&spec(dir.path(), &s, &names), &make, |_, _, _| {}, |_| {}).unwrap().unwrap();
+    let probe = std::fs::File::open(&lock_path).unwrap();
+    assert!(probe.try_lock().is_err(), "held while `outer` lives");
+    drop(outer);
+    assert!(probe.try_lock().is_ok(), "released with the last holder");
 }

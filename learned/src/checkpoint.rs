@@ -75,9 +75,20 @@ pub fn paths(dir: &Path, planner: &str, profile: &str, seed: u64) -> (PathBuf, P
     (dir.join(format!("{s}.safetensors")), dir.join(format!("{s}.json")))
 }
 
-fn sha256_file(path: &Path) -> Result<String, TrainError> {
+/// The SHA-256 of a file's bytes, as lowercase hex: the identity of weights and of TorchScript
+/// modules in manifests.
+pub fn sha256_file(path: &Path) -> Result<String, TrainError> {
     let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, e))?;
     Ok(Sha256::digest(&bytes).iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// Removes a file when dropped (nothing once it has been renamed away).
+struct RemoveOnDrop<'a>(&'a Path);
+
+impl Drop for RemoveOnDrop<'_> {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(self.0);
+    }
 }
 
 /// Writes weights and manifest (each atomically: a temporary file, then a rename). The
@@ -98,14 +109,16 @@ fn save_with(
 ) -> Result<Manifest, TrainError> {
     std::fs::create_dir_all(dir).map_err(|e| TrainError::io(dir, e))?;
     let (weights, json) = paths(dir, &manifest.planner, &manifest.profile, manifest.seed);
+    // libtorch names its own files: the weights go to a temporary name it accepts (ending in
+    // `.safetensors`), removed on every error path by the guard.
+    scenarios::atomic::check_target(&weights).map_err(|e| TrainError::io(&weights, e))?;
     let tmp = weights.with_extension("tmp.safetensors");
+    let _remove_tmp = RemoveOnDrop(&tmp);
     write(&tmp).map_err(|e| TrainError::Torch(format!("{}: {e}", tmp.display())))?;
     manifest.weights_sha256 = sha256_file(&tmp)?;
     std::fs::rename(&tmp, &weights).map_err(|e| TrainError::io(&weights, e))?;
-    let tmp = json.with_extension("json.tmp");
     let text = serde_json::to_string_pretty(&manifest).expect("manifests serialise");
-    std::fs::write(&tmp, text).map_err(|e| TrainError::io(&tmp, e))?;
-    std::fs::rename(&tmp, &json).map_err(|e| TrainError::io(&json, e))?;
+    scenarios::atomic::write(&json, text.as_bytes()).map_err(|e| TrainError::io(&json, e))?;
     Ok(manifest)
 }
 

@@ -27,14 +27,33 @@ pub const MAX_MESSAGE_BYTES: usize = 256 << 20;
 /// Registry prefix of out-of-process planners.
 pub const PREFIX: &str = "exec:";
 
-/// Longest wait for one answer of a child: `BENCH_EXEC_TIMEOUT_S` seconds, else 30 s.
-pub fn timeout() -> Duration {
-    std::env::var("BENCH_EXEC_TIMEOUT_S")
-        .ok()
-        .and_then(|v| v.parse::<f64>().ok())
-        .filter(|v| *v > 0.0)
-        .map(Duration::from_secs_f64)
-        .unwrap_or(Duration::from_secs(30))
+/// Environment variable that sets the longest wait for one answer of a child, in seconds.
+pub const TIMEOUT_ENV: &str = "BENCH_EXEC_TIMEOUT_S";
+
+/// Longest wait accepted for one answer, s (a day: anything longer is a mistake in the value).
+pub const MAX_WAIT_S: f64 = 86_400.0;
+
+/// A wait in seconds as a duration: finite, above 0 and at most [`MAX_WAIT_S`], else an error
+/// that says which value of what was wrong.
+pub fn wait_from_secs(what: &str, secs: f64) -> Result<Duration, String> {
+    if !(secs.is_finite() && secs > 0.0 && secs <= MAX_WAIT_S) {
+        return Err(format!("{what} = {secs}: expected a number of seconds above 0 and at most {MAX_WAIT_S}"));
+    }
+    Ok(Duration::from_secs_f64(secs))
+}
+
+/// Longest wait for one answer of a child: `BENCH_EXEC_TIMEOUT_S` seconds where it is set, else
+/// `step_budget` (the runner fails a slower answer anyway). An unreadable or out-of-range value
+/// is an error, never a silent fallback.
+pub fn answer_wait(step_budget: Duration) -> Result<Duration, String> {
+    match std::env::var(TIMEOUT_ENV) {
+        Err(std::env::VarError::NotPresent) => Ok(step_budget),
+        Err(std::env::VarError::NotUnicode(v)) => Err(format!("{TIMEOUT_ENV} = {v:?}: not a number")),
+        Ok(v) => {
+            let secs = v.trim().parse::<f64>().map_err(|_| format!("{TIMEOUT_ENV} = {v:?}: not a number"))?;
+            wait_from_secs(TIMEOUT_ENV, secs)
+        }
+    }
 }
 
 /// How messages after the handshake are framed.
@@ -170,14 +189,16 @@ struct Session {
 
 impl Session {
     fn start(command: &str, wait: Duration) -> Result<(Session, String), String> {
-        let mut child = Command::new("sh")
-            .arg("-c")
+        let mut cmd = Command::new("sh");
+        cmd.arg("-c")
             .arg(format!("exec {command}"))
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .map_err(|e| format!("cannot start `{command}`: {e}"))?;
+            .stderr(Stdio::piped());
+        // The child leads a process group of its own, so whatever it starts is ended with it.
+        #[cfg(unix)]
+        std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
+        let mut child = cmd.spawn().map_err(|e| format!("cannot start `{command}`: {e}"))?;
         let stdin = child.stdin.take().expect("piped");
         let stdout = child.stdout.take().expect("piped");
         let stderr = child.stderr.take().expect("piped");
@@ -239,12 +260,29 @@ impl Session {
         self.send_raw(bytes)
     }
 
+    /// The next message, waiting at most `wait`. A child that exits without answering is seen
+    /// at once, even where a process it started still holds its stdout open.
     fn receive(&mut self, wait: Duration) -> Result<Vec<u8>, String> {
-        match self.from_child.recv_timeout(wait) {
-            Ok(Ok(bytes)) => Ok(bytes),
-            Ok(Err(e)) => Err(self.died(&e)),
-            Err(RecvTimeoutError::Timeout) => Err(format!("no answer within {:.1} s", wait.as_secs_f64())),
-            Err(RecvTimeoutError::Disconnected) => Err(self.died("its stdout closed")),
+        let deadline = std::time::Instant::now() + wait;
+        loop {
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            match self.from_child.recv_timeout(left.min(Duration::from_millis(100))) {
+                Ok(Ok(bytes)) => return Ok(bytes),
+                Ok(Err(e)) => return Err(self.died(&e)),
+                Err(RecvTimeoutError::Disconnected) => return Err(self.died("its stdout closed")),
+                Err(RecvTimeoutError::Timeout) if left.is_zero() => {
+                    return Err(format!("no answer within {:.1} s", wait.as_secs_f64()))
+                }
+                Err(RecvTimeoutError::Timeout) => {
+                    if let Ok(Some(_)) = self.child.try_wait() {
+                        // Whatever it wrote before it exited is read out first.
+                        if let Ok(Ok(bytes)) = self.from_child.recv_timeout(Duration::from_millis(50)) {
+                            return Ok(bytes);
+                        }
+                        return Err(self.died("exited without answering"));
+                    }
+                }
+            }
         }
     }
 
@@ -269,12 +307,14 @@ impl Session {
         }
     }
 
-    /// Asks the child to stop, then kills it if it does not, and reaps it.
+    /// Asks the child to stop, kills it if it does not, reaps it, and ends whatever else is left
+    /// in its process group.
     fn stop(mut self) {
         let _ = self.send(&serde_json::json!({ "type": "bye" }));
         self.to_child = None;
         for _ in 0..20 {
             if let Ok(Some(_)) = self.child.try_wait() {
+                kill_group(self.child.id());
                 return;
             }
             std::thread::sleep(Duration::from_millis(25));
@@ -282,11 +322,39 @@ impl Session {
         self.kill();
     }
 
+    /// Kills the child and its process group, and reaps the child.
     fn kill(&mut self) {
+        kill_group(self.child.id());
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
 }
+
+impl Drop for Session {
+    /// However a session ends (a failed handshake included), its process group goes with it.
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// Sends SIGKILL to the process group the child `pid` leads (the child and what it started).
+#[cfg(unix)]
+fn kill_group(pid: u32) {
+    unsafe extern "C" {
+        fn kill(pid: i32, sig: i32) -> i32;
+    }
+    const SIGKILL: i32 = 9;
+    if let Ok(pid) = i32::try_from(pid) {
+        // SAFETY: kill(2) only sends a signal; a negative pid names the group the child leads
+        // (set up in `Session::start`), which holds no process of bench itself.
+        unsafe {
+            kill(-pid, SIGKILL);
+        }
+    }
+}
+
+#[cfg(not(unix))]
+fn kill_group(_pid: u32) {}
 
 /// `msg` framed as `framing` asks (a line, or a length and a MessagePack map).
 fn frame_bytes<T: Serialize>(msg: &T, framing: Framing) -> Vec<u8> {
@@ -387,16 +455,32 @@ fn write_loop(mut stdin: ChildStdin, rx: Receiver<Vec<u8>>) {
 }
 
 /// Reads the hello line, then frames of the framing the hello names, until the stream ends.
+/// One line of at most `max` bytes (its newline included): `Ok(None)` at the end of the stream,
+/// an error for a longer line (read no further than `max` + 1 bytes, so a child that never
+/// ends its line cannot make bench buffer without bound).
+fn read_line_capped(r: &mut impl BufRead, max: usize) -> Result<Option<Vec<u8>>, String> {
+    let mut line = Vec::new();
+    match (&mut *r).take(max as u64 + 1).read_until(b'\n', &mut line) {
+        Ok(0) => Ok(None),
+        Ok(_) if line.len() > max => Err(format!("wrote a line of over {max} bytes")),
+        Ok(_) => Ok(Some(line)),
+        Err(e) => Err(format!("read failed: {e}")),
+    }
+}
+
 fn read_loop(stdout: std::process::ChildStdout, tx: Sender<Result<Vec<u8>, String>>) {
     let mut r = BufReader::new(stdout);
-    let mut line = Vec::new();
-    match r.read_until(b'\n', &mut line) {
-        Ok(0) | Err(_) => {
+    let line = match read_line_capped(&mut r, MAX_MESSAGE_BYTES) {
+        Ok(Some(line)) => line,
+        Ok(None) => {
             let _ = tx.send(Err("ended before its handshake".into()));
             return;
         }
-        Ok(_) => {}
-    }
+        Err(e) => {
+            let _ = tx.send(Err(format!("handshake: {e}")));
+            return;
+        }
+    };
     let framing = serde_json::from_slice::<serde_json::Value>(&line)
         .ok()
         .and_then(|v| serde_json::from_value::<Framing>(v["framing"].clone()).ok())
@@ -406,14 +490,11 @@ fn read_loop(stdout: std::process::ChildStdout, tx: Sender<Result<Vec<u8>, Strin
     }
     loop {
         let frame = match framing {
-            Framing::Jsonl => {
-                let mut line = Vec::new();
-                match r.read_until(b'\n', &mut line) {
-                    Ok(0) => return,
-                    Ok(_) => Ok(line),
-                    Err(e) => Err(format!("read failed: {e}")),
-                }
-            }
+            Framing::Jsonl => match read_line_capped(&mut r, MAX_MESSAGE_BYTES) {
+                Ok(None) => return,
+                Ok(Some(line)) => Ok(line),
+                Err(e) => Err(e),
+            },
             Framing::Msgpack => {
                 let mut len = [0u8; 4];
                 match r.read_exact(&mut len) {
@@ -545,5 +626,77 @@ impl Planner for ExecPlanner {
             return Err(self.fail(format!("frame {frame}: {n} plans for {} views", views.len())));
         }
         Ok(reply.plans.into_iter().map(PlanMsg::into_plan).collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lines_are_capped_without_reading_past_the_cap() {
+        let mut r = std::io::Cursor::new(b"{\"a\":1}\n0123456789abcdef\nrest".to_vec());
+        assert_eq!(read_line_capped(&mut r, 10).unwrap().as_deref(), Some(&b"{\"a\":1}\n"[..]));
+        let err = read_line_capped(&mut r, 10).unwrap_err();
+        assert!(err.contains("over 10 bytes"), "{err}");
+        assert!(r.position() <= 8 + 11, "read {} bytes, past the cap", r.position());
+        assert_eq!(read_line_capped(&mut std::io::Cursor::new(Vec::new()), 10).unwrap(), None);
+    }
+
+    #[test]
+    fn mutated_protocol_messages_are_errors_or_plans_never_panics() {
+        let reply = serde_json::json!({
+            "type": "plans",
+            "plans": [
+                {"kind": "action", "accel_mps2": 0.5, "yaw_rate_radps": -0.1},
+                {"kind": "trajectory", "poses": [[1.0, 0.0, 0.0], [2.0, 0.1, 0.05]]},
+            ],
+        });
+        let hello = br#"{"type":"hello","protocol":1,"name":"p","framing":"msgpack","observation":"state"}"#.to_vec();
+        let inputs = [
+            (serde_json::to_vec(&reply).unwrap(), Some(Framing::Jsonl)),
+            (rmp_serde::to_vec_named(&reply).unwrap(), Some(Framing::Msgpack)),
+            (hello, None),
+        ];
+        for (bytes, framing) in &inputs {
+            if let Some(f) = framing {
+                assert_eq!(decode_plans(bytes, *f).unwrap().len(), 2, "the unmutated message decodes");
+            }
+        }
+        let (mut errors, mut valid) = (0, 0);
+        let mut rng = scenarios::rng::Rng::new(31);
+        for k in 0..3000 {
+            let (original, framing) = &inputs[k % 3];
+            let mut bytes = original.clone();
+            for _ in 0..1 + rng.below(3) {
+                let at = rng.below(bytes.len().max(1));
+                match rng.below(4) {
+                    0 if !bytes.is_empty() => bytes[at] ^= 1 << rng.below(8),
+                    1 if !bytes.is_empty() => bytes[at] = [0x00, 0xff, 0xdd, 0xdf, 0xc5, b'9', b'"'][rng.below(7)],
+                    2 => bytes.truncate(at),
+                    _ => bytes.splice(at..at, [0xdd, 0xff, 0xff, 0xff, 0xff]).for_each(drop),
+                }
+            }
+            let outcome = std::panic::catch_unwind(|| match framing {
+                Some(f) => decode_plans(&bytes, *f).map(|_| ()),
+                None => serde_json::from_slice::<HelloIn>(&bytes).map(|_| ()).map_err(|e| e.to_string()),
+            });
+            match outcome {
+                Ok(Ok(())) => valid += 1,
+                Ok(Err(_)) => errors += 1,
+                Err(_) => panic!("case {k} panicked on {bytes:?}"),
+            }
+        }
+        eprintln!("exec protocol: 3000 cases, {errors} errors, {valid} valid results, 0 panics");
+        assert!(errors > 1000, "most damage is detected");
+    }
+
+    #[test]
+    fn waits_must_be_finite_positive_and_sane() {
+        assert_eq!(wait_from_secs("x", 2.5).unwrap(), Duration::from_millis(2500));
+        for bad in [-1.0, 0.0, f64::NAN, f64::INFINITY, 1e30] {
+            let err = wait_from_secs("--step-budget-s", bad).unwrap_err();
+            assert!(err.starts_with("--step-budget-s = "), "{err}");
+        }
     }
 }

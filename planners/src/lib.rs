@@ -77,12 +77,20 @@ pub struct Registry {
     pub profile: String,
     /// libtorch device for learned and TorchScript planners.
     pub device: learned::tch::Device,
+    /// The run's step budget: how long an `exec:` planner may take for one answer, unless
+    /// `BENCH_EXEC_TIMEOUT_S` says otherwise ([`exec::answer_wait`]).
+    pub step_budget: std::time::Duration,
 }
 
 impl Default for Registry {
-    /// `models/`, the `cpu` profile, on the CPU.
+    /// `models/`, the `cpu` profile, on the CPU, the simulator's default step budget.
     fn default() -> Self {
-        Registry { models: PathBuf::from("models"), profile: "cpu".into(), device: learned::tch::Device::Cpu }
+        Registry {
+            models: PathBuf::from("models"),
+            profile: "cpu".into(),
+            device: learned::tch::Device::Cpu,
+            step_budget: harness::runner::SimConfig::default().step_budget,
+        }
     }
 }
 
@@ -94,7 +102,9 @@ impl Registry {
             "constant-velocity" => Ok(Box::new(ConstantVelocity)),
             "idm" => Ok(Box::new(IdmPlanner::new(IdmParams::default()))),
             n if n.starts_with(exec::PREFIX) => {
-                Ok(Box::new(exec::ExecPlanner::new(n, &n[exec::PREFIX.len()..], exec::timeout())))
+                let wait = exec::answer_wait(self.step_budget)
+                    .map_err(|reason| PlannerError::Unavailable { name: n.to_string(), reason })?;
+                Ok(Box::new(exec::ExecPlanner::new(n, &n[exec::PREFIX.len()..], wait)))
             }
             n if n.starts_with(learned::torchscript::PREFIX) => Ok(Box::new(learned::TorchScriptPlanner::load(
                 n,

@@ -113,3 +113,36 @@ fn faults_fail_the_batch_kill_the_child_and_leave_no_zombie() {
     let runs = run(&mut p, &s);
     assert!(runs[0].error.as_deref().unwrap_or_default().contains("handshake"), "{:?}", runs[0].error);
 }
+
+/// Processes of this machine whose command line is exactly `args`.
+fn processes_running(args: &[&str]) -> usize {
+    let want: Vec<u8> = args.iter().flat_map(|a| a.bytes().chain([0])).collect();
+    std::fs::read_dir("/proc")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter(|e| std::fs::read(e.path().join("cmdline")).is_ok_and(|c| c == want))
+        .count()
+}
+
+#[test]
+fn a_planner_that_exits_leaving_a_process_on_its_stdout_fails_at_once_and_its_group_is_ended() {
+    let _one_at_a_time = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
+    if !std::path::Path::new("/proc/self/cmdline").exists() {
+        eprintln!("skipping: no /proc to look for the left process in");
+        return;
+    }
+    let s = scenes();
+    // A sleep no other test runs, left holding the planner's stdout when the planner exits.
+    let secs = format!("{}.5", 300 + std::process::id() % 1000);
+    let mut p = ExecPlanner::new("exec:orphan", &format!("sh -c 'sleep {secs} & exit 0'"), Duration::from_secs(20));
+    let started = std::time::Instant::now();
+    let runs = run(&mut p, &s);
+    let took = started.elapsed();
+    let e = runs[0].error.as_deref().unwrap_or_default();
+    assert!(e.contains("exited without answering"), "{e}");
+    assert!(took < Duration::from_secs(5), "waited {took:?} for a planner that had exited");
+    drop(p);
+    std::thread::sleep(Duration::from_millis(200));
+    assert_eq!(processes_running(&["sleep", &secs]), 0, "the planner's process group was ended");
+}

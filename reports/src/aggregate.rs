@@ -14,7 +14,7 @@ use crate::ReportError;
 
 /// Per-seed metrics the report shows: the `summary.json` keys plus the validator counts of the
 /// failures table.
-pub const METRICS: [&str; 20] = [
+pub const METRICS: [&str; 21] = [
     "ade_m",
     "d2r_mean_m",
     "d2r_fail",
@@ -35,6 +35,7 @@ pub const METRICS: [&str; 20] = [
     "aggressive_fail",
     "uncomfortable",
     "scenes",
+    "scenes_scored",
 ];
 
 /// One metric of one planner over seeds.
@@ -76,8 +77,8 @@ fn units_frame(dir: &Path, planners: &[String], seeds: &[u64]) -> Result<LazyFra
     for name in planners {
         for &seed in seeds {
             let (path, _) = harness::results::unit_files(dir, name, seed);
-            let file = std::fs::File::open(&path).map_err(|source| ReportError::Io { path: path.clone(), source })?;
-            let df = ParquetReader::new(file).finish().map_err(polars_err(&path))?;
+            harness::experiment::verify_result_file(dir, &path).map_err(|e| ReportError::Run(e.to_string()))?;
+            let df = harness::results::read_parquet(&path).map_err(|e| ReportError::Run(e.to_string()))?;
             frames.push(df.lazy().with_columns([lit(name.as_str()).alias("planner"), lit(seed).alias("seed")]));
         }
     }
@@ -91,41 +92,52 @@ fn f(name: &str) -> Expr {
     col(name).cast(DataType::Float64)
 }
 
-/// The per-(planner, seed) expressions, named as [`METRICS`].
+/// The per-(planner, seed) expressions, named as [`METRICS`]. A scene with a planner error
+/// counts once in `failure`, `failed_scenes_unique` and `planner_errors` and nowhere else; the
+/// other metrics are over the `scenes_scored` scenes without one, and null when there is none.
 fn seed_exprs() -> Vec<Expr> {
-    let cf = col("cf_frames").gt(lit(0));
-    let cr = col("cr_frames").gt(lit(0));
-    let cs = col("cs_frames").gt(lit(0));
+    let scored = col("error").is_null();
+    let errored = col("error").is_not_null();
+    let cf = col("cf_frames").gt(lit(0)).and(scored.clone());
+    let cr = col("cr_frames").gt(lit(0)).and(scored.clone());
+    let cs = col("cs_frames").gt(lit(0)).and(scored.clone());
+    let d2r = col("d2r_fail").and(scored.clone());
     let count = |e: Expr| e.cast(DataType::Float64).sum();
-    let acc_frames = f("acc_frames").sum();
-    let any_failure = col("error").is_not_null().or(col("d2r_fail")).or(cf.clone()).or(cr.clone()).or(cs.clone());
+    let mean = |e: Expr| e.filter(scored.clone()).mean();
+    let sum = |e: Expr| e.filter(scored.clone()).sum();
+    let n_scored = count(scored.clone());
+    let acc_frames = sum(f("acc_frames"));
+    // Missing without a scored scene; 0 when the scored scenes are too short for an acceleration.
+    let per_acc_frame = |total: Expr| {
+        when(n_scored.clone().eq(lit(0.0)))
+            .then(lit(NULL).cast(DataType::Float64))
+            .when(acc_frames.clone().gt(lit(0.0)))
+            .then(total / acc_frames.clone())
+            .otherwise(lit(0.0))
+    };
+    let any_failure = errored.clone().or(d2r.clone()).or(cf.clone()).or(cr.clone()).or(cs.clone());
     vec![
-        f("ade_m").mean().alias("ade_m"),
-        f("d2r_mean_m").mean().alias("d2r_mean_m"),
-        count(col("d2r_fail")).alias("d2r_fail"),
-        (f("cf_frames") + f("cr_frames") + f("cs_frames")).mean().alias("cl_frames"),
-        f("cf_frames").mean().alias("cf_frames"),
-        f("cr_frames").mean().alias("cr_frames"),
-        f("cs_frames").mean().alias("cs_frames"),
+        mean(f("ade_m")).alias("ade_m"),
+        mean(f("d2r_mean_m")).alias("d2r_mean_m"),
+        count(d2r.clone()).alias("d2r_fail"),
+        mean(f("cf_frames") + f("cr_frames") + f("cs_frames")).alias("cl_frames"),
+        mean(f("cf_frames")).alias("cf_frames"),
+        mean(f("cr_frames")).alias("cr_frames"),
+        mean(f("cs_frames")).alias("cs_frames"),
         count(cf.clone()).alias("cf_fail"),
         count(cr.clone()).alias("cr_fail"),
         count(cs.clone()).alias("cs_fail"),
         (count(cf.clone()) + count(cr.clone()) + count(cs.clone())).alias("cl_fail"),
-        when(acc_frames.clone().gt(lit(0.0)))
-            .then((f("acc_abs_mean_mps2") * f("acc_frames")).sum() / acc_frames.clone())
-            .otherwise(lit(0.0))
-            .alias("acc_abs_mean_mps2"),
-        when(acc_frames.clone().gt(lit(0.0)))
-            .then(lit(100.0) * f("acc_over_2_frames").sum() / acc_frames)
-            .otherwise(lit(0.0))
-            .alias("acc_over_2_pct"),
-        (count(col("d2r_fail")) + count(cf) + count(cr) + count(cs)).alias("failure"),
+        per_acc_frame(sum(f("acc_abs_mean_mps2") * f("acc_frames"))).alias("acc_abs_mean_mps2"),
+        per_acc_frame(lit(100.0) * sum(f("acc_over_2_frames"))).alias("acc_over_2_pct"),
+        (count(d2r) + count(cf) + count(cr) + count(cs) + count(errored.clone())).alias("failure"),
         count(any_failure).alias("failed_scenes_unique"),
-        count(col("error").is_not_null()).alias("planner_errors"),
-        count(col("passive")).alias("passive_fail"),
-        count(col("aggressive")).alias("aggressive_fail"),
-        count(col("comfortable").not()).alias("uncomfortable"),
+        count(errored).alias("planner_errors"),
+        count(col("passive").and(scored.clone())).alias("passive_fail"),
+        count(col("aggressive").and(scored.clone())).alias("aggressive_fail"),
+        count(col("comfortable").not().and(scored)).alias("uncomfortable"),
         f("ade_m").count().cast(DataType::Float64).alias("scenes"),
+        n_scored.alias("scenes_scored"),
     ]
 }
 

@@ -110,7 +110,9 @@ pub fn write_mcap(
     scenes: &HashMap<usize, Scene>,
     frames: &[SimFrames],
 ) -> Result<(), ReportError> {
-    let tmp = out.with_extension("mcap.tmp");
+    let guard = scenarios::atomic::TempFile::for_target(out)
+        .map_err(|source| ReportError::Io { path: out.to_path_buf(), source })?;
+    let tmp = guard.path().to_path_buf();
     let err = |e: mcap::McapError| ReportError::Invalid { path: tmp.clone(), what: format!("writing MCAP: {e}") };
     let file = std::fs::File::create(&tmp).map_err(|source| ReportError::Io { path: tmp.clone(), source })?;
     let mut w = mcap::WriteOptions::new()
@@ -228,5 +230,5 @@ pub fn write_mcap(
     }
     w.finish().map_err(err)?;
     drop(w);
-    std::fs::rename(&tmp, out).map_err(|source| ReportError::Io { path: out.to_path_buf(), source })
+    guard.commit().map_err(|source| ReportError::Io { path: out.to_path_buf(), source })
 }

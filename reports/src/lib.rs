@@ -58,6 +58,10 @@ pub fn report(dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
     if dir.join("sweep.json").exists() {
         return sweep::report(dir);
     }
+    if !dir.join("manifest.json").exists() {
+        return Err(ReportError::Run(format!("{}: not a run directory (no manifest.json)", dir.display())));
+    }
+    let _lock = harness::experiment::RunLock::acquire(dir).map_err(|e| ReportError::Run(e.to_string()))?;
     harness::experiment::summarise_dir(dir).map_err(|e| ReportError::Run(e.to_string()))?;
     let mut wrote = vec![dir.join("summary.json")];
     let agg = aggregate::aggregate(dir)?;

@@ -215,12 +215,10 @@ fn frame_columns(dir: &Path, planner: &str, seeds: &[u64], names: &[&str]) -> Re
     let mut out = vec![Vec::new(); names.len()];
     for &seed in seeds {
         let (_, path) = harness::results::unit_files(dir, planner, seed);
-        let file = std::fs::File::open(&path).map_err(|source| ReportError::Io { path: path.clone(), source })?;
+        harness::experiment::verify_result_file(dir, &path).map_err(|e| ReportError::Run(e.to_string()))?;
         let bad = |e: PolarsError| ReportError::Invalid { path: path.clone(), what: e.to_string() };
-        let df = ParquetReader::new(file)
-            .with_columns(Some(names.iter().map(|n| n.to_string()).collect()))
-            .finish()
-            .map_err(bad)?;
+        let df =
+            harness::results::read_parquet_columns(&path, Some(names)).map_err(|e| ReportError::Run(e.to_string()))?;
         for (column, values) in names.iter().zip(out.iter_mut()) {
             let ca = df.column(column).map_err(bad)?.f64().map_err(bad)?.clone();
             values.extend((0..ca.len()).filter_map(|i| ca.get(i)).filter(|v| v.is_finite()));

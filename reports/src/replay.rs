@@ -52,8 +52,7 @@ pub struct WorstUnit {
 impl WorstUnit {
     /// A name for the unit: `01-idm-seed0-scene0042`.
     pub fn name(&self) -> String {
-        let safe: String =
-            self.planner.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '_' }).collect();
+        let safe = harness::results::file_key(&self.planner);
         format!("{:02}-{safe}-seed{}-scene{:04}", self.rank, self.seed, self.scene_index)
     }
 }
@@ -88,6 +87,7 @@ pub fn worst_units(dir: &Path, k: usize) -> Result<Vec<WorstUnit>, ReportError> 
     for (p_order, planner) in planners.iter().enumerate() {
         for &seed in &seeds {
             let (path, _) = harness::results::unit_files(dir, planner, seed);
+            harness::experiment::verify_result_file(dir, &path).map_err(|e| ReportError::Run(e.to_string()))?;
             let rows = harness::results::read_scenes(&path).map_err(|e| ReportError::Run(e.to_string()))?;
             for r in rows {
                 let m = &r.metrics;
@@ -134,10 +134,9 @@ pub fn worst_units(dir: &Path, k: usize) -> Result<Vec<WorstUnit>, ReportError> 
 /// Reads the simulated frames of `scene_index` from the unit's frames file.
 pub fn sim_frames(dir: &Path, planner: &str, seed: u64, scene_index: usize) -> Result<SimFrames, ReportError> {
     let (_, path) = harness::results::unit_files(dir, planner, seed);
-    let file = std::fs::File::open(&path).map_err(|source| ReportError::Io { path: path.clone(), source })?;
-    let df = ParquetReader::new(file)
-        .finish()
-        .map_err(invalid(&path))?
+    harness::experiment::verify_result_file(dir, &path).map_err(|e| ReportError::Run(e.to_string()))?;
+    let df = harness::results::read_parquet(&path)
+        .map_err(|e| ReportError::Run(e.to_string()))?
         .lazy()
         .filter(col("scene_index").eq(lit(scene_index as u64)))
         .sort(["frame"], SortMultipleOptions::default())
@@ -271,9 +270,7 @@ pub fn write_rrd(
     let refs: Vec<&rerun::sink::MemorySinkStorage> = storages.iter().collect();
     let bytes = rerun::sink::MemorySinkStorage::concat_memory_sinks_as_bytes(&refs)
         .map_err(|e| err(format!("encoding: {e}")))?;
-    let tmp: PathBuf = out.with_extension("rrd.tmp");
-    std::fs::write(&tmp, bytes).map_err(|source| ReportError::Io { path: tmp.clone(), source })?;
-    std::fs::rename(&tmp, out).map_err(|source| ReportError::Io { path: out.to_path_buf(), source })
+    scenarios::atomic::write(out, &bytes).map_err(|source| ReportError::Io { path: out.to_path_buf(), source })
 }
 
 fn colour(c: [u8; 3]) -> rerun::Color {

@@ -8,9 +8,11 @@
 //!   collision types, so one scene can count up to four times).
 //!
 //! Cells are mean ± sample standard deviation (ddof 1) over seeds with two decimals; with one
-//! seed the deviation is "–". Lower is better in every column; the best mean of each column is
-//! bold (ties at the shown precision all bold). `log-replay` replays the log, so it is the
-//! reference row and is not ranked.
+//! seed the deviation is "–", and a metric with no scene to be taken over (every scene ended in
+//! a planner error) is "–" alone. Lower is better in every column; the best mean of each column
+//! is bold (ties at the shown precision all bold). `log-replay` replays the log, so it is the
+//! reference row and is not ranked. Nor is a planner with planner errors: its row is marked (†)
+//! and a note under the table says how many scenes failed and how many its metrics are over.
 
 use crate::aggregate::{Aggregate, Stat};
 
@@ -95,15 +97,42 @@ rear, side); CL(≥1) etc.: scenes with at least one collision of the type (CL s
 scenes with any failure or planner error, each counted once; passive / aggressive: l5kit's validators (±5 m/s \
 against the log for more than 2.3 s); uncomfortable: scenes leaving nuPlan's comfort bounds.";
 
-fn cell(s: Option<&Stat>) -> (String, String) {
+/// The mean and the deviation as shown; `None` where the metric is missing.
+fn cell(s: Option<&Stat>) -> Option<(String, String)> {
     match s {
-        None => ("–".into(), "–".into()),
+        Some(s) if !s.mean.is_finite() => None,
+        None => Some(("–".into(), "–".into())),
         Some(s) => {
             let mean = format!("{:.2}", s.mean);
             let std = s.std.map(|v| format!("{v:.2}")).unwrap_or_else(|| "–".into());
-            (mean, std)
+            Some((mean, std))
         }
     }
+}
+
+/// Whether `planner` raised a planner error in some scene of some seed: such a row is marked and
+/// never ranked, since the scenes it failed on are missing from its metrics.
+pub fn has_errors(agg: &Aggregate, planner: &str) -> bool {
+    agg.get(planner, "planner_errors").is_some_and(|s| s.mean > 0.0)
+}
+
+/// The note under a table for each planner with errors, in table order.
+fn error_notes(agg: &Aggregate) -> Vec<String> {
+    agg.planners
+        .iter()
+        .filter(|(p, _)| has_errors(agg, p))
+        .map(|(p, _)| {
+            let mean = |k: &str| agg.get(p, k).map(|s| s.mean).unwrap_or(f64::NAN);
+            format!(
+                "† {p}: a planner error in {:.2} of {:.2} scenes per seed (mean over seeds); each counts as a failed \
+                 scene (in Failure and failed scenes), its other metrics are over the {:.2} scenes that ran to their \
+                 end, and the planner is not ranked.",
+                mean("planner_errors"),
+                mean("scenes"),
+                mean("scenes_scored")
+            )
+        })
+        .collect()
 }
 
 /// Whether each (planner, column) cell is the best of its column.
@@ -115,7 +144,7 @@ fn best_cells(agg: &Aggregate, table: &TableDef) -> Vec<Vec<bool>> {
             .planners
             .iter()
             .enumerate()
-            .filter(|(_, (p, _))| p != REFERENCE_PLANNER)
+            .filter(|(_, (p, _))| p != REFERENCE_PLANNER && !has_errors(agg, p))
             .filter_map(|(i, (p, _))| agg.get(p, col.key).map(|s| (i, s.mean)))
             .filter(|(_, m)| m.is_finite())
             .collect();
@@ -161,10 +190,13 @@ pub fn markdown(agg: &Aggregate) -> String {
         }
         out.push('\n');
         for (i, (planner, _)) in agg.planners.iter().enumerate() {
-            out.push_str(&format!("| {} |", planner.replace('|', "\\|")));
+            let mark = if has_errors(agg, planner) { " †" } else { "" };
+            out.push_str(&format!("| {}{mark} |", planner.replace('|', "\\|")));
             for (j, c) in table.columns.iter().enumerate() {
-                let (mean, std) = cell(agg.get(planner, c.key));
-                let text = format!("{mean} ± {std}");
+                let text = match cell(agg.get(planner, c.key)) {
+                    Some((mean, std)) => format!("{mean} ± {std}"),
+                    None => "–".into(),
+                };
                 if best[i][j] {
                     out.push_str(&format!(" **{text}** |"));
                 } else {
@@ -174,6 +206,10 @@ pub fn markdown(agg: &Aggregate) -> String {
             out.push('\n');
         }
         out.push('\n');
+        for note in error_notes(agg) {
+            out.push_str(&note);
+            out.push_str("\n\n");
+        }
     }
     out.push_str(LEGEND);
     out.push('\n');
@@ -216,8 +252,14 @@ pub fn latex(agg: &Aggregate) -> String {
         out.push_str(" \\\\\n\\midrule\n");
         for (i, (planner, _)) in agg.planners.iter().enumerate() {
             out.push_str(&tex_escape(planner));
+            if has_errors(agg, planner) {
+                out.push_str(r"$^\dagger$");
+            }
             for (j, c) in table.columns.iter().enumerate() {
-                let (mean, std) = cell(agg.get(planner, c.key));
+                let Some((mean, std)) = cell(agg.get(planner, c.key)) else {
+                    out.push_str(" & --");
+                    continue;
+                };
                 let std = if std == "–" { "--".to_string() } else { std };
                 if best[i][j] {
                     out.push_str(&format!(" & \\textbf{{{mean}}} $\\pm$ \\textbf{{{std}}}"));
@@ -227,7 +269,14 @@ pub fn latex(agg: &Aggregate) -> String {
             }
             out.push_str(" \\\\\n");
         }
-        out.push_str("\\bottomrule\n\\end{tabular}\n\\end{table}\n\n");
+        out.push_str("\\bottomrule\n\\end{tabular}\n");
+        for note in error_notes(agg) {
+            out.push_str(&format!(
+                "\n\\smallskip\\footnotesize {}\n",
+                tex_escape(&note).replacen('†', r"$^\dagger$", 1)
+            ));
+        }
+        out.push_str("\\end{table}\n\n");
     }
     out
 }
@@ -252,8 +301,10 @@ pub fn csv(agg: &Aggregate) -> String {
         for (planner, _) in &agg.planners {
             for c in table.columns {
                 let (mean, std) = match agg.get(planner, c.key) {
-                    Some(s) => (format!("{}", s.mean), s.std.map(|v| format!("{v}")).unwrap_or_default()),
-                    None => (String::new(), String::new()),
+                    Some(s) if s.mean.is_finite() => {
+                        (format!("{}", s.mean), s.std.map(|v| format!("{v}")).unwrap_or_default())
+                    }
+                    _ => (String::new(), String::new()),
                 };
                 out.push_str(&format!(
                     "{},{},{},{},{},{},{}\n",
@@ -280,7 +331,10 @@ mod tests {
     fn agg(seeds: usize) -> Aggregate {
         let stat = |mean: f64| Stat { mean, std: (seeds > 1).then_some(0.5) };
         let metrics = |base: f64| -> BTreeMap<String, Stat> {
-            crate::aggregate::METRICS.iter().map(|k| (k.to_string(), stat(base))).collect()
+            let mut m: BTreeMap<String, Stat> =
+                crate::aggregate::METRICS.iter().map(|k| (k.to_string(), stat(base))).collect();
+            m.insert("planner_errors".into(), Stat { mean: 0.0, std: None });
+            m
         };
         Aggregate {
             set: "heldout".into(),

@@ -90,3 +90,77 @@ fn golden_tables_of_a_small_run() {
         assert!(got == want, "{name} differs from {} (BLESS=1 rewrites it):\n{got}", path.display());
     }
 }
+
+/// Fails every scene at its first frame.
+struct Broken;
+
+impl harness::Planner for Broken {
+    fn name(&self) -> &str {
+        "broken"
+    }
+    fn reset(&mut self, _: &[harness::SceneInfo], _: u64) -> Result<(), harness::PlannerError> {
+        Ok(())
+    }
+    fn plan(&mut self, _: &[harness::EgoView<'_>]) -> Result<Vec<harness::Plan>, harness::PlannerError> {
+        Err(harness::PlannerError::Failed { name: "broken".into(), reason: "on purpose".into() })
+    }
+}
+
+#[test]
+fn a_planner_that_fails_every_scene_is_marked_never_bold_and_has_no_metrics() {
+    use harness::experiment::{run, RunSpec};
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let scenes = scenarios::SceneSet::generated(scenarios::generated::Split::Heldout, Some(3)).load_all().unwrap();
+    let names = vec!["idm".to_string(), "broken".to_string()];
+    let spec = RunSpec {
+        dir,
+        set_name: "heldout".into(),
+        set_hash: scenarios::stats::set_hash(&scenes),
+        scenes: &scenes,
+        planners: &names,
+        seeds: &[0, 1],
+        config: harness::runner::SimConfig::default(),
+        command: vec!["test".into()],
+        scene_block: harness::shard::DEFAULT_SCENE_BLOCK,
+        shard: None,
+        checkpoints: Value::Null,
+    };
+    let make = |n: &str| -> Result<Box<dyn harness::Planner>, harness::PlannerError> {
+        if n == "broken" {
+            Ok(Box::new(Broken))
+        } else {
+            planners::create(n)
+        }
+    };
+    run(&spec, &make, |_, _, _| {}, |_| {}).unwrap().unwrap();
+    reports::report(dir).unwrap();
+    let agg = reports::aggregate::aggregate(dir).unwrap();
+    let stat = |p: &str, k: &str| agg.get(p, k).unwrap().clone();
+    assert_eq!(stat("broken", "failure").mean, 3.0);
+    assert_eq!(stat("broken", "failed_scenes_unique").mean, 3.0);
+    assert_eq!(stat("broken", "scenes_scored").mean, 0.0);
+    assert!(stat("broken", "ade_m").mean.is_nan(), "missing, never 0");
+    assert!(stat("broken", "acc_abs_mean_mps2").mean.is_nan());
+    assert_eq!(stat("idm", "scenes_scored").mean, 3.0);
+    let md = std::fs::read_to_string(dir.join("tables.md")).unwrap();
+    let rows: Vec<&str> = md.lines().filter(|l| l.starts_with("| broken")).collect();
+    assert_eq!(rows.len(), 3, "{md}");
+    for row in &rows {
+        assert!(row.starts_with("| broken † |") && !row.contains("**"), "{row}");
+    }
+    assert!(rows[0].contains("| – |"), "missing metrics show as –: {}", rows[0]);
+    assert!(md.contains("† broken: a planner error in 3.00 of 3.00 scenes per seed"), "{md}");
+    // idm is the only ranked planner, so each of its cells is the best of its column.
+    let idm = md.lines().find(|l| l.starts_with("| idm |")).unwrap();
+    assert!(idm.matches("**").count() >= 2, "{idm}");
+    let tex = std::fs::read_to_string(dir.join("tables.tex")).unwrap();
+    assert!(tex.contains(r"broken$^\dagger$ & --") && !tex.contains("NaN"), "{tex}");
+    let csv = std::fs::read_to_string(dir.join("tables.csv")).unwrap();
+    assert!(csv.contains("closed-loop,broken,ade_m,μ_ADE (m),,,2\n"), "{csv}");
+    assert!(csv.contains("closed-loop,broken,failure,Failure,3,0,2\n"), "{csv}");
+    // summary.json holds the same: null metrics, errors counted as failures.
+    let summary: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert!(summary["planners"]["broken"]["ade_m"]["mean"].is_null());
+    assert_eq!(summary["planners"]["broken"]["failure"]["mean"], 3.0);
+}

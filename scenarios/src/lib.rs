@@ -19,6 +19,7 @@
 //! assert!(!lanes.is_empty());
 //! ```
 
+pub mod atomic;
 pub mod av2;
 pub mod columns;
 pub mod generated;

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 
 use crate::generated::{self, Split, GENERATOR_VERSION};
-use crate::model::Scene;
+use crate::model::{Scene, SceneOrigin};
 use crate::{store, SceneError};
 
 /// Scenes generated per block when nothing is cached.
@@ -254,17 +254,28 @@ pub fn cache_file(dir: &Path, split: Split, start: usize, end: usize) -> PathBuf
     dir.join("scenes").join(format!("gen{GENERATOR_VERSION}-{}-{start:06}-{end:06}.mcap", split.name()))
 }
 
+/// Why `scenes` are not scenes `start..end` of `split` made by this generator version, if they are
+/// not: every scene carries its origin (version, split, index), so a block copied under another
+/// name, a held-out block above all, is never taken for training scenes.
+fn misplaced(scenes: &[Scene], split: Split, start: usize, end: usize) -> Option<String> {
+    if scenes.len() != end - start {
+        return Some(format!("holds {} scenes, expected {}", scenes.len(), end - start));
+    }
+    scenes.iter().zip(start..end).find_map(|(s, i)| {
+        let expected =
+            SceneOrigin::Generated { version: GENERATOR_VERSION, split: split.name().to_string(), index: i as u64 };
+        (s.origin != expected).then(|| format!("scene {} is {:?}, expected {expected:?}", s.id, s.origin))
+    })
+}
+
 fn cached_block(dir: &Path, split: Split, start: usize, end: usize) -> Result<Vec<Scene>, SceneError> {
     let path = cache_file(dir, split, start, end);
     if path.exists() {
         match store::read_all(&path) {
-            Ok(scenes) if scenes.len() == end - start => return Ok(scenes),
-            Ok(scenes) => tracing::warn!(
-                "{}: holds {} scenes, expected {}; regenerating",
-                path.display(),
-                scenes.len(),
-                end - start
-            ),
+            Ok(scenes) => match misplaced(&scenes, split, start, end) {
+                None => return Ok(scenes),
+                Some(why) => tracing::warn!("{}: {why}; regenerating the cached block", path.display()),
+            },
             Err(e) => tracing::warn!("{e}; regenerating the cached block"),
         }
     }

@@ -98,6 +98,8 @@ fn corrupt(path: &Path, what: impl Into<String>) -> SceneError {
 pub struct SceneWriter {
     path: PathBuf,
     tmp: PathBuf,
+    /// Removes the temporary file unless `finish` moved it into place.
+    guard: crate::atomic::TempFile,
     writer: mcap::Writer<BufWriter<File>>,
     channels: [u16; 3],
     maps_written: HashSet<String>,
@@ -107,7 +109,8 @@ pub struct SceneWriter {
 impl SceneWriter {
     /// Starts writing `path` (through `path.tmp`).
     pub fn create(path: &Path) -> Result<Self, SceneError> {
-        let tmp = path.with_extension("mcap.tmp");
+        let guard = crate::atomic::TempFile::for_target(path).map_err(io_err(path))?;
+        let tmp = guard.path().to_path_buf();
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(io_err(dir))?;
         }
@@ -131,7 +134,15 @@ impl SceneWriter {
             let sid = writer.add_schema(name, "jsonschema", schema.as_bytes()).map_err(mcap_err)?;
             channels[k] = writer.add_channel(sid, topic, "json", &BTreeMap::new()).map_err(mcap_err)?;
         }
-        Ok(SceneWriter { path: path.to_path_buf(), tmp, writer, channels, maps_written: HashSet::new(), scenes: 0 })
+        Ok(SceneWriter {
+            path: path.to_path_buf(),
+            tmp,
+            guard,
+            writer,
+            channels,
+            maps_written: HashSet::new(),
+            scenes: 0,
+        })
     }
 
     fn put(&mut self, channel: usize, seq: u32, time_ns: u64, data: &[u8]) -> Result<(), SceneError> {
@@ -183,7 +194,8 @@ impl SceneWriter {
         let inner = self.writer.into_inner();
         let file = inner.into_inner().map_err(|e| SceneError::Io { path: self.tmp.clone(), source: e.into_error() })?;
         file.sync_all().map_err(io_err(&self.tmp))?;
-        std::fs::rename(&self.tmp, &self.path).map_err(io_err(&self.path))?;
+        drop(file);
+        self.guard.commit().map_err(io_err(&self.path))?;
         Ok(self.scenes)
     }
 }
@@ -209,6 +221,65 @@ pub fn write_scenes<'a>(path: &Path, scenes: impl IntoIterator<Item = &'a Scene>
     w.finish()
 }
 
+/// Largest record (and chunk, decompressed) accepted, bytes: far above what the writer makes,
+/// and a bound on what a damaged length field can ask to allocate.
+const MAX_RECORD_BYTES: usize = 1 << 30;
+
+/// The messages of an MCAP file in file order, as (topic, data), read with the mcap crate's
+/// sans-io reader under [`MAX_RECORD_BYTES`]: its `MessageStream` sizes buffers from the lengths
+/// it reads inside chunks with no bound, so a damaged length could ask for any amount of memory
+/// (an abort, not an error). Chunk CRCs are checked.
+struct Messages<'a> {
+    reader: mcap::sans_io::linear_reader::LinearReader,
+    buf: &'a [u8],
+    topics: HashMap<u16, String>,
+}
+
+impl<'a> Messages<'a> {
+    fn new(buf: &'a [u8]) -> Self {
+        use mcap::sans_io::linear_reader::{LinearReader, LinearReaderOptions};
+        let options =
+            LinearReaderOptions::default().with_record_length_limit(MAX_RECORD_BYTES).with_validate_chunk_crcs(true);
+        Messages { reader: LinearReader::new_with_options(options), buf, topics: HashMap::new() }
+    }
+}
+
+impl Iterator for Messages<'_> {
+    type Item = Result<(String, Vec<u8>), mcap::McapError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        use mcap::records::Record;
+        use mcap::sans_io::linear_reader::LinearReadEvent;
+        while let Some(event) = self.reader.next_event() {
+            let record = match event {
+                Err(e) => return Some(Err(e)),
+                Ok(LinearReadEvent::ReadRequest(need)) => {
+                    let len = need.min(self.buf.len());
+                    self.reader.insert(len).copy_from_slice(&self.buf[..len]);
+                    self.reader.notify_read(len);
+                    self.buf = &self.buf[len..];
+                    continue;
+                }
+                Ok(LinearReadEvent::Record { data, opcode }) => mcap::parse_record(opcode, data),
+            };
+            match record {
+                Err(e) => return Some(Err(e)),
+                Ok(Record::Channel(c)) => {
+                    self.topics.insert(c.id, c.topic);
+                }
+                Ok(Record::Message { header, data }) => {
+                    return Some(match self.topics.get(&header.channel_id) {
+                        Some(topic) => Ok((topic.clone(), data.into_owned())),
+                        None => Err(mcap::McapError::UnknownChannel(header.sequence, header.channel_id)),
+                    });
+                }
+                Ok(_) => {}
+            }
+        }
+        None
+    }
+}
+
 /// Number of scenes in an MCAP scene file, from its summary (cheap: no messages are decoded).
 pub fn count_scenes(path: &Path) -> Result<usize, SceneError> {
     let buf = std::fs::read(path).map_err(io_err(path))?;
@@ -231,7 +302,7 @@ pub fn read_scenes(path: &Path, mut visit: impl FnMut(Scene) -> Result<(), Scene
     if buf.len() < 8 || &buf[..8] != b"\x89MCAP0\r\n" {
         return Err(corrupt(path, "not an MCAP file (bad magic bytes)"));
     }
-    let stream = mcap::MessageStream::new(&buf).map_err(|e| corrupt(path, format!("cannot read MCAP: {e}")))?;
+    let stream = Messages::new(&buf);
     let mut maps: HashMap<String, Arc<Map>> = HashMap::new();
     let mut current: Option<(SceneHeader, Vec<Frame>)> = None;
     let mut done = 0usize;
@@ -262,29 +333,30 @@ pub fn read_scenes(path: &Path, mut visit: impl FnMut(Scene) -> Result<(), Scene
         })
     };
     for (n, msg) in stream.enumerate() {
-        let msg = msg.map_err(|e| {
+        let (topic, data) = msg.map_err(|e| {
             let at = current
                 .as_ref()
                 .map(|(h, f)| format!(" in scene `{}` after frame {}", h.id, f.len()))
                 .unwrap_or_default();
             corrupt(path, format!("MCAP message {n}{at}: {e}; the file may be truncated or damaged"))
         })?;
-        let what = |e: serde_json::Error, rec: &str| {
-            corrupt(path, format!("message {n} on {}: bad {rec} record: {e}", msg.channel.topic))
-        };
-        match msg.channel.topic.as_str() {
+        let what =
+            |e: serde_json::Error, rec: &str| corrupt(path, format!("message {n} on {topic}: bad {rec} record: {e}"));
+        match topic.as_str() {
             TOPIC_MAP => {
-                let map: Map = serde_json::from_slice(&msg.data).map_err(|e| what(e, "map"))?;
+                let map: Map = serde_json::from_slice(&data).map_err(|e| what(e, "map"))?;
                 maps.insert(map.id().to_string(), Arc::new(map));
             }
             TOPIC_SCENE => {
                 finish(current.take(), &maps, &mut done)?;
-                let h: SceneHeader = serde_json::from_slice(&msg.data).map_err(|e| what(e, "scene header"))?;
-                let cap = h.frames;
+                let h: SceneHeader = serde_json::from_slice(&data).map_err(|e| what(e, "scene header"))?;
+                // The header's count is checked when the scene ends; it only sizes the buffer
+                // here, so a damaged count cannot ask for memory the frames never fill.
+                let cap = h.frames.min(1 << 16);
                 current = Some((h, Vec::with_capacity(cap)));
             }
             TOPIC_FRAME => {
-                let rec: FrameRecord = serde_json::from_slice(&msg.data).map_err(|e| what(e, "frame"))?;
+                let rec: FrameRecord = serde_json::from_slice(&data).map_err(|e| what(e, "frame"))?;
                 let Some((h, frames)) = current.as_mut() else {
                     return Err(corrupt(
                         path,

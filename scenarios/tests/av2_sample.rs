@@ -171,3 +171,23 @@ fn mutated_files_never_panic() {
     }
     assert!(rejected > 0, "no flip was detected at all");
 }
+
+#[test]
+fn every_byte_of_the_parquet_footer_damaged_gives_an_error_or_a_scene() {
+    let Some(dir) = sample() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let copy = copy(&dir, tmp.path());
+    let path = copy.join(parquet_name());
+    let original = std::fs::read(&path).unwrap();
+    // The footer (thrift metadata, its length, `PAR1`) is where polars panicked on a changed byte.
+    for at in original.len().saturating_sub(150)..original.len() {
+        for value in [original[at] ^ 0x01, 0xff] {
+            let mut bytes = original.clone();
+            bytes[at] = value;
+            std::fs::write(&path, &bytes).unwrap();
+            if let Err(p) = std::panic::catch_unwind(|| read(&copy)) {
+                panic!("byte {at} set to {value:#04x} panicked: {:?}", p.downcast_ref::<String>());
+            }
+        }
+    }
+}

@@ -109,3 +109,57 @@ fn the_sample_survives_an_mcap_round_trip() {
     scenarios::store::write_scenes(&path, &scenes).unwrap();
     assert_eq!(scenarios::store::read_all(&path).unwrap(), scenes);
 }
+
+/// A copy of the sample whose `ARRAY/.zarray` has `edit` applied to its JSON.
+fn with_zarray(array: &str, edit: impl Fn(&mut serde_json::Value)) -> Option<(tempfile::TempDir, PathBuf)> {
+    let dir = sample()?;
+    let tmp = tempfile::tempdir().unwrap();
+    let copy = tmp.path().join("edited.zarr");
+    copy_dir(&dir, &copy);
+    let path = copy.join(array).join(".zarray");
+    let mut z: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    edit(&mut z);
+    std::fs::write(&path, serde_json::to_string(&z).unwrap()).unwrap();
+    Some((tmp, copy))
+}
+
+fn refused(copy: &std::path::Path, wants: &[&str]) {
+    let result = std::panic::catch_unwind(|| read_scenes(copy, |_| Ok(())));
+    let err = result.expect("an error, not a panic").expect_err("the edited dataset is refused").to_string();
+    for want in wants {
+        assert!(err.contains(want), "`{want}` not in: {err}");
+    }
+}
+
+#[test]
+fn impossible_chunk_sizes_are_refused_not_panics() {
+    // 0 divided by before; 2^62 overflowed the chunk's byte size. Now the first is refused at the
+    // `.zarray`, the second where chunk 0 turns out to hold fewer records than that.
+    for (chunks, wants) in [(0u64, ["agents/.zarray", "chunks of 0 records"]), (1 << 62, ["agents/0", "chunk holds"])] {
+        let Some((_tmp, copy)) = with_zarray("agents", |z| z["chunks"] = serde_json::json!([chunks])) else { return };
+        refused(&copy, &wants);
+    }
+}
+
+#[test]
+fn fields_of_another_shape_are_refused_not_read_at_the_wrong_offsets() {
+    // A centroid of three values shifts every later field: read before as 6,872 tracks and 129
+    // log collisions out of 1,653 tracks.
+    let centroid = |z: &mut serde_json::Value| z["dtype"][0] = serde_json::json!(["centroid", "<f8", [3]]);
+    let Some((_tmp, copy)) = with_zarray("agents", centroid) else { return };
+    refused(&copy, &["agents/.zarray", "field `centroid` has shape [3], expected [2]"]);
+    let labels = |z: &mut serde_json::Value| z["dtype"][5] = serde_json::json!(["label_probabilities", "<f4", [16]]);
+    let Some((_tmp, copy)) = with_zarray("agents", labels) else { return };
+    refused(&copy, &["field `label_probabilities` has shape [16], expected [17]"]);
+}
+
+#[test]
+fn a_map_without_its_meta_json_names_the_missing_file() {
+    let Some(dir) = sample() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("dataset");
+    copy_dir(dir.parent().unwrap(), &root);
+    std::fs::remove_file(root.join("meta.json")).unwrap();
+    let err = read_scenes(&root.join("single_scene.zarr"), |_| Ok(())).unwrap_err().to_string();
+    assert!(err.contains(&root.join("meta.json").display().to_string()) && err.contains("semantic_map.pb"), "{err}");
+}

@@ -100,3 +100,16 @@ fn cached_train_scenes_are_read_back_not_regenerated() {
     assert_eq!(set.load_all().unwrap(), first);
     assert_eq!(read_all(&file).unwrap(), first);
 }
+
+#[test]
+fn held_out_scenes_under_a_train_block_name_are_never_taken_for_training() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = scenarios::set::cache_file(dir.path(), Split::Train, 0, 2);
+    // Two held-out scenes written where the first two train scenes are cached: the count is right.
+    let heldout = SceneSet::generated(Split::Heldout, Some(2)).load_all().unwrap();
+    scenarios::store::write_scenes(&file, &heldout).unwrap();
+    let train = SceneSet::generated(Split::Train, Some(2)).with_cache(dir.path().to_path_buf()).load_all().unwrap();
+    assert_eq!(train, SceneSet::generated(Split::Train, Some(2)).load_all().unwrap(), "regenerated, not trusted");
+    assert_ne!(train, heldout);
+    assert_eq!(read_all(&file).unwrap(), train, "the block was rewritten with the right scenes");
+}

@@ -92,17 +92,28 @@ fn from_zarr((path, what): (PathBuf, String)) -> SceneError {
 
 /// The semantic map and `meta.json` of a dataset: beside the zarr (as in l5kit's test
 /// artefacts) or in the dataset root one level up (`scenes/x.zarr`, `semantic_map/semantic_map.pb`).
-fn find_map(zarr_dir: &Path) -> Option<(PathBuf, PathBuf)> {
-    let parent = zarr_dir.parent()?;
+/// A `semantic_map.pb` found without its `meta.json` (which places it in the world frame) is an
+/// error naming the missing file; `None` when there is no map at all.
+fn find_map(zarr_dir: &Path) -> Result<Option<(PathBuf, PathBuf)>, SceneError> {
+    let Some(parent) = zarr_dir.parent() else { return Ok(None) };
     for root in [Some(parent), parent.parent()].into_iter().flatten() {
         let meta = root.join("meta.json");
         for pb in [root.join("semantic_map.pb"), root.join("semantic_map").join("semantic_map.pb")] {
             if pb.exists() && meta.exists() {
-                return Some((pb, meta));
+                return Ok(Some((pb, meta)));
+            }
+            if pb.exists() {
+                return Err(SceneError::Io {
+                    path: meta,
+                    source: std::io::Error::new(
+                        std::io::ErrorKind::NotFound,
+                        format!("missing: {} needs it to place the map in the world frame", pb.display()),
+                    ),
+                });
             }
         }
     }
-    None
+    Ok(None)
 }
 
 /// The zarr of `path`: `path` itself when it is a zarr group, else the one `.zarr` folder inside it
@@ -156,26 +167,27 @@ pub fn read_scenes_with_map(
     let mut scenes = RecordArray::open(&zarr_dir.join("scenes")).map_err(from_zarr)?;
     let mut frames = RecordArray::open(&zarr_dir.join("frames")).map_err(from_zarr)?;
     let mut agents = RecordArray::open(&zarr_dir.join("agents")).map_err(from_zarr)?;
-    let sc_interval = scenes.field("frame_index_interval", "<i8").map_err(from_zarr)?;
-    let sc_host = scenes.field("host", "<U16").map_err(from_zarr)?;
-    let fr_ts = frames.field("timestamp", "<i8").map_err(from_zarr)?;
-    let fr_agents = frames.field("agent_index_interval", "<i8").map_err(from_zarr)?;
-    let fr_trans = frames.field("ego_translation", "<f8").map_err(from_zarr)?;
-    let fr_rot = frames.field("ego_rotation", "<f8").map_err(from_zarr)?;
-    let ag_centroid = agents.field("centroid", "<f8").map_err(from_zarr)?;
-    let ag_extent = agents.field("extent", "<f4").map_err(from_zarr)?;
-    let ag_yaw = agents.field("yaw", "<f4").map_err(from_zarr)?;
-    let ag_vel = agents.field("velocity", "<f4").map_err(from_zarr)?;
-    let ag_track = agents.field("track_id", "<u8").map_err(from_zarr)?;
-    let ag_labels = agents.field("label_probabilities", "<f4").map_err(from_zarr)?;
-    let found = find_map(zarr_dir);
+    let sc_interval = scenes.field("frame_index_interval", "<i8", &[2]).map_err(from_zarr)?;
+    let sc_host = scenes.field("host", "<U16", &[]).map_err(from_zarr)?;
+    let fr_ts = frames.field("timestamp", "<i8", &[]).map_err(from_zarr)?;
+    let fr_agents = frames.field("agent_index_interval", "<i8", &[2]).map_err(from_zarr)?;
+    let fr_trans = frames.field("ego_translation", "<f8", &[3]).map_err(from_zarr)?;
+    let fr_rot = frames.field("ego_rotation", "<f8", &[3, 3]).map_err(from_zarr)?;
+    let ag_centroid = agents.field("centroid", "<f8", &[2]).map_err(from_zarr)?;
+    let ag_extent = agents.field("extent", "<f4", &[3]).map_err(from_zarr)?;
+    let ag_yaw = agents.field("yaw", "<f4", &[]).map_err(from_zarr)?;
+    let ag_vel = agents.field("velocity", "<f4", &[2]).map_err(from_zarr)?;
+    let ag_track = agents.field("track_id", "<u8", &[]).map_err(from_zarr)?;
+    let ag_labels = agents.field("label_probabilities", "<f4", &[LABELS.len()]).map_err(from_zarr)?;
+    let found = if map_files.is_some() { None } else { find_map(zarr_dir)? };
     let map_files = map_files.or(found.as_ref().map(|(pb, meta)| (pb.as_path(), meta.as_path())));
     let (map_data, links) = match map_files {
         Some((pb, meta)) => semantic_map::read(pb, meta)?,
         None => {
             tracing::warn!(
-                "{}: no semantic_map.pb and meta.json beside it; scenes get an empty map",
-                zarr_dir.display()
+                "{}: no semantic_map.pb (looked beside the zarr, in {}, and in its semantic_map/); scenes get an empty map",
+                zarr_dir.display(),
+                zarr_dir.parent().and_then(Path::parent).map(|p| p.display().to_string()).unwrap_or_default()
             );
             let empty = MapData {
                 id: format!("{DATASET}:{}", zarr_dir.display()),
@@ -188,10 +200,10 @@ pub fn read_scenes_with_map(
     };
     let map = Arc::new(Map::new(map_data));
     let mut faces = RecordArray::open(&zarr_dir.join("traffic_light_faces")).map_err(from_zarr)?;
-    let tl_face = faces.field("face_id", "<U16").map_err(from_zarr)?;
-    let tl_light = faces.field("traffic_light_id", "<U16").map_err(from_zarr)?;
-    let tl_status = faces.field("traffic_light_face_status", "<f4").map_err(from_zarr)?;
-    let fr_faces = frames.field("traffic_light_faces_index_interval", "<i8").map_err(from_zarr)?;
+    let tl_face = faces.field("face_id", "<U16", &[]).map_err(from_zarr)?;
+    let tl_light = faces.field("traffic_light_id", "<U16", &[]).map_err(from_zarr)?;
+    let tl_status = faces.field("traffic_light_face_status", "<f4", &[3]).map_err(from_zarr)?;
+    let fr_faces = frames.field("traffic_light_faces_index_interval", "<i8", &[2]).map_err(from_zarr)?;
     let file = zarr_dir.display().to_string();
     for s in 0..scenes.len {
         let rec = scenes.record(s).map_err(from_zarr)?;

@@ -16,7 +16,11 @@ use serde::Deserialize;
 /// Where an error happened and what it is.
 pub(crate) type ZarrResult<T> = Result<T, (PathBuf, String)>;
 
-/// Decompresses one Blosc frame.
+/// Largest decompressed chunk accepted, bytes: far above l5kit's (its agents chunks hold 20,000
+/// records of 105 bytes), low enough that a damaged header cannot ask for memory without bound.
+pub(crate) const MAX_CHUNK_BYTES: usize = 1 << 30;
+
+/// Decompresses one Blosc frame (at most [`MAX_CHUNK_BYTES`] of output).
 pub(crate) fn blosc_decompress(src: &[u8]) -> Result<Vec<u8>, String> {
     if src.len() < 16 {
         return Err(format!("Blosc frame of {} bytes is shorter than its 16-byte header", src.len()));
@@ -26,6 +30,9 @@ pub(crate) fn blosc_decompress(src: &[u8]) -> Result<Vec<u8>, String> {
     let (nbytes, blocksize, cbytes) = (u32_at(4), u32_at(8), u32_at(12));
     if cbytes != src.len() {
         return Err(format!("Blosc header says {cbytes} bytes but the chunk has {}; it may be truncated", src.len()));
+    }
+    if nbytes > MAX_CHUNK_BYTES {
+        return Err(format!("Blosc header says {nbytes} bytes decompressed, over the {MAX_CHUNK_BYTES} accepted"));
     }
     if flags & 0x02 != 0 {
         return src.get(16..16 + nbytes).map(<[u8]>::to_vec).ok_or_else(|| "stored chunk shorter than its size".into());
@@ -106,11 +113,12 @@ struct ZArray {
     order: String,
 }
 
-/// A field of a structured record: byte offset and numpy type string.
+/// A field of a structured record: byte offset, numpy type string and shape (`[]` for a scalar).
 #[derive(Clone, Debug)]
 pub(crate) struct Field {
     pub offset: usize,
     pub kind: String,
+    pub shape: Vec<usize>,
 }
 
 fn type_size(t: &str) -> Option<usize> {
@@ -126,6 +134,9 @@ fn type_size(t: &str) -> Option<usize> {
         _ => None,
     }
 }
+
+/// Largest record accepted, bytes (l5kit's largest is 105).
+const MAX_RECORD_BYTES: usize = 1 << 16;
 
 /// A 1-D zarr array of structured records, read chunk by chunk (one chunk cached).
 pub(crate) struct RecordArray {
@@ -149,7 +160,7 @@ impl RecordArray {
             return Err(err("expected a 1-D, C-order zarr v2 array".into()));
         }
         let mut fields = HashMap::new();
-        let mut offset = 0;
+        let mut offset: usize = 0;
         for f in &z.dtype {
             let parts = f.as_array().ok_or_else(|| err(format!("dtype entry {f} is not a list")))?;
             let name =
@@ -157,36 +168,57 @@ impl RecordArray {
             let kind =
                 parts.get(1).and_then(|v| v.as_str()).ok_or_else(|| err(format!("dtype entry {f} has no type")))?;
             let size = type_size(kind).ok_or_else(|| err(format!("field `{name}`: unsupported type {kind}")))?;
-            let count: usize = parts
-                .get(2)
-                .and_then(|v| v.as_array())
-                .map(|dims| dims.iter().map(|d| d.as_u64().unwrap_or(1) as usize).product())
-                .unwrap_or(1);
-            fields.insert(name.to_string(), Field { offset, kind: kind.to_string() });
-            offset += size * count;
+            let shape: Vec<usize> = match parts.get(2) {
+                None => vec![],
+                Some(dims) => dims
+                    .as_array()
+                    .and_then(|d| d.iter().map(|x| x.as_u64().and_then(|x| usize::try_from(x).ok())).collect())
+                    .ok_or_else(|| err(format!("field `{name}`: shape {dims} is not a list of sizes")))?,
+            };
+            let bytes = shape
+                .iter()
+                .try_fold(size, |acc, &d| acc.checked_mul(d))
+                .filter(|&b| b <= MAX_RECORD_BYTES)
+                .ok_or_else(|| err(format!("field `{name}`: shape {shape:?} is too large")))?;
+            fields.insert(name.to_string(), Field { offset, kind: kind.to_string(), shape });
+            offset += bytes;
+            if offset > MAX_RECORD_BYTES {
+                return Err(err(format!("records of over {MAX_RECORD_BYTES} bytes")));
+            }
+        }
+        if offset == 0 {
+            return Err(err("the dtype has no field".into()));
+        }
+        let (len, chunk) = (z.shape[0], z.chunks[0]);
+        if chunk == 0 {
+            return Err(err("chunks of 0 records".into()));
+        }
+        // A chunk larger than the array is allowed (zarr pads the last one); only the records
+        // that exist are ever read, so the largest chunk that can matter is the array's length.
+        if chunk.min(len).checked_mul(offset).is_none_or(|b| b > MAX_CHUNK_BYTES) {
+            return Err(err(format!(
+                "chunks of {chunk} records of {offset} bytes are over the {MAX_CHUNK_BYTES} bytes accepted"
+            )));
         }
         let blosc = match &z.compressor {
             None => false,
             Some(c) if c["id"] == "blosc" => true,
             Some(c) => return Err(err(format!("compressor {c} is not supported (only Blosc)"))),
         };
-        Ok(RecordArray {
-            dir: dir.to_path_buf(),
-            len: z.shape[0],
-            chunk: z.chunks[0],
-            record_size: offset,
-            fields,
-            blosc,
-            cached: None,
-        })
+        Ok(RecordArray { dir: dir.to_path_buf(), len, chunk, record_size: offset, fields, blosc, cached: None })
     }
 
-    /// The offset of field `name`, checking its type.
-    pub fn field(&self, name: &str, kind: &str) -> ZarrResult<usize> {
+    /// The offset of field `name`, checking its type and its shape (`&[]` for a scalar), so a
+    /// file whose layout differs from l5kit's is refused rather than read at the wrong offsets.
+    pub fn field(&self, name: &str, kind: &str, shape: &[usize]) -> ZarrResult<usize> {
+        let err = |what: String| (self.dir.join(".zarray"), what);
         match self.fields.get(name) {
-            Some(f) if f.kind == kind => Ok(f.offset),
-            Some(f) => Err((self.dir.clone(), format!("field `{name}` has type {}, expected {kind}", f.kind))),
-            None => Err((self.dir.clone(), format!("no field `{name}`"))),
+            Some(f) if f.kind != kind => Err(err(format!("field `{name}` has type {}, expected {kind}", f.kind))),
+            Some(f) if f.shape != shape => {
+                Err(err(format!("field `{name}` has shape {:?}, expected {shape:?} (l5kit's layout)", f.shape)))
+            }
+            Some(f) => Ok(f.offset),
+            None => Err(err(format!("no field `{name}`"))),
         }
     }
 
@@ -195,7 +227,8 @@ impl RecordArray {
             let path = self.dir.join(k.to_string());
             let raw = std::fs::read(&path).map_err(|e| (path.clone(), e.to_string()))?;
             let bytes = if self.blosc { blosc_decompress(&raw).map_err(|e| (path.clone(), e))? } else { raw };
-            let want = self.chunk * self.record_size;
+            // At most MAX_CHUNK_BYTES (checked at open): no overflow.
+            let want = self.chunk.min(self.len) * self.record_size;
             if bytes.len() < want.min((self.len - k * self.chunk) * self.record_size) {
                 return Err((path, format!("chunk holds {} bytes, expected {want}", bytes.len())));
             }
