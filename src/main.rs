@@ -197,6 +197,10 @@ struct RunArgs {
     /// Longest a planner may take for one lockstep call, s.
     #[arg(long, default_value_t = DEFAULT_STEP_BUDGET_S)]
     step_budget_s: f64,
+    /// Show planners the route and goal (`on`, as nuPlan and Waymax do) or hide them (`off`, the
+    /// paper's input, for an ablation row; a run directory holds one or the other).
+    #[arg(long, default_value = "on", value_parser = ["on", "off"])]
+    route: String,
     /// Scenes per work unit (a unit is a planner, a seed and a block of this many scenes).
     #[arg(long, default_value_t = harness::shard::DEFAULT_SCENE_BLOCK)]
     scene_block: usize,
@@ -494,7 +498,7 @@ fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
         scenes: &scenes,
         planners: &names,
         seeds: &seeds,
-        config: harness::runner::SimConfig { limits, step_budget },
+        config: harness::runner::SimConfig { limits, step_budget, route: a.route == "on" },
         command: std::env::args().collect(),
         scene_block: a.scene_block,
         shard: match (&a.shard, a.shards) {
@@ -758,6 +762,7 @@ fn sweep(a: SweepArgs, cache: PathBuf) -> Result<()> {
                 out: a.out.join(&run_dir),
                 kinematics: DEFAULT_KINEMATICS.into(),
                 step_budget_s: DEFAULT_STEP_BUDGET_S,
+                route: "on".into(),
                 scene_block: harness::shard::DEFAULT_SCENE_BLOCK,
                 shard: None,
                 shards: None,

@@ -178,6 +178,7 @@ fn manifest_json(spec: &RunSpec<'_>) -> Value {
             "max_accel_mps2": spec.config.limits.max_accel_mps2,
             "allow_reverse": spec.config.limits.allow_reverse,
             "step_budget_s": spec.config.step_budget.as_secs_f64(),
+            "route": spec.config.route,
         },
         "scene_block": spec.scene_block,
         "planners": spec.planners,

@@ -342,6 +342,7 @@ mod tests {
             map: Arc::new(Map::new(MapData { id: "m".into(), lanes: vec![], crosswalks: vec![], stop_lines: vec![] })),
             frames,
             columns: Default::default(),
+            route: Default::default(),
         }
     }
 

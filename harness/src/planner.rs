@@ -1,15 +1,17 @@
 //! The boundary between planners and the simulator.
 //!
 //! A planner sees each scene only through an [`EgoView`]: the simulated ego and its own
-//! simulated history, the other agents as logged up to now, the current traffic lights and the
-//! map — never the future of the log, and never the logged ego. It answers with a [`Plan`] per
+//! simulated history, the other agents as logged up to now, the current traffic lights, the map,
+//! and (unless the run hides them, `--route off`) the route and the goal as nuPlan and Waymax
+//! give them: the lanes the logged ego drives through and its last logged pose. Never any other
+//! future of the log, and never the logged ego. It answers with a [`Plan`] per
 //! scene. Scenes of a batch are stepped in lockstep, so a learned planner makes one forward pass
 //! per frame for all of them.
 
 use std::sync::Arc;
 
 use scenarios::columns::FrameColumns;
-use scenarios::{AgentState, Extent, LaneLight, Map, Scene};
+use scenarios::{AgentState, Extent, LaneId, LaneLight, Map, Scene};
 
 use crate::kinematics::{Action, EgoPose, LocalPose};
 
@@ -24,12 +26,37 @@ pub struct SceneInfo {
     pub ego_extent: Extent,
     /// The scene's map.
     pub map: Arc<Map>,
+    /// The route ([`EgoView::route`]); empty where the run hides it.
+    pub route: Vec<LaneId>,
+    /// The goal ([`EgoView::goal`]); `None` where the run hides it.
+    pub goal: Option<EgoPose>,
 }
 
 impl SceneInfo {
-    /// The information of `scene`.
+    /// The information of `scene`, route and goal included.
     pub fn of(scene: &Scene) -> Self {
-        SceneInfo { id: scene.id.clone(), dt_s: scene.dt_s, ego_extent: scene.ego_extent, map: scene.map.clone() }
+        let goal = scene.frames.last().map(|f| EgoPose {
+            position: f.ego.position,
+            yaw_rad: f.ego.yaw_rad,
+            speed_mps: f.ego.speed_mps,
+        });
+        SceneInfo {
+            id: scene.id.clone(),
+            dt_s: scene.dt_s,
+            ego_extent: scene.ego_extent,
+            map: scene.map.clone(),
+            route: scene.route().to_vec(),
+            goal,
+        }
+    }
+
+    /// The same information with the route and goal shown or hidden (`--route off`).
+    pub fn with_route(mut self, shown: bool) -> Self {
+        if !shown {
+            self.route.clear();
+            self.goal = None;
+        }
+        self
     }
 }
 
@@ -83,6 +110,7 @@ pub struct EgoView<'a> {
     slot: usize,
     frame: usize,
     history: &'a [EgoPose],
+    route_shown: bool,
 }
 
 impl<'a> EgoView<'a> {
@@ -90,7 +118,27 @@ impl<'a> EgoView<'a> {
     /// `history` (frames 0…`frame`).
     pub fn new(scene: &'a Scene, slot: usize, frame: usize, history: &'a [EgoPose]) -> Self {
         debug_assert_eq!(history.len(), frame + 1);
-        EgoView { scene, slot, frame, history }
+        EgoView { scene, slot, frame, history, route_shown: true }
+    }
+    /// The same view with the route and goal shown or hidden (`--route off`: the paper's input).
+    pub fn with_route(mut self, shown: bool) -> Self {
+        self.route_shown = shown;
+        self
+    }
+    /// The route: the ordered lanes the logged ego drives through from its first frame to its
+    /// last ([`scenarios::route`]); empty where the run hides it.
+    pub fn route(&self) -> &[LaneId] {
+        if self.route_shown {
+            self.scene.route()
+        } else {
+            &[]
+        }
+    }
+    /// The goal: the logged ego's last pose (position, heading, speed); `None` where the run
+    /// hides the route.
+    pub fn goal(&self) -> Option<EgoPose> {
+        let last = self.scene.frames.last().filter(|_| self.route_shown)?;
+        Some(EgoPose { position: last.ego.position, yaw_rad: last.ego.yaw_rad, speed_mps: last.ego.speed_mps })
     }
     /// Position of the scene in the batch given to [`Planner::reset`].
     pub fn slot(&self) -> usize {

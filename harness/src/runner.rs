@@ -24,11 +24,13 @@ pub struct SimConfig {
     pub limits: KinematicLimits,
     /// Longest a planner may take for one lockstep call (all active scenes).
     pub step_budget: Duration,
+    /// Whether planners see the route and goal ([`EgoView::route`]); off is the paper's input.
+    pub route: bool,
 }
 
 impl Default for SimConfig {
     fn default() -> Self {
-        SimConfig { limits: KinematicLimits::DEFAULT, step_budget: Duration::from_secs(10) }
+        SimConfig { limits: KinematicLimits::DEFAULT, step_budget: Duration::from_secs(10), route: true }
     }
 }
 
@@ -91,7 +93,7 @@ pub fn simulate(
     config: &SimConfig,
     mut progress: impl FnMut(usize),
 ) -> Vec<SceneRun> {
-    let infos: Vec<SceneInfo> = scenes.iter().map(|(_, s)| SceneInfo::of(s)).collect();
+    let infos: Vec<SceneInfo> = scenes.iter().map(|(_, s)| SceneInfo::of(s).with_route(config.route)).collect();
     let mut poses: Vec<Vec<EgoPose>> = scenes
         .iter()
         .map(|(_, s)| {
@@ -116,7 +118,8 @@ pub fn simulate(
         if active.is_empty() {
             break;
         }
-        let views: Vec<EgoView<'_>> = active.iter().map(|&k| EgoView::new(scenes[k].1, k, t, &poses[k])).collect();
+        let views: Vec<EgoView<'_>> =
+            active.iter().map(|&k| EgoView::new(scenes[k].1, k, t, &poses[k]).with_route(config.route)).collect();
         let started = Instant::now();
         let answer = catch_unwind(AssertUnwindSafe(|| planner.plan(&views)));
         let took = started.elapsed();

@@ -1,5 +1,7 @@
 //! The simulator end to end on generated scenes, with test planners.
 
+mod common;
+use common::one_seed_spec as spec;
 use harness::experiment::{run, RunSpec, UnitStatus};
 use harness::kinematics::{Action, LocalPose};
 use harness::results::{block_files, read_scenes, rows_of, unit_files, write_block, write_unit};
@@ -194,22 +196,6 @@ impl Planner for FailsAt {
             return Err(PlannerError::Failed { name: self.name.clone(), reason: "broken on purpose".into() });
         }
         Ok(views.iter().map(|_| Plan::FollowLog).collect())
-    }
-}
-
-fn spec<'a>(dir: &'a std::path::Path, s: &'a [Scene], names: &'a [String]) -> RunSpec<'a> {
-    RunSpec {
-        dir,
-        set_name: "test".into(),
-        set_hash: "h".into(),
-        scenes: s,
-        planners: names,
-        seeds: &[0],
-        config: SimConfig::default(),
-        command: vec![],
-        scene_block: DEFAULT_SCENE_BLOCK,
-        shard: None,
-        checkpoints: serde_json::Value::Null,
     }
 }
 

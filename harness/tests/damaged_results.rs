@@ -3,10 +3,11 @@
 //! (a flipped bit is caught by the checksum the manifest recorded: a block is run again, a unit is
 //! refused by the summary and the reports).
 
-use harness::experiment::{run, summarise_dir, RunSpec};
+mod common;
+use common::one_seed_spec as spec;
+use harness::experiment::{run, summarise_dir};
 use harness::results::{block_files, read_parquet, read_scenes, unit_files};
-use harness::runner::SimConfig;
-use harness::shard::{Block, DEFAULT_SCENE_BLOCK};
+use harness::shard::Block;
 use harness::{EgoView, Plan, Planner, PlannerError, SceneInfo};
 use scenarios::generated::{generate, Split};
 use scenarios::rng::Rng;
@@ -31,22 +32,6 @@ impl Planner for Coast {
 
 fn make(_: &str) -> Result<Box<dyn Planner>, PlannerError> {
     Ok(Box::new(Coast))
-}
-
-fn spec<'a>(dir: &'a std::path::Path, s: &'a [Scene], names: &'a [String]) -> RunSpec<'a> {
-    RunSpec {
-        dir,
-        set_name: "test".into(),
-        set_hash: "h".into(),
-        scenes: s,
-        planners: names,
-        seeds: &[0],
-        config: SimConfig::default(),
-        command: vec![],
-        scene_block: DEFAULT_SCENE_BLOCK,
-        shard: None,
-        checkpoints: serde_json::Value::Null,
-    }
 }
 
 fn flip_bit(path: &std::path::Path, at: usize) {

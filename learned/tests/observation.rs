@@ -85,6 +85,7 @@ fn scene() -> Scene {
         map: Arc::new(map),
         frames,
         columns: Default::default(),
+        route: Default::default(),
     }
 }
 

@@ -111,6 +111,18 @@ struct SceneMsg<'a> {
     ego_width_m: f64,
     lanes: Vec<LaneMsg>,
     crosswalks: Vec<Vec<[f64; 2]>>,
+    /// The route's lane ids in order (empty under `--route off`).
+    route: Vec<u32>,
+    /// The goal (`null` under `--route off`).
+    goal: Option<PoseMsg>,
+}
+
+#[derive(Serialize)]
+struct PoseMsg {
+    x: f64,
+    y: f64,
+    yaw: f64,
+    speed: f64,
 }
 
 #[derive(Serialize)]
@@ -601,6 +613,13 @@ impl Planner for ExecPlanner {
                         .iter()
                         .map(|c| c.polygon.iter().map(|p| [p.x, p.y]).collect())
                         .collect(),
+                    route: s.route.iter().map(|l| l.0).collect(),
+                    goal: s.goal.map(|g| PoseMsg {
+                        x: g.position.x,
+                        y: g.position.y,
+                        yaw: g.yaw_rad,
+                        speed: g.speed_mps,
+                    }),
                 })
                 .collect(),
         };

@@ -1,6 +1,9 @@
-//! The `idm` baseline: follow the lane the ego is on (straight on at junctions: no route is given),
-//! keep a distance to whatever is ahead on that path with the Intelligent Driver Model, and stop
-//! at the end of a lane whose light is red (or yellow, when it can stop comfortably).
+//! The `idm` baseline: follow the route ([`EgoView::route`]: the lanes the logged ego drives
+//! through) — its lane among those the ego is on, its successor at a junction, its neighbour
+//! where the route changes lanes — or, where no route is given (`--route off`) or the ego is off
+//! it, the lane the ego is on and straight on at junctions; keep a distance to whatever is ahead
+//! on that path with the Intelligent Driver Model, and stop at the end of a lane whose light is
+//! red (or yellow, when it can stop comfortably).
 
 use harness::kinematics::{to_local, Action};
 use harness::{EgoView, Plan, Planner, PlannerError, SceneInfo};
@@ -65,14 +68,18 @@ impl IdmPlanner {
         let ego = *view.ego();
         let map = view.map();
         let v = ego.speed_mps.max(0.0);
-        let Some(lane) = map.aligned_lane(ego.position, ego.yaw_rad, 3.5) else {
+        let route = view.route();
+        let Some(lane) = route_lane(map, route, ego.position, ego.yaw_rad)
+            .or_else(|| map.aligned_lane(ego.position, ego.yaw_rad, 3.5))
+        else {
             // Off the map: brake gently to a stop, keeping the heading.
             return Plan::Action(Action {
                 yaw_rate_radps: 0.0,
                 accel_mps2: if v > 0.0 { -self.params.brake_mps2 } else { 0.0 },
             });
         };
-        let (path, lanes) = path_ahead(map, lane, ego.position, self.params.horizon_m);
+        let lane = lane_change_target(map, route, lane);
+        let (path, lanes) = path_ahead(map, lane, route, ego.position, self.params.horizon_m);
         let (s_ego, _) = path.project(ego.position);
         // Pure pursuit towards a point a little ahead on the path.
         let look = (v * 1.2).clamp(5.0, 20.0);
@@ -124,9 +131,47 @@ impl IdmPlanner {
     }
 }
 
-/// The centerline from `lane` onwards, always taking the straightest successor, for about
-/// `horizon` metres past `from`; with the lanes it passes through.
-fn path_ahead(map: &Map, lane: LaneId, from: Point, horizon: f64) -> (Path, Vec<LaneId>) {
+/// The route lane a vehicle at `p` heading `yaw_rad` is on: the nearest lane of `route` within
+/// 3.5 m whose direction is within 45° of the heading (at a junction, where the connectors of
+/// every turn start together, the one the route takes).
+fn route_lane(map: &Map, route: &[LaneId], p: Point, yaw_rad: f64) -> Option<LaneId> {
+    if route.is_empty() {
+        return None;
+    }
+    map.nearest_lanes(p, 3.5, 16).into_iter().map(|(id, _)| id).find(|id| {
+        route.contains(id) && {
+            let c = &map.lane(*id).centerline;
+            let heading = c
+                .windows(2)
+                .map(|w| (scenarios::geometry::point_segment_distance(p, w[0], w[1]).0, (w[1] - w[0]).heading()))
+                .min_by(|a, b| a.0.total_cmp(&b.0))
+                .map_or(yaw_rad, |(_, h)| h);
+            wrap_angle(heading - yaw_rad).abs() < std::f64::consts::FRAC_PI_4
+        }
+    })
+}
+
+/// Where the route leaves `lane` for a neighbour (a lane change), or continues from a
+/// neighbour's successor, the neighbour to drive on now; else `lane`.
+fn lane_change_target(map: &Map, route: &[LaneId], lane: LaneId) -> LaneId {
+    let Some(at) = route.iter().position(|l| *l == lane) else { return lane };
+    let Some(&next) = route.get(at + 1) else { return lane };
+    let here = map.lane(lane);
+    if here.successors.contains(&next) {
+        return lane;
+    }
+    let neighbours = here.left_neighbours.iter().chain(&here.right_neighbours).copied();
+    neighbours
+        .clone()
+        .find(|n| *n == next)
+        .or_else(|| neighbours.clone().find(|n| map.lane(*n).successors.contains(&next)))
+        .unwrap_or(lane)
+}
+
+/// The centerline from `lane` onwards for about `horizon` metres past `from`, with the lanes it
+/// passes through: at each lane end the successor the route takes after it, else the
+/// straightest.
+fn path_ahead(map: &Map, lane: LaneId, route: &[LaneId], from: Point, horizon: f64) -> (Path, Vec<LaneId>) {
     let mut pts: Vec<Point> = map.lane(lane).centerline.clone();
     let mut lanes = vec![lane];
     let first = Path::new(pts.clone());
@@ -135,14 +180,18 @@ fn path_ahead(map: &Map, lane: LaneId, from: Point, horizon: f64) -> (Path, Vec<
     while length < horizon && lanes.len() < 6 {
         let here = &map.lane(cur).centerline;
         let h = (here[here.len() - 1] - here[here.len() - 2]).heading();
-        let next = map.lane(cur).successors.iter().copied().min_by(|a, b| {
+        let on_route = route
+            .iter()
+            .position(|l| *l == cur)
+            .and_then(|at| route[at + 1..].iter().take(2).copied().find(|r| map.lane(cur).successors.contains(r)));
+        let straightest = map.lane(cur).successors.iter().copied().min_by(|a, b| {
             let turn = |id: &LaneId| {
                 let c = &map.lane(*id).centerline;
                 wrap_angle((c[c.len() - 1] - c[c.len() - 2]).heading() - h).abs()
             };
             turn(a).total_cmp(&turn(b)).then(a.cmp(b))
         });
-        let Some(next) = next else { break };
+        let Some(next) = on_route.or(straightest) else { break };
         let c = &map.lane(next).centerline;
         length += Path::new(c.clone()).length();
         pts.extend(c.iter().skip(1).copied());

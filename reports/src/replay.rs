@@ -20,7 +20,7 @@
 //! - `plots/speed_mps`, `plots/accel_mps2`, `plots/d2r_m`: the simulated ego's time series.
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use polars::prelude::*;
 use scenarios::generated::Split;

@@ -369,5 +369,6 @@ pub fn read_scenario(parquet: &Path, map_json: &Path) -> Result<Scene, SceneErro
         map,
         frames,
         columns: Default::default(),
+        route: Default::default(),
     })
 }

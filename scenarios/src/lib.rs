@@ -28,6 +28,7 @@ pub mod lyft;
 pub mod map;
 pub mod model;
 pub mod rng;
+pub mod route;
 pub mod set;
 mod spatial;
 pub mod stats;

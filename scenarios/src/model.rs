@@ -219,6 +219,10 @@ pub struct Scene {
     /// it as `Default::default()`. Derived data: not serialised, not compared.
     #[serde(skip)]
     pub columns: ColumnsCache,
+    /// The route of the logged ego, matched on first use ([`Scene::route`]); start it as
+    /// `Default::default()`. Derived data: not serialised, not compared.
+    #[serde(skip)]
+    pub route: crate::route::RouteCache,
 }
 
 impl Scene {
@@ -249,6 +253,12 @@ impl Scene {
             self.id
         );
         columns
+    }
+
+    /// The ordered lanes the logged ego drives through from its first frame to its last
+    /// ([`crate::route`]), matched on the first call and kept with the scene.
+    pub fn route(&self) -> &[crate::map::LaneId] {
+        self.route.get(self)
     }
 
     /// The ego's footprint at frame `i`.

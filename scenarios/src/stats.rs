@@ -61,6 +61,8 @@ pub struct SceneStats {
     pub map_lanes: (String, usize),
     /// Events in the scene.
     pub events: SceneEvents,
+    /// Logged ego frames that its route explains ([`crate::route::coverage`] × frames).
+    pub route_frames: f64,
     /// SHA-256 of the scene's JSON serialisation.
     pub hash: [u8; 32],
 }
@@ -100,6 +102,11 @@ pub struct SetStats {
     pub scenes_with_close_follower: usize,
     /// Frames, over all scenes, where the logged ego overlaps an agent (0 for a sound log).
     pub log_collisions: usize,
+    /// Route coverage: the share of logged ego frames within 2 m of a lane of the scene's route
+    /// and heading within 30° of it ([`crate::route`]).
+    pub route_coverage: f64,
+    /// The lowest route coverage of a scene.
+    pub route_coverage_min: f64,
     /// SHA-256 over the scene hashes in order: equal sets have equal hashes.
     pub set_hash: String,
 }
@@ -132,6 +139,7 @@ pub fn scene_stats(scene: &Scene) -> SceneStats {
     let dt = scene.dt_s;
     SceneStats {
         id: scene.id.clone(),
+        route_frames: crate::route::coverage(scene, scene.route()) * scene.frames.len() as f64,
         frames: scene.frames.len(),
         agents_total: scene.frames.iter().map(|f| f.agents.len()).sum(),
         ego_speed_sum_mps: scene.frames.iter().map(|f| f.ego.speed_mps).sum(),
@@ -302,6 +310,11 @@ pub fn summarise(set: String, scenes: &[SceneStats]) -> SetStats {
         scenes_with_pedestrian_crossing: count(|s| s.events.pedestrian_crossing),
         scenes_with_close_follower: count(|s| s.events.close_follower),
         log_collisions: scenes.iter().map(|s| s.events.log_collisions).sum(),
+        route_coverage: if frames == 0 { 1.0 } else { per_frame(scenes.iter().map(|s| s.route_frames).sum()) },
+        route_coverage_min: scenes
+            .iter()
+            .map(|s| if s.frames == 0 { 1.0 } else { s.route_frames / s.frames as f64 })
+            .fold(1.0, f64::min),
         set_hash: fold_hashes(&hashes),
     }
 }
@@ -374,6 +387,7 @@ mod tests {
             map: Arc::new(map),
             frames,
             columns: Default::default(),
+            route: Default::default(),
         }
     }
 

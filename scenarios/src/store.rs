@@ -330,6 +330,7 @@ pub fn read_scenes(path: &Path, mut visit: impl FnMut(Scene) -> Result<(), Scene
             map,
             frames,
             columns: Default::default(),
+            route: Default::default(),
         })
     };
     for (n, msg) in stream.enumerate() {

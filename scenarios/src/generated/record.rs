@@ -87,6 +87,7 @@ pub(crate) fn generate_scene_with_report(split: Split, index: u64) -> Result<(Sc
                 map,
                 frames,
                 columns: Default::default(),
+                route: Default::default(),
             };
             return Ok((scene, GenerationReport { attempts: attempt + 1, ..report }));
         }
@@ -213,6 +214,7 @@ fn run_and_record(
             map: map.clone(),
             frames: scene_frames(&frames, &lights, &ego, c.id),
             columns: Default::default(),
+            route: Default::default(),
         };
         let ev = scene_events(&scene);
         if ev.log_collisions > 0 {

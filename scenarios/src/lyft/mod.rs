@@ -312,6 +312,7 @@ pub fn read_scenes_with_map(
             map: map.clone(),
             frames: out_frames,
             columns: Default::default(),
+            route: Default::default(),
         })?;
     }
     Ok(scenes.len)

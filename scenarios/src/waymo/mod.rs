@@ -261,6 +261,7 @@ pub fn convert(s: &Scenario, file: &str) -> Result<Scene, String> {
         map,
         frames,
         columns: Default::default(),
+        route: Default::default(),
     })
 }
 
