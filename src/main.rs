@@ -486,7 +486,7 @@ fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
     // a file changed under the same name are refused rather than mixed.
     for n in names.iter().filter(|n| n.starts_with(learned::torchscript::PREFIX)) {
         let path = Path::new(&n[learned::torchscript::PREFIX.len()..]);
-        let sha = learned::checkpoint::sha256_file(path)?;
+        let sha = harness::results::file_sha256(path)?;
         let per_seed: serde_json::Map<String, serde_json::Value> =
             seeds.iter().map(|s| (s.to_string(), serde_json::json!({ "module_sha256": sha }))).collect();
         checkpoints.insert(n.clone(), serde_json::Value::Object(per_seed));
@@ -917,7 +917,7 @@ fn score(a: ScoreArgs, cache: PathBuf) -> Result<()> {
     // overflow into nonsense.
     const FARTHEST_M: f64 = 100_000.0;
     for (i, f) in scene.frames.iter().enumerate() {
-        let d = (t.x[i] - f.ego.position.x).hypot(t.y[i] - f.ego.position.y);
+        let d = scenarios::Point::new(t.x[i], t.y[i]).distance(f.ego.position);
         if !(d <= FARTHEST_M) {
             bail!(
                 "{}: pose {i} is {d:.3e} m from the logged ego of scene {} (at most {FARTHEST_M} m): poses must be in \

@@ -90,9 +90,11 @@ pub struct RunLock {
     key: PathBuf,
 }
 
-fn held_locks() -> &'static std::sync::Mutex<std::collections::HashMap<PathBuf, (std::fs::File, usize)>> {
-    static HELD: std::sync::OnceLock<std::sync::Mutex<std::collections::HashMap<PathBuf, (std::fs::File, usize)>>> =
-        std::sync::OnceLock::new();
+/// The run directories this process holds locked: each one's open lock file and its holders.
+type HeldLocks = std::sync::Mutex<std::collections::HashMap<PathBuf, (std::fs::File, usize)>>;
+
+fn held_locks() -> &'static HeldLocks {
+    static HELD: std::sync::OnceLock<HeldLocks> = std::sync::OnceLock::new();
     HELD.get_or_init(Default::default)
 }
 
@@ -168,6 +170,12 @@ pub enum UnitStatus {
     Resumed,
 }
 
+/// The manifest's `planner_files`: each planner's name and the key of its files
+/// ([`results::file_key`]).
+fn planner_files(planners: &[String]) -> Value {
+    Value::Object(planners.iter().map(|p| (p.clone(), json!(results::file_key(p)))).collect())
+}
+
 fn manifest_json(spec: &RunSpec<'_>) -> Value {
     json!({
         "bench_version": env!("CARGO_PKG_VERSION"),
@@ -182,7 +190,7 @@ fn manifest_json(spec: &RunSpec<'_>) -> Value {
         },
         "scene_block": spec.scene_block,
         "planners": spec.planners,
-        "planner_files": spec.planners.iter().map(|p| (p.clone(), json!(results::file_key(p)))).collect::<serde_json::Map<_, _>>(),
+        "planner_files": planner_files(spec.planners),
         "seeds": spec.seeds,
         "shard": spec.shard.map(|s| json!({ "index": s.index, "count": s.count })),
         "checkpoints": spec.checkpoints,
@@ -192,12 +200,13 @@ fn manifest_json(spec: &RunSpec<'_>) -> Value {
 /// Manifest keys that must agree for two runs to share a directory or be merged.
 const SAME_RUN_KEYS: [&str; 3] = ["scenes", "simulator", "scene_block"];
 
-fn check_manifest(spec: &RunSpec<'_>) -> Result<(), RunError> {
-    let path = spec.dir.join("manifest.json");
-    let Ok(text) = std::fs::read_to_string(&path) else { return Ok(()) };
+/// Checks that the run directory's manifest at `path`, if there is one, describes the same run as
+/// `new` (this run's manifest), and returns it.
+fn check_manifest(path: &Path, new: &Value) -> Result<Option<Value>, RunError> {
+    let path = path.to_path_buf();
+    let Ok(text) = std::fs::read_to_string(&path) else { return Ok(None) };
     let old: Value = serde_json::from_str(&text)
         .map_err(|e| RunError::Mismatch { path: path.clone(), what: format!("unreadable manifest: {e}") })?;
-    let new = manifest_json(spec);
     for key in SAME_RUN_KEYS {
         if old[key] != new[key] {
             return Err(RunError::Mismatch {
@@ -239,7 +248,7 @@ fn check_manifest(spec: &RunSpec<'_>) -> Result<(), RunError> {
             }
         }
     }
-    Ok(())
+    Ok(Some(old))
 }
 
 fn write_json(path: &Path, v: &Value) -> Result<(), RunError> {
@@ -270,6 +279,13 @@ impl Checksums {
         let sha = results::file_sha256(path)?;
         self.0.insert(Checksums::key(dir, path), Value::String(sha));
         Ok(())
+    }
+
+    /// Records the checksums of a unit's (scenes, frames) files, as [`results::block_files`] and
+    /// [`results::unit_files`] name them.
+    pub fn record_files(&mut self, dir: &Path, (scenes, frames): &(PathBuf, PathBuf)) -> Result<(), ResultsError> {
+        self.record(dir, frames)?;
+        self.record(dir, scenes)
     }
 
     /// Checks that `path` is the file that was written: an error names the file and says why not.
@@ -369,15 +385,10 @@ pub fn run(
     // written or simulated.
     let mut planners: Vec<Box<dyn Planner>> = spec.planners.iter().map(|n| make(n)).collect::<Result<_, _>>()?;
     let _lock = RunLock::acquire(spec.dir)?;
-    check_manifest(spec)?;
     let manifest_path = spec.dir.join("manifest.json");
-    // The checksums of the files already in the directory carry over to the new manifest.
-    let mut sums = std::fs::read_to_string(&manifest_path)
-        .ok()
-        .and_then(|t| serde_json::from_str::<Value>(&t).ok())
-        .map(|m| Checksums::of(&m))
-        .unwrap_or_default();
     let mut manifest = manifest_json(spec);
+    // The checksums of the files already in the directory carry over to the new manifest.
+    let mut sums = check_manifest(&manifest_path, &manifest)?.map(|old| Checksums::of(&old)).unwrap_or_default();
     let write_manifest = |manifest: &mut Value, sums: &Checksums| {
         manifest["checksums"] = sums.clone().into_value();
         write_json(&manifest_path, manifest)
@@ -395,9 +406,7 @@ pub fn run(
             let indexed: Vec<(usize, &Scene)> = (block.first..block.end).map(|i| (i, &spec.scenes[i])).collect();
             let runs = simulate(planners[k].as_mut(), &indexed, seed, &spec.config, |n| progress(done + n));
             results::write_block(spec.dir, &name, seed, block, &runs)?;
-            let (scenes_file, frames_file) = results::block_files(spec.dir, &name, seed, block);
-            sums.record(spec.dir, &frames_file)?;
-            sums.record(spec.dir, &scenes_file)?;
+            sums.record_files(spec.dir, &results::block_files(spec.dir, &name, seed, block))?;
             write_manifest(&mut manifest, &sums)?;
         }
         present.insert((name.clone(), seed, block));
@@ -415,9 +424,7 @@ pub fn run(
             };
             if blocks.iter().all(have) {
                 results::assemble_unit(spec.dir, name, seed, &blocks)?;
-                let (scenes_file, frames_file) = results::unit_files(spec.dir, name, seed);
-                sums.record(spec.dir, &frames_file)?;
-                sums.record(spec.dir, &scenes_file)?;
+                sums.record_files(spec.dir, &results::unit_files(spec.dir, name, seed))?;
             } else {
                 complete = false;
             }
@@ -496,13 +503,11 @@ pub fn merge(inputs: &[PathBuf], out: &Path, command: Vec<String>) -> Result<Val
     }
     let mut manifest = base.clone();
     manifest["planners"] = json!(planners);
-    manifest["planner_files"] =
-        planners.iter().map(|p| (p.clone(), json!(results::file_key(p)))).collect::<serde_json::Map<_, _>>().into();
+    manifest["planner_files"] = planner_files(&planners);
     manifest["seeds"] = json!(seeds);
     manifest["shard"] = Value::Null;
     manifest["command"] = json!(command);
     manifest["merged_from"] = json!(inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>());
-    write_json(&out.join("manifest.json"), &manifest)?;
     let count = base["scenes"]["count"].as_u64().unwrap_or(0) as usize;
     let size = base["scene_block"].as_u64().unwrap_or(shard::DEFAULT_SCENE_BLOCK as u64) as usize;
     let blocks = shard::blocks(count, size);
@@ -513,9 +518,7 @@ pub fn merge(inputs: &[PathBuf], out: &Path, command: Vec<String>) -> Result<Val
                 blocks.iter().copied().filter(|b| !results::block_files(out, name, seed, *b).0.exists()).collect();
             if lacking.is_empty() {
                 results::assemble_unit(out, name, seed, &blocks)?;
-                let (scenes_file, frames_file) = results::unit_files(out, name, seed);
-                sums.record(out, &frames_file)?;
-                sums.record(out, &scenes_file)?;
+                sums.record_files(out, &results::unit_files(out, name, seed))?;
             } else {
                 missing.extend(lacking.iter().map(|b| format!("{name} seed {seed} scenes {}-{}", b.first, b.end)));
             }

@@ -18,6 +18,13 @@ pub struct EgoPose {
     pub speed_mps: f64,
 }
 
+impl From<&scenarios::EgoState> for EgoPose {
+    /// The logged ego of a frame as a pose of the simulator.
+    fn from(e: &scenarios::EgoState) -> Self {
+        EgoPose { position: e.position, yaw_rad: e.yaw_rad, speed_mps: e.speed_mps }
+    }
+}
+
 /// A control for one step: how fast to turn and how hard to accelerate.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Action {

@@ -280,11 +280,7 @@ pub fn score(log: &Scene, sim: &[EgoPose]) -> (Vec<FrameMetrics>, SceneMetrics) 
 
 /// The logged ego of `scene` as simulated poses (what log replay produces).
 pub fn logged_poses(scene: &Scene) -> Vec<EgoPose> {
-    scene
-        .frames
-        .iter()
-        .map(|f| EgoPose { position: f.ego.position, yaw_rad: f.ego.yaw_rad, speed_mps: f.ego.speed_mps })
-        .collect()
+    scene.frames.iter().map(|f| EgoPose::from(&f.ego)).collect()
 }
 
 #[cfg(test)]

@@ -35,11 +35,7 @@ pub struct SceneInfo {
 impl SceneInfo {
     /// The information of `scene`, route and goal included.
     pub fn of(scene: &Scene) -> Self {
-        let goal = scene.frames.last().map(|f| EgoPose {
-            position: f.ego.position,
-            yaw_rad: f.ego.yaw_rad,
-            speed_mps: f.ego.speed_mps,
-        });
+        let goal = scene.frames.last().map(|f| EgoPose::from(&f.ego));
         SceneInfo {
             id: scene.id.clone(),
             dt_s: scene.dt_s,
@@ -137,8 +133,7 @@ impl<'a> EgoView<'a> {
     /// The goal: the logged ego's last pose (position, heading, speed); `None` where the run
     /// hides the route.
     pub fn goal(&self) -> Option<EgoPose> {
-        let last = self.scene.frames.last().filter(|_| self.route_shown)?;
-        Some(EgoPose { position: last.ego.position, yaw_rad: last.ego.yaw_rad, speed_mps: last.ego.speed_mps })
+        self.scene.frames.last().filter(|_| self.route_shown).map(|last| EgoPose::from(&last.ego))
     }
     /// Position of the scene in the batch given to [`Planner::reset`].
     pub fn slot(&self) -> usize {

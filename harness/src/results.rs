@@ -111,7 +111,7 @@ pub fn file_sha256(path: &Path) -> Result<String, ResultsError> {
 }
 
 /// Reads a parquet file whole. A damaged file is an error naming it: polars' own panics on some
-/// damaged footers are caught here, so no bit flip can end the process.
+/// damaged footers are caught ([`scenarios::parquet`]), so no bit flip can end the process.
 pub fn read_parquet(path: &Path) -> Result<DataFrame, ResultsError> {
     read_parquet_columns(path, None)
 }
@@ -119,18 +119,7 @@ pub fn read_parquet(path: &Path) -> Result<DataFrame, ResultsError> {
 /// [`read_parquet`] of the columns named (all with `None`).
 pub fn read_parquet_columns(path: &Path, columns: Option<&[&str]>) -> Result<DataFrame, ResultsError> {
     let f = File::open(path).map_err(|source| ResultsError::Io { path: path.to_path_buf(), source })?;
-    let invalid = |what: String| ResultsError::Invalid { path: path.to_path_buf(), what };
-    let read =
-        || ParquetReader::new(f).with_columns(columns.map(|c| c.iter().map(|n| n.to_string()).collect())).finish();
-    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(read)) {
-        Ok(Ok(df)) => Ok(df),
-        Ok(Err(e)) => Err(invalid(format!("not a readable parquet file: {e}"))),
-        Err(_) => Err(invalid("not a readable parquet file (its metadata is damaged)".into())),
-    }
-}
-
-fn read_frame(path: &Path) -> Result<DataFrame, ResultsError> {
-    read_parquet(path)
+    scenarios::parquet::read(f, columns).map_err(|what| ResultsError::Invalid { path: path.to_path_buf(), what })
 }
 
 /// Writes the (planner, seed) unit files by concatenating its block files in order (frames first,
@@ -142,7 +131,7 @@ pub fn assemble_unit(dir: &Path, planner: &str, seed: u64, blocks: &[Block]) -> 
         for b in blocks {
             let files = block_files(dir, planner, seed, *b);
             let path = if k == 0 { files.0 } else { files.1 };
-            let df = read_frame(&path)?;
+            let df = read_parquet(&path)?;
             match out.as_mut() {
                 None => out = Some(df),
                 Some(acc) => {

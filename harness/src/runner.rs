@@ -97,9 +97,8 @@ pub fn simulate(
     let mut poses: Vec<Vec<EgoPose>> = scenes
         .iter()
         .map(|(_, s)| {
-            let e = &s.frames[0].ego;
             let mut poses = Vec::with_capacity(s.frames.len());
-            poses.push(EgoPose { position: e.position, yaw_rad: e.yaw_rad, speed_mps: e.speed_mps });
+            poses.push(EgoPose::from(&s.frames[0].ego));
             poses
         })
         .collect();
@@ -142,8 +141,7 @@ pub fn simulate(
             Ok(plans) => {
                 for (&k, plan) in active.iter().zip(&plans) {
                     let s = scenes[k].1;
-                    let e = &s.frames[t + 1].ego;
-                    let log_next = EgoPose { position: e.position, yaw_rad: e.yaw_rad, speed_mps: e.speed_mps };
+                    let log_next = EgoPose::from(&s.frames[t + 1].ego);
                     match apply_plan(plan, poses[k][t], log_next, &config.limits, s.dt_s) {
                         Ok(next) => poses[k].push(next),
                         Err(reason) => errors[k] = Some(format!("frame {t}: {reason}")),

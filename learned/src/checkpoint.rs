@@ -75,9 +75,7 @@ pub fn paths(dir: &Path, planner: &str, profile: &str, seed: u64) -> (PathBuf, P
     (dir.join(format!("{s}.safetensors")), dir.join(format!("{s}.json")))
 }
 
-/// The SHA-256 of a file's bytes, as lowercase hex: the identity of weights and of TorchScript
-/// modules in manifests.
-pub fn sha256_file(path: &Path) -> Result<String, TrainError> {
+fn sha256_file(path: &Path) -> Result<String, TrainError> {
     let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, e))?;
     Ok(Sha256::digest(&bytes).iter().map(|b| format!("{b:02x}")).collect())
 }

@@ -22,10 +22,7 @@ fn smoke() -> (Profile, TrainingData) {
 }
 
 fn logged(s: &Scene, upto: usize) -> Vec<EgoPose> {
-    s.frames[..=upto]
-        .iter()
-        .map(|f| EgoPose { position: f.ego.position, yaw_rad: f.ego.yaw_rad, speed_mps: f.ego.speed_mps })
-        .collect()
+    s.frames[..=upto].iter().map(|f| EgoPose::from(&f.ego)).collect()
 }
 
 #[test]

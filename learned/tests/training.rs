@@ -71,11 +71,7 @@ fn bc_perturb_smoke_trains_plans_and_exports_to_torchscript() {
     // Same views, same plans (compared frame by frame: in closed loop a last-bit difference
     // would grow along the rollout).
     let s = &scenes[0];
-    let history: Vec<EgoPose> = s
-        .frames
-        .iter()
-        .map(|f| EgoPose { position: f.ego.position, yaw_rad: f.ego.yaw_rad, speed_mps: f.ego.speed_mps })
-        .collect();
+    let history: Vec<EgoPose> = s.frames.iter().map(|f| EgoPose::from(&f.ego)).collect();
     planner.reset(&[], 0).unwrap();
     for t in [0, 7, 60, 200] {
         let views: Vec<EgoView<'_>> = (0..3).map(|k| EgoView::new(s, k, t, &history[..=t])).collect();
@@ -131,10 +127,7 @@ fn bptt_smoke_trains_and_plans_one_bounded_step() {
 
 /// The logged ego history of `s` up to frame 5, for views at frame 5.
 fn view_inputs(s: &Scene) -> Vec<EgoPose> {
-    s.frames[..=5]
-        .iter()
-        .map(|f| EgoPose { position: f.ego.position, yaw_rad: f.ego.yaw_rad, speed_mps: f.ego.speed_mps })
-        .collect()
+    s.frames[..=5].iter().map(|f| EgoPose::from(&f.ego)).collect()
 }
 
 #[test]

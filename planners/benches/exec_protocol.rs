@@ -16,15 +16,8 @@ fn bench(c: &mut Criterion) {
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/exec_planner.py");
     let scenes = scenarios::set::generate_range(Split::Heldout, 0, 100).unwrap();
     let frame = 10;
-    let histories: Vec<Vec<EgoPose>> = scenes
-        .iter()
-        .map(|s| {
-            s.frames[..=frame]
-                .iter()
-                .map(|f| EgoPose { position: f.ego.position, yaw_rad: f.ego.yaw_rad, speed_mps: f.ego.speed_mps })
-                .collect()
-        })
-        .collect();
+    let histories: Vec<Vec<EgoPose>> =
+        scenes.iter().map(|s| s.frames[..=frame].iter().map(|f| EgoPose::from(&f.ego)).collect()).collect();
     let infos: Vec<SceneInfo> = scenes.iter().map(SceneInfo::of).collect();
     let mut group = c.benchmark_group("exec_protocol_batch100");
     group.measurement_time(Duration::from_secs(8));

@@ -502,10 +502,9 @@ fn read_loop(stdout: std::process::ChildStdout, tx: Sender<Result<Vec<u8>, Strin
     }
     loop {
         let frame = match framing {
-            Framing::Jsonl => match read_line_capped(&mut r, MAX_MESSAGE_BYTES) {
-                Ok(None) => return,
-                Ok(Some(line)) => Ok(line),
-                Err(e) => Err(e),
+            Framing::Jsonl => match read_line_capped(&mut r, MAX_MESSAGE_BYTES).transpose() {
+                None => return,
+                Some(line) => line,
             },
             Framing::Msgpack => {
                 let mut len = [0u8; 4];

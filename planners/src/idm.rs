@@ -139,15 +139,8 @@ fn route_lane(map: &Map, route: &[LaneId], p: Point, yaw_rad: f64) -> Option<Lan
         return None;
     }
     map.nearest_lanes(p, 3.5, 16).into_iter().map(|(id, _)| id).find(|id| {
-        route.contains(id) && {
-            let c = &map.lane(*id).centerline;
-            let heading = c
-                .windows(2)
-                .map(|w| (scenarios::geometry::point_segment_distance(p, w[0], w[1]).0, (w[1] - w[0]).heading()))
-                .min_by(|a, b| a.0.total_cmp(&b.0))
-                .map_or(yaw_rad, |(_, h)| h);
-            wrap_angle(heading - yaw_rad).abs() < std::f64::consts::FRAC_PI_4
-        }
+        route.contains(id)
+            && wrap_angle(map.nearest_on_lane(*id, p).heading_rad - yaw_rad).abs() < std::f64::consts::FRAC_PI_4
     })
 }
 

@@ -83,11 +83,12 @@ pub fn worst_units(dir: &Path, k: usize) -> Result<Vec<WorstUnit>, ReportError> 
     let manifest = harness::experiment::read_manifest(dir).map_err(|e| ReportError::Run(e.to_string()))?;
     let (planners, seeds) =
         harness::experiment::manifest_units(&manifest, dir).map_err(|e| ReportError::Run(e.to_string()))?;
+    let sums = harness::experiment::Checksums::of(&manifest);
     let mut all = Vec::new();
     for (p_order, planner) in planners.iter().enumerate() {
         for &seed in &seeds {
             let (path, _) = harness::results::unit_files(dir, planner, seed);
-            harness::experiment::verify_result_file(dir, &path).map_err(|e| ReportError::Run(e.to_string()))?;
+            sums.verify(dir, &path).map_err(|e| ReportError::Run(e.to_string()))?;
             let rows = harness::results::read_scenes(&path).map_err(|e| ReportError::Run(e.to_string()))?;
             for r in rows {
                 let m = &r.metrics;

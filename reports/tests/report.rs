@@ -108,24 +108,9 @@ impl harness::Planner for Broken {
 
 #[test]
 fn a_planner_that_fails_every_scene_is_marked_never_bold_and_has_no_metrics() {
-    use harness::experiment::{run, RunSpec};
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
-    let scenes = scenarios::SceneSet::generated(scenarios::generated::Split::Heldout, Some(3)).load_all().unwrap();
     let names = vec!["idm".to_string(), "broken".to_string()];
-    let spec = RunSpec {
-        dir,
-        set_name: "heldout".into(),
-        set_hash: scenarios::stats::set_hash(&scenes),
-        scenes: &scenes,
-        planners: &names,
-        seeds: &[0, 1],
-        config: harness::runner::SimConfig::default(),
-        command: vec!["test".into()],
-        scene_block: harness::shard::DEFAULT_SCENE_BLOCK,
-        shard: None,
-        checkpoints: Value::Null,
-    };
     let make = |n: &str| -> Result<Box<dyn harness::Planner>, harness::PlannerError> {
         if n == "broken" {
             Ok(Box::new(Broken))
@@ -133,7 +118,7 @@ fn a_planner_that_fails_every_scene_is_marked_never_bold_and_has_no_metrics() {
             planners::create(n)
         }
     };
-    run(&spec, &make, |_, _, _| {}, |_| {}).unwrap().unwrap();
+    common::run_heldout(dir, 3, &[0, 1], &names, &make);
     reports::report(dir).unwrap();
     let agg = reports::aggregate::aggregate(dir).unwrap();
     let stat = |p: &str, k: &str| agg.get(p, k).unwrap().clone();

@@ -285,11 +285,7 @@ impl<'a> Columns<'a> {
 pub fn read_scenario(parquet: &Path, map_json: &Path) -> Result<Scene, SceneError> {
     let map = Arc::new(Map::new(read_map(map_json)?));
     let file = std::fs::File::open(parquet).map_err(io(parquet))?;
-    // polars panics on some damaged footers instead of returning an error: caught, it is one.
-    let df = match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| ParquetReader::new(file).finish())) {
-        Ok(read) => read.map_err(|e| corrupt(parquet, format!("not a readable parquet file: {e}")))?,
-        Err(_) => return Err(corrupt(parquet, "not a readable parquet file (its metadata is damaged)")),
-    };
+    let df = crate::parquet::read(file, None).map_err(|e| corrupt(parquet, e))?;
     let cols = Columns { df: &df, path: parquet };
     let track = cols.str("track_id")?;
     let object_type = cols.str("object_type")?;

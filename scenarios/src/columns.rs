@@ -7,8 +7,6 @@
 //! of their ids), so per-track bookkeeping is an array index instead of a search. The columns
 //! are derived from the frames and built once per scene, on first use ([`crate::Scene::agent_columns`]).
 
-use std::sync::OnceLock;
-
 use crate::model::{AgentState, Frame};
 
 /// The agents of every frame of one scene, by column; row `r` of frame `t` is
@@ -116,28 +114,15 @@ pub fn half_sides(a: &AgentState) -> f64 {
     0.5 * (a.extent.length_m.abs() + a.extent.width_m.abs())
 }
 
-/// A scene's [`AgentColumns`], built on first use. Derived data: it is not serialised, every
-/// cache compares equal, and a clone starts empty (so a clone that is then edited never carries
-/// columns of the frames it had before).
-#[derive(Debug, Default)]
-pub struct ColumnsCache(OnceLock<AgentColumns>);
+/// A scene's [`AgentColumns`], built on first use ([`crate::model::Derived`]: not serialised,
+/// not compared, and a clone starts empty, so a clone that is then edited never carries columns
+/// of the frames it had before).
+pub type ColumnsCache = crate::model::Derived<AgentColumns>;
 
 impl ColumnsCache {
     /// The columns of `frames`, built now if they were not yet.
     pub fn get(&self, frames: &[Frame]) -> &AgentColumns {
-        self.0.get_or_init(|| AgentColumns::new(frames.iter().map(|f| f.agents.as_slice())))
-    }
-}
-
-impl Clone for ColumnsCache {
-    fn clone(&self) -> Self {
-        ColumnsCache::default()
-    }
-}
-
-impl PartialEq for ColumnsCache {
-    fn eq(&self, _: &Self) -> bool {
-        true
+        self.get_or_init(|| AgentColumns::new(frames.iter().map(|f| f.agents.as_slice())))
     }
 }
 

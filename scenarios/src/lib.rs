@@ -27,6 +27,7 @@ pub mod geometry;
 pub mod lyft;
 pub mod map;
 pub mod model;
+pub mod parquet;
 pub mod rng;
 pub mod route;
 pub mod set;
@@ -38,7 +39,7 @@ pub mod waymo;
 use std::path::PathBuf;
 
 pub use geometry::{OrientedBox, Point};
-pub use map::{Crosswalk, Lane, LaneId, Map, MapData, Neighbourhood, StopLine, TrafficControl};
+pub use map::{Crosswalk, Lane, LaneId, LanePoint, Map, MapData, Neighbourhood, StopLine, TrafficControl};
 pub use model::{AgentKind, AgentState, EgoState, Extent, Frame, LaneLight, LightState, Scene, SceneOrigin};
 pub use set::SceneSet;
 

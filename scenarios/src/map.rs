@@ -303,17 +303,28 @@ impl Map {
     /// whose direction at its nearest point is within 45° of the heading.
     pub fn aligned_lane(&self, p: Point, yaw_rad: f64, radius_m: f64) -> Option<LaneId> {
         self.nearest_lanes(p, radius_m, 8).into_iter().map(|(id, _)| id).find(|id| {
-            let pts = &self.lane(*id).centerline;
-            let (mut best, mut heading) = (f64::INFINITY, 0.0);
-            for w in pts.windows(2) {
-                let (d, _) = point_segment_distance(p, w[0], w[1]);
-                if d < best {
-                    best = d;
-                    heading = (w[1] - w[0]).heading();
-                }
-            }
-            wrap_angle(heading - yaw_rad).abs() < std::f64::consts::FRAC_PI_4
+            wrap_angle(self.nearest_on_lane(*id, p).heading_rad - yaw_rad).abs() < std::f64::consts::FRAC_PI_4
         })
+    }
+
+    /// Where `p` falls on lane `id`: the nearest point of its centerline (the first nearest
+    /// segment where several are as near), the direction there, and how far from the lane's end.
+    pub fn nearest_on_lane(&self, id: LaneId, p: Point) -> LanePoint {
+        let pts = &self.lane(id).centerline;
+        let mut best = LanePoint { distance_m: f64::INFINITY, heading_rad: 0.0, to_end_m: 0.0 };
+        let (mut along, mut best_along) = (0.0, 0.0);
+        for w in pts.windows(2) {
+            let len = w[0].distance(w[1]);
+            let (d, t) = point_segment_distance(p, w[0], w[1]);
+            if d < best.distance_m {
+                best.distance_m = d;
+                best.heading_rad = (w[1] - w[0]).heading();
+                best_along = along + t * len;
+            }
+            along += len;
+        }
+        best.to_end_m = along - best_along;
+        best
     }
 
     /// The crosswalk that contains `p`, if any (the first in map order where several do).
@@ -383,6 +394,17 @@ pub struct Neighbourhood {
     found_lanes: Vec<(LaneId, f64)>,
     /// The last answer of [`Map::nearest_crosswalks_near`], kept for its memory.
     found_crosswalks: Vec<(usize, f64)>,
+}
+
+/// Where a point falls on a lane ([`Map::nearest_on_lane`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LanePoint {
+    /// Distance to the centerline, m.
+    pub distance_m: f64,
+    /// Direction of the centerline at its nearest point, rad.
+    pub heading_rad: f64,
+    /// Length of centerline from that point to the lane's end, m.
+    pub to_end_m: f64,
 }
 
 /// A bare lane along `pts` (boundaries on the centerline, no topology) for tests.

@@ -196,6 +196,37 @@ pub enum SceneOrigin {
     },
 }
 
+/// Data derived from a scene, made on first use and kept with it ([`Scene::columns`],
+/// [`Scene::route`]): not serialised, every one compares equal, and a clone starts empty (a clone
+/// may be edited, and must not carry what was derived from the data it had before).
+#[derive(Debug)]
+pub struct Derived<T>(std::sync::OnceLock<T>);
+
+impl<T> Derived<T> {
+    /// The value, made by `make` now if it was not yet.
+    pub fn get_or_init(&self, make: impl FnOnce() -> T) -> &T {
+        self.0.get_or_init(make)
+    }
+}
+
+impl<T> Default for Derived<T> {
+    fn default() -> Self {
+        Derived(std::sync::OnceLock::new())
+    }
+}
+
+impl<T> Clone for Derived<T> {
+    fn clone(&self) -> Self {
+        Derived::default()
+    }
+}
+
+impl<T> PartialEq for Derived<T> {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
 /// A scene: frames at a fixed step over one map, with the logged ego and its size.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Scene {

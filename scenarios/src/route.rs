@@ -16,8 +16,8 @@
 //! The same function serves every source (generated scenes, Lyft, Waymo, Argoverse 2), so a route
 //! always means the same thing; [`coverage`] says how well a route explains its log.
 
-use crate::geometry::{point_segment_distance, wrap_angle, Point};
-use crate::map::{LaneId, Map};
+use crate::geometry::{wrap_angle, Point};
+use crate::map::{LaneId, LanePoint, Map};
 use crate::model::Scene;
 
 /// Farthest a logged ego position may be from a lane's centerline for it to be on the lane, m.
@@ -29,34 +29,9 @@ const ALIGNED_RAD: f64 = std::f64::consts::FRAC_PI_4;
 /// A lane within this much of its end (m) is left for the next one.
 const END_MARGIN_M: f64 = 0.5;
 
-/// Where a point lies relative to a lane: distance to the centerline, the heading of the nearest
-/// segment, and how far along and how far from the end that nearest point is.
-#[derive(Clone, Copy, Debug)]
-struct OnLane {
-    distance_m: f64,
-    heading_rad: f64,
-    to_end_m: f64,
-}
-
-fn on_lane(map: &Map, id: LaneId, p: Point) -> OnLane {
-    let pts = &map.lane(id).centerline;
-    let mut best = OnLane { distance_m: f64::INFINITY, heading_rad: 0.0, to_end_m: 0.0 };
-    let mut along = 0.0;
-    let total: f64 = pts.windows(2).map(|w| w[0].distance(w[1])).sum();
-    for w in pts.windows(2) {
-        let len = w[0].distance(w[1]);
-        let (d, t) = point_segment_distance(p, w[0], w[1]);
-        if d < best.distance_m {
-            best = OnLane { distance_m: d, heading_rad: (w[1] - w[0]).heading(), to_end_m: total - (along + t * len) };
-        }
-        along += len;
-    }
-    best
-}
-
 /// Whether a vehicle at `p` heading `yaw_rad` is on lane `id` (within `radius_m`, aligned).
-fn is_on(map: &Map, id: LaneId, p: Point, yaw_rad: f64, radius_m: f64) -> Option<OnLane> {
-    let o = on_lane(map, id, p);
+fn is_on(map: &Map, id: LaneId, p: Point, yaw_rad: f64, radius_m: f64) -> Option<LanePoint> {
+    let o = map.nearest_on_lane(id, p);
     (o.distance_m <= radius_m && wrap_angle(o.heading_rad - yaw_rad).abs() < ALIGNED_RAD).then_some(o)
 }
 
@@ -68,7 +43,7 @@ fn follow_score(map: &Map, id: LaneId, ahead: &[Point]) -> f64 {
     }
     let lanes: Vec<LaneId> = std::iter::once(id).chain(map.lane(id).successors.iter().copied()).collect();
     let cap = 2.0 * MATCH_RADIUS_M;
-    ahead.iter().map(|&p| lanes.iter().map(|&l| on_lane(map, l, p).distance_m).fold(cap, f64::min)).sum::<f64>()
+    ahead.iter().map(|&p| lanes.iter().map(|&l| map.nearest_on_lane(l, p).distance_m).fold(cap, f64::min)).sum::<f64>()
         / ahead.len() as f64
 }
 
@@ -83,7 +58,7 @@ pub fn match_path(map: &Map, poses: &[(Point, f64)]) -> Vec<LaneId> {
                 continue;
             }
         }
-        let candidates: Vec<(LaneId, OnLane)> = map
+        let candidates: Vec<(LaneId, LanePoint)> = map
             .nearest_lanes(p, MATCH_RADIUS_M, 16)
             .into_iter()
             .filter_map(|(id, _)| is_on(map, id, p, yaw, MATCH_RADIUS_M).map(|o| (id, o)))
@@ -157,7 +132,7 @@ pub fn coverage(scene: &Scene, route: &[LaneId]) -> f64 {
         .iter()
         .filter(|f| {
             route.iter().any(|&id| {
-                let o = on_lane(&scene.map, id, f.ego.position);
+                let o = scene.map.nearest_on_lane(id, f.ego.position);
                 o.distance_m <= COVERAGE_RADIUS_M
                     && wrap_angle(o.heading_rad - f.ego.yaw_rad).abs() <= COVERAGE_HEADING_RAD
             })
@@ -166,27 +141,15 @@ pub fn coverage(scene: &Scene, route: &[LaneId]) -> f64 {
     covered as f64 / scene.frames.len() as f64
 }
 
-/// A scene's route, matched on first use and kept with the scene ([`Scene::route`]). Derived
-/// data: not serialised, not compared (so the scene hash and the scene store do not change).
-#[derive(Debug, Default)]
-pub struct RouteCache(std::sync::OnceLock<Vec<LaneId>>);
+/// A scene's route, matched on first use and kept with the scene ([`Scene::route`];
+/// [`crate::model::Derived`]: not serialised, not compared, so the scene hash and the scene store
+/// do not change).
+pub type RouteCache = crate::model::Derived<Vec<LaneId>>;
 
 impl RouteCache {
     /// The route of `scene`, matched now if it was not yet.
     pub fn get(&self, scene: &Scene) -> &[LaneId] {
-        self.0.get_or_init(|| route_of(scene))
-    }
-}
-
-impl Clone for RouteCache {
-    fn clone(&self) -> Self {
-        RouteCache::default()
-    }
-}
-
-impl PartialEq for RouteCache {
-    fn eq(&self, _: &Self) -> bool {
-        true
+        self.get_or_init(|| route_of(scene))
     }
 }
 

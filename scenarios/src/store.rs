@@ -97,8 +97,7 @@ fn corrupt(path: &Path, what: impl Into<String>) -> SceneError {
 /// Writes scenes to an MCAP file, atomically (the file appears only when finished).
 pub struct SceneWriter {
     path: PathBuf,
-    tmp: PathBuf,
-    /// Removes the temporary file unless `finish` moved it into place.
+    /// The temporary file written (removed unless `finish` moved it into place).
     guard: crate::atomic::TempFile,
     writer: mcap::Writer<BufWriter<File>>,
     channels: [u16; 3],
@@ -134,15 +133,7 @@ impl SceneWriter {
             let sid = writer.add_schema(name, "jsonschema", schema.as_bytes()).map_err(mcap_err)?;
             channels[k] = writer.add_channel(sid, topic, "json", &BTreeMap::new()).map_err(mcap_err)?;
         }
-        Ok(SceneWriter {
-            path: path.to_path_buf(),
-            tmp,
-            guard,
-            writer,
-            channels,
-            maps_written: HashSet::new(),
-            scenes: 0,
-        })
+        Ok(SceneWriter { path: path.to_path_buf(), guard, writer, channels, maps_written: HashSet::new(), scenes: 0 })
     }
 
     fn put(&mut self, channel: usize, seq: u32, time_ns: u64, data: &[u8]) -> Result<(), SceneError> {
@@ -152,7 +143,9 @@ impl SceneWriter {
             log_time: time_ns,
             publish_time: time_ns,
         };
-        self.writer.write_to_known_channel(&header, data).map_err(|e| corrupt(&self.tmp, format!("writing MCAP: {e}")))
+        self.writer
+            .write_to_known_channel(&header, data)
+            .map_err(|e| corrupt(self.guard.path(), format!("writing MCAP: {e}")))
     }
 
     /// Appends one scene (and its map, the first time that map is seen).
@@ -186,14 +179,16 @@ impl SceneWriter {
         let mut meta = BTreeMap::new();
         meta.insert("format_version".to_string(), STORE_FORMAT_VERSION.to_string());
         meta.insert("scenes".to_string(), self.scenes.to_string());
-        let err = |e: mcap::McapError| corrupt(&self.tmp, format!("writing MCAP: {e}"));
+        let err = |e: mcap::McapError| corrupt(self.guard.path(), format!("writing MCAP: {e}"));
         self.writer
             .write_metadata(&mcap::records::Metadata { name: "bench.scene_set".into(), metadata: meta })
             .map_err(err)?;
         self.writer.finish().map_err(err)?;
         let inner = self.writer.into_inner();
-        let file = inner.into_inner().map_err(|e| SceneError::Io { path: self.tmp.clone(), source: e.into_error() })?;
-        file.sync_all().map_err(io_err(&self.tmp))?;
+        let file = inner
+            .into_inner()
+            .map_err(|e| SceneError::Io { path: self.guard.path().to_path_buf(), source: e.into_error() })?;
+        file.sync_all().map_err(io_err(self.guard.path()))?;
         drop(file);
         self.guard.commit().map_err(io_err(&self.path))?;
         Ok(self.scenes)

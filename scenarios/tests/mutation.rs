@@ -124,17 +124,21 @@ fn copy_tree(from: &Path, to: &Path) {
     }
 }
 
-/// A sweep over the files `targets` (inside `root`, a writable copy): case k damages one of them
-/// (chosen by the case's own seed), runs `read`, and puts the file back.
+/// A sweep over the files `targets` of a writable copy of the folder `sample`: case k damages one
+/// of them (chosen by the case's own seed), runs `read` on the copy, and puts the file back.
 fn file_sweep(
     name: &str,
     seed: u64,
-    root: PathBuf,
+    sample: &Path,
     targets: Vec<PathBuf>,
     read: impl Fn(&Path) -> Result<(), String> + Send + 'static,
 ) -> Tally {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("copy");
+    copy_tree(sample, &root);
     let originals: Vec<Vec<u8>> = targets.iter().map(|t| std::fs::read(root.join(t)).unwrap()).collect();
     sweep(name, CASES, move |k| {
+        let _copy_lives_as_long_as_the_sweep = &dir;
         let mut rng = Rng::new(scenarios::rng::mix_seed(&[seed, k as u64]));
         let which = rng.below(targets.len());
         let path = root.join(&targets[which]);
@@ -167,9 +171,6 @@ fn mutated_scene_stores_never_panic() {
 #[test]
 fn mutated_lyft_zarr_files_never_panic() {
     let Some(sample) = common::shared_data("l5kit-sample") else { return };
-    let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().join("l5kit");
-    copy_tree(&sample, &root);
     let mut targets = Vec::new();
     for array in ["scenes", "frames", "agents", "traffic_light_faces"] {
         targets.push(PathBuf::from(format!("single_scene.zarr/{array}/.zarray")));
@@ -177,7 +178,7 @@ fn mutated_lyft_zarr_files_never_panic() {
     }
     targets.push(PathBuf::from("single_scene.zarr/.zattrs"));
     targets.push(PathBuf::from("meta.json"));
-    file_sweep("Lyft zarr", 12, root, targets, |root| {
+    file_sweep("Lyft zarr", 12, &sample, targets, |root| {
         let zarr = root.join("single_scene.zarr");
         collect(|p, v| scenarios::lyft::read_scenes(p, v), &zarr).map(|_| ())
     });
@@ -210,15 +211,12 @@ fn mutated_waymo_records_never_panic() {
 #[test]
 fn mutated_av2_parquet_and_map_json_never_panic() {
     let Some(sample) = common::shared_data("av2-forecasting") else { return };
-    let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().join("av2");
-    copy_tree(&sample, &root);
     let id = "0a1e6f0a-1817-4a98-b02e-db8c9327d151";
     let targets = vec![
         PathBuf::from(format!("{id}/scenario_{id}.parquet")),
         PathBuf::from(format!("{id}/log_map_archive_{id}.json")),
     ];
-    file_sweep("Argoverse 2", 14, root, targets, |root| {
+    file_sweep("Argoverse 2", 14, &sample, targets, |root| {
         collect(|p, v| scenarios::av2::read_scenes(p, v), root).map(|_| ())
     });
 }

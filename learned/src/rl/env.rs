@@ -139,10 +139,7 @@ impl<'a> TrainingEnv<'a> {
             let s = &self.scenes[scene];
             let Some(room) = s.frames.len().checked_sub(self.episode_steps + 1).filter(|r| *r > 0) else { continue };
             let frame = self.rng.below(room);
-            let pose = |t: usize| {
-                let e = &s.frames[t].ego;
-                EgoPose { position: e.position, yaw_rad: e.yaw_rad, speed_mps: e.speed_mps }
-            };
+            let pose = |t: usize| EgoPose::from(&s.frames[t].ego);
             return Episode { scene, frame, steps: 0, ego: pose(frame), prev: frame.checked_sub(1).map(pose) };
         }
     }
@@ -267,7 +264,7 @@ mod tests {
         let scenes = scenes();
         let s = &scenes[0];
         let e = &s.frames[10].ego;
-        let on_log = EgoPose { position: e.position, yaw_rad: e.yaw_rad, speed_mps: e.speed_mps };
+        let on_log = EgoPose::from(e);
         let r = reward(s, 10, &on_log);
         assert_eq!(r.distance_m, 0.0);
         let far = EgoPose { position: e.position + scenarios::Point::new(500.0, 0.0), ..on_log };

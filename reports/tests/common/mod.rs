@@ -1,8 +1,8 @@
-//! A real run of the three baselines for the report and replay tests.
+//! Real runs on held-out scenes for the report and replay tests.
 
 use std::path::Path;
 
-use harness::experiment::{run, RunSpec};
+use harness::experiment::{run, PlannerFactory, RunSpec};
 use harness::runner::SimConfig;
 use scenarios::generated::Split;
 use scenarios::SceneSet;
@@ -11,14 +11,19 @@ use serde_json::Value;
 /// Runs the baselines on the first `scenes` held-out scenes with `seeds` into `dir`; returns
 /// its `summary.json`.
 pub fn run_baselines(dir: &Path, scenes: usize, seeds: &[u64]) -> Value {
+    run_heldout(dir, scenes, seeds, &planners::expand("baselines").unwrap(), &|n| planners::create(n))
+}
+
+/// Runs `names`, built by `make`, on the first `scenes` held-out scenes with `seeds` into `dir`;
+/// returns its `summary.json`.
+pub fn run_heldout(dir: &Path, scenes: usize, seeds: &[u64], names: &[String], make: PlannerFactory<'_>) -> Value {
     let scenes = SceneSet::generated(Split::Heldout, Some(scenes)).load_all().unwrap();
-    let names = planners::expand("baselines").unwrap();
     let spec = RunSpec {
         dir,
         set_name: "heldout".into(),
         set_hash: scenarios::stats::set_hash(&scenes),
         scenes: &scenes,
-        planners: &names,
+        planners: names,
         seeds,
         config: SimConfig::default(),
         command: vec!["test".into()],
@@ -26,5 +31,5 @@ pub fn run_baselines(dir: &Path, scenes: usize, seeds: &[u64]) -> Value {
         shard: None,
         checkpoints: serde_json::Value::Null,
     };
-    run(&spec, &|n| planners::create(n), |_, _, _| {}, |_| {}).unwrap().expect("every unit ran")
+    run(&spec, make, |_, _, _| {}, |_| {}).unwrap().expect("every unit ran")
 }
