@@ -94,3 +94,12 @@ pub fn parse_device(s: &str) -> Result<tch::Device, String> {
         },
     }
 }
+
+/// Sets libtorch's intra-op pool to `threads` and its inter-op pool to 1. The planners and the
+/// training run one graph at a time, so inter-op threads would only compete with the intra-op
+/// ones; left alone, OpenMP picks its own count whatever `--threads` says. Call once, before the
+/// first tensor operation (libtorch refuses to resize the inter-op pool after it has started).
+pub fn set_torch_threads(threads: usize) {
+    tch::set_num_interop_threads(1);
+    tch::set_num_threads(threads.max(1) as i32);
+}

@@ -151,25 +151,52 @@ impl Backbone {
     }
 
     /// The attended ego feature `[B, d_model]`: what every head (trajectory, actor, critic) reads.
+    ///
+    /// The local subgraph runs on the points that exist only (about a fifth of the 1,620 slots
+    /// of an observation: agents use 4, the ego 1–2), flattened into one `[N, d]` tensor, with
+    /// the max over each element's points taken by a scatter into `[B·E, d]`. The concatenation
+    /// `[h, maxpool(h)]` of each layer is replaced by the equivalent split linear map
+    /// `W_h·h + W_p·maxpool(h) + b` (the same weights), so the pooled half is mapped once per
+    /// element instead of once per point. [`Backbone::features_dense`] is the plain computation
+    /// over every slot; the two agree to rounding (`learned/tests/backbone_packed.rs`).
     pub fn features(&self, points: &Tensor, avail: &Tensor, types: &Tensor) -> Tensor {
         let d = self.config.d_model;
-        // Without ego history, every ego point but the current one is masked out.
-        let masked;
-        let avail = if self.config.ego_history {
-            avail
-        } else {
-            masked = avail * &self.ego_mask;
-            &masked
-        };
+        let avail = self.visible(avail);
+        let invalid_element = Self::invalid_elements(&avail);
+
+        // Every existing point of the batch, by its flat index into [B, E, P] (ascending).
+        let index = avail.reshape([-1]).gt(0.5).nonzero().squeeze_dim(1); // [N]
+        let element_of = index.floor_divide_scalar(POINTS as i64); // [N], into B·E
+        let point_of = index.remainder(POINTS as i64); // [N], the point's slot (its position)
+        // [B·E, d] zeros; shapes come from the input, so a traced module takes any batch.
+        let zeros = Tensor::zeros_like(&avail.narrow(2, 0, 1)).reshape([-1, 1]).repeat([1, d]);
+        // The max over each element's points; an element with none keeps 0 (as the dense
+        // pass's fill of invalid elements).
+        let element_max = |v: &Tensor| zeros.index_reduce(0, &element_of, v, "amax", false);
+
+        let scaled = (points / &self.scale).reshape([-1, FEATURES as i64]).index_select(0, &index);
+        let mut x = self.input.forward(&scaled) + self.positional.index_select(0, &point_of);
+        for layer in &self.layers {
+            let h = layer.norm.forward(&layer.project.forward(&x)).relu();
+            let pooled = element_max(&h); // [B·E, d]
+            let w = &layer.remap.ws; // [d, 2d]: the point half, then the pooled half
+            let pooled = pooled.linear(&w.narrow(1, d, d), layer.remap.bs.as_ref());
+            x = h.linear::<Tensor>(&w.narrow(1, 0, d), None) + pooled.index_select(0, &element_of);
+        }
+        let element = element_max(&x).view([-1, ELEMENTS as i64, d]);
+        self.attend(element, &invalid_element, types)
+    }
+
+    /// [`Backbone::features`] computed over every point slot of every element, present or not,
+    /// with the concatenation of l5kit's subgraph: the reference the packed pass is held to, and
+    /// the "before" of the backbone benchmark.
+    pub fn features_dense(&self, points: &Tensor, avail: &Tensor, types: &Tensor) -> Tensor {
+        let avail = self.visible(avail);
+        let invalid_element = Self::invalid_elements(&avail);
         // [B, E, P, 1]: 0 at the points that exist, −∞ at the others. Adding it masks a
         // [B, E, P, d] tensor for the max over points as a fill of −∞ at the missing points
-        // does (x + 0 = x but for the sign of a zero, finite x − ∞ = −∞), in one vectorised add
-        // instead of a fill through a byte mask (a sixth of the cpu forward pass in `perf`).
-        let point_bias = Tensor::zeros_like(avail).masked_fill(&avail.lt(0.5), f64::NEG_INFINITY).unsqueeze(-1);
-        let element_valid = avail.gt(0.5).any_dim(-1, false); // [B, E]
-                                                              // The ego element is always valid.
-        let _ = element_valid.narrow(1, 0, 1).fill_(1);
-        let invalid_element = element_valid.logical_not();
+        // does (x + 0 = x but for the sign of a zero, finite x − ∞ = −∞), in one vectorised add.
+        let point_bias = Tensor::zeros_like(&avail).masked_fill(&avail.lt(0.5), f64::NEG_INFINITY).unsqueeze(-1);
         let invalid_element4 = invalid_element.unsqueeze(-1).unsqueeze(-1); // [B, E, 1, 1]
 
         let mut x = self.input.forward(&(points / &self.scale)) + &self.positional;
@@ -179,8 +206,32 @@ impl Backbone {
             let pooled = pooled.expand_as(&h);
             x = layer.remap.forward(&Tensor::cat(&[h, pooled], -1));
         }
-        let element = (x + &point_bias).amax(&[2i64][..], false).masked_fill(&invalid_element.unsqueeze(-1), 0.0); // [B, E, d]
-                                                                                                                   // F.normalize(·)·√d; all-zero (invalid) elements stay zero.
+        let element = (x + &point_bias).amax(&[2i64][..], false).masked_fill(&invalid_element.unsqueeze(-1), 0.0);
+        self.attend(element, &invalid_element, types)
+    }
+
+    /// The availability the network uses: without ego history, every ego point but the current
+    /// one is masked out.
+    fn visible(&self, avail: &Tensor) -> Tensor {
+        if self.config.ego_history {
+            avail.shallow_clone()
+        } else {
+            avail * &self.ego_mask
+        }
+    }
+
+    /// `[B, E]` bool: the elements with no point (the ego element always counts as present).
+    fn invalid_elements(avail: &Tensor) -> Tensor {
+        let element_valid = avail.gt(0.5).any_dim(-1, false); // [B, E]
+        let _ = element_valid.narrow(1, 0, 1).fill_(1);
+        element_valid.logical_not()
+    }
+
+    /// The global graph on element features `[B, E, d]`: normalisation, then attention from the
+    /// ego element over the present elements.
+    fn attend(&self, element: Tensor, invalid_element: &Tensor, types: &Tensor) -> Tensor {
+        let d = self.config.d_model;
+        // F.normalize(·)·√d; all-zero (invalid) elements stay zero.
         let norm = element.norm_scalaropt_dim(2, &[-1i64][..], true).clamp_min(1e-12);
         let element = element / norm * (d as f64).sqrt();
 
