@@ -652,14 +652,20 @@ fn train_jobs(jobs: &[(learned::Method, u64)], profile: &learned::Profile, m: &M
             jobs.push(bc);
         }
     }
-    jobs.sort_by_key(|&(method, seed)| (method.starts_from_bc(profile), seed));
+    // Seed by seed (BC-perturb of a seed before the planners that start from it), so a job
+    // stopped half way leaves whole seeds.
+    jobs.sort_by_key(|&(method, seed)| (seed, method.starts_from_bc(profile)));
     eprintln!(
         "loading {} training scenes ({}) ...",
         profile.train_scenes + profile.val_scenes,
         learned::checkpoint::data_description(profile)
     );
     let data = learned::checkpoint::training_data(profile, Some(cache))?;
+    let mut done: Vec<(learned::Method, f64)> = Vec::new();
     for (k, &(method, seed)) in jobs.iter().enumerate() {
+        let left = whole_job_left_s(&done, &jobs[k..]).map_or(String::new(), |s| {
+            format!(", whole job about {} left", indicatif::HumanDuration(std::time::Duration::from_secs_f64(s)))
+        });
         let steps = profile.settings(method).steps;
         let bar = ProgressBar::new(steps as u64);
         bar.set_style(
@@ -667,7 +673,7 @@ fn train_jobs(jobs: &[(learned::Method, u64)], profile: &learned::Profile, m: &M
                 .expect("valid progress template")
                 .progress_chars("=> "),
         );
-        let label = format!("[{}/{}] {} seed {seed}", k + 1, jobs.len(), method.name());
+        let label = format!("[{}/{}{left}] {} seed {seed}", k + 1, jobs.len(), method.name());
         bar.set_message(label.clone());
         let mut last_val = f64::NAN;
         let manifest =
@@ -682,7 +688,10 @@ fn train_jobs(jobs: &[(learned::Method, u64)], profile: &learned::Profile, m: &M
                     // job's progress in its log.
                     if bar.is_hidden() {
                         let closed_loop = p.closed_loop.as_ref().map_or(String::new(), |c| {
-                            format!(", closed loop: failures {}, colliding frames {}", c.failures, c.collision_frames)
+                            format!(
+                                ", closed loop: failures {} (D2R {}, front {}, rear {}, side {}), colliding frames {}",
+                                c.failures, c.by_kind.d2r, c.by_kind.front, c.by_kind.rear, c.by_kind.side, c.collision_frames
+                            )
                         });
                         eprintln!("{label}: step {}/{steps}, validation loss {:.4}{closed_loop}", p.step, p.val_loss);
                     }
@@ -691,10 +700,19 @@ fn train_jobs(jobs: &[(learned::Method, u64)], profile: &learned::Profile, m: &M
         bar.finish_and_clear();
         let curve = &manifest.curve;
         let (first, last) = (curve.first(), curve.last());
-        let progress = match (first.and_then(|p| p.closed_loop.as_ref()), last.and_then(|p| p.closed_loop.as_ref())) {
+        // The point whose weights were saved: the kept one where closed-loop validation chose it.
+        let saved = manifest.kept_step.and_then(|k| curve.iter().find(|p| p.step == k)).or(last);
+        let progress = match (first.and_then(|p| p.closed_loop.as_ref()), saved.and_then(|p| p.closed_loop.as_ref())) {
             (Some(a), Some(b)) => format!(
-                "validation ({} scenes, closed loop): failures {} -> {}, colliding frames {} -> {}, mean return {:.0} -> {:.0}",
-                b.scenes, a.failures, b.failures, a.collision_frames, b.collision_frames, a.mean_return, b.mean_return
+                "validation ({} scenes, closed loop): failures {} -> {}, colliding frames {} -> {}, mean return {:.0} -> {:.0} (the weights of step {})",
+                b.scenes,
+                a.failures,
+                b.failures,
+                a.collision_frames,
+                b.collision_frames,
+                a.mean_return,
+                b.mean_return,
+                saved.map_or(0, |p| p.step)
             ),
             _ => format!(
                 "validation loss {:.4} -> {:.4}",
@@ -710,8 +728,21 @@ fn train_jobs(jobs: &[(learned::Method, u64)], profile: &learned::Profile, m: &M
             manifest.samples_per_s,
             learned::checkpoint::paths(&m.models, method.name(), &profile.name, seed).0.display()
         );
+        done.push((method, manifest.train_seconds));
     }
     Ok(())
+}
+
+/// The time the `remaining` training jobs will take, from the ones `done` (planner, seconds):
+/// each remaining job as long as the mean of the done jobs of its planner, or of all done jobs
+/// where its planner has none yet; `None` before the first job ends.
+fn whole_job_left_s(done: &[(learned::Method, f64)], remaining: &[(learned::Method, u64)]) -> Option<f64> {
+    let mean = |of: &dyn Fn(&learned::Method) -> bool| {
+        let secs: Vec<f64> = done.iter().filter(|(m, _)| of(m)).map(|(_, s)| *s).collect();
+        (!secs.is_empty()).then(|| secs.iter().sum::<f64>() / secs.len() as f64)
+    };
+    let overall = mean(&|_| true)?;
+    Some(remaining.iter().map(|(m, _)| mean(&|d| d == m).unwrap_or(overall)).sum())
 }
 
 /// `bench sweep`: each point is a profile with overrides (`cpu+w_entropy=0.7+w_kl=0.3`), whose
@@ -1053,4 +1084,20 @@ fn scenes(cmd: ScenesCommand, cache: PathBuf) -> Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use learned::Method::{BcPerturb, Sac};
+
+    #[test]
+    fn the_whole_job_eta_counts_each_remaining_job_by_its_planner() {
+        assert_eq!(whole_job_left_s(&[], &[(BcPerturb, 0)]), None);
+        let done = [(BcPerturb, 100.0), (BcPerturb, 200.0), (Sac, 600.0)];
+        // A BC-perturb at its mean (150 s), a SAC at its own (600 s), a PPO (none done yet) at
+        // the mean of all done (300 s).
+        let left = whole_job_left_s(&done, &[(BcPerturb, 1), (Sac, 1), (learned::Method::Ppo, 1)]).unwrap();
+        assert!((left - 1050.0).abs() < 1e-9, "{left}");
+    }
 }

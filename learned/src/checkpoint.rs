@@ -54,6 +54,10 @@ pub struct Manifest {
     /// The weights it started from (`bc-perturb` weights SHA-256 for BPTT under `bptt_from_bc`).
     #[serde(default)]
     pub initialised_from: Option<String>,
+    /// The step whose weights were saved, where closed-loop validation chose them (the curve
+    /// point with the fewest failures, [`Profile::closed_loop_points`]); `None`: the last step.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kept_step: Option<usize>,
 }
 
 /// The version string written into manifests.
@@ -229,11 +233,13 @@ pub fn train_and_save(
         device: format!("{device:?}"),
         curve: Vec::new(),
         initialised_from: init.as_ref().map(|l| l.manifest.weights_sha256.clone()),
+        kept_step: None,
     };
     if method.is_rl() {
         let bc = init.as_ref().expect("RL planners start from BC-perturb");
         let t = crate::rl::train(method, profile, seed, &data.train, &data.val, device, bc, on_event)?;
         (manifest.train_seconds, manifest.samples_per_s, manifest.curve) = (t.seconds, t.samples_per_s, t.curve);
+        manifest.kept_step = t.kept_step;
         return save_tensors(dir, &t.tensors, manifest);
     }
     let t = crate::train::train(
@@ -247,6 +253,7 @@ pub fn train_and_save(
         on_event,
     )?;
     (manifest.train_seconds, manifest.samples_per_s, manifest.curve) = (t.seconds, t.samples_per_s, t.curve);
+    manifest.kept_step = t.kept_step;
     save(dir, &t.vs, manifest)
 }
 

@@ -29,7 +29,7 @@ use std::path::{Path, PathBuf};
 
 /// Version of the training code: part of every config hash, so a change that alters training
 /// results makes old checkpoints stale. Bump it with such a change.
-pub const TRAINING_CODE_VERSION: u32 = 2;
+pub const TRAINING_CODE_VERSION: u32 = 3;
 
 /// Errors of training and checkpoints.
 #[derive(Debug, thiserror::Error)]

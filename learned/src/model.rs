@@ -15,8 +15,10 @@ use crate::observation::{ELEMENTS, FEATURES, POINTS, TYPES};
 
 /// Feature scales of the ego element (l5kit's `agent_std` of the ego: x, y, yaw).
 const EGO_SCALE: [f32; 3] = [1.6919, 0.0365, 0.0218];
-/// Feature scales of every other element (other agents and the map).
+/// Feature scales of every other element (other agents and crosswalks).
 const OTHER_SCALE: [f32; 3] = [33.2631, 21.3976, 1.5490];
+/// Feature scales of lanes: l5kit's positions, and the speed limit in tens of m/s.
+const LANE_SCALE: [f32; 3] = [33.2631, 21.3976, 10.0];
 
 /// The per-step position scales of Urban Driver's trajectory head: the network predicts
 /// (x / sx(t), y / sy(t), yaw), with sx and sy cubic in the step index t.
@@ -127,7 +129,14 @@ impl Backbone {
             .add(nn::linear(vs / "head" / 2, h, config.future_steps * 3, Default::default()));
         let mut scale = vec![0f32; ELEMENTS * FEATURES];
         for e in 0..ELEMENTS {
-            let s = if e == 0 { EGO_SCALE } else { OTHER_SCALE };
+            let lane = (crate::observation::FIRST_LANE..crate::observation::FIRST_CROSSWALK).contains(&e);
+            let s = if e == 0 {
+                EGO_SCALE
+            } else if lane {
+                LANE_SCALE
+            } else {
+                OTHER_SCALE
+            };
             scale[e * FEATURES..(e + 1) * FEATURES].copy_from_slice(&s);
         }
         Backbone {

@@ -9,15 +9,18 @@
 //! |---|---|---|---|
 //! | 0 | the ego: now, and the previous frame | 2 of 20 used | x, y, yaw |
 //! | 1…30 | the 30 nearest other agents within 35 m, over the last 4 frames (newest first) | 4 of 20 | x, y, yaw |
-//! | 31…60 | the 30 nearest lanes within 35 m: centerline resampled to 20 points | 20 | x, y, 0 |
+//! | 31…60 | up to 30 lanes within 35 m, the route's first, then the nearest: centerline resampled to 20 points | 20 | x, y, speed limit (m/s, 0 unknown) |
 //! | 61…80 | the 20 nearest crosswalks within 35 m: polygon vertices | ≤ 20 | x, y, 0 |
 //!
-//! Lane points farther than 35 m from the ego are unavailable (as l5kit). Types follow l5kit's
+//! Lane points farther than 35 m from the ego are unavailable (as l5kit). Types extend l5kit's
 //! global-graph embedding: 0 ego; 1 other agent, 2 car, 3 cyclist, 4 pedestrian; lanes 5 + light
-//! (5 unknown, 6 green, 7 yellow, 8 red, 9 no signal); 10 crosswalk. Buses and trucks are type 1,
-//! as l5kit's VAN/TRUCK. Differences from l5kit, all deliberate: agents are chosen nearest first
-//! with ties broken by track id (l5kit takes a Python set's order), crosswalks nearest first
-//! (l5kit: map order), and lanes are the map's centerlines (l5kit: the mean of its boundaries).
+//! (5 unknown, 6 green, 7 yellow, 8 red, 9 no control); 10 crosswalk; 11 a lane ending at a stop
+//! sign, 12 at a yield sign; a lane of the ego's route is its kind's type + 8 (13…20). Buses and
+//! trucks are type 1, as l5kit's VAN/TRUCK. Differences from l5kit, all deliberate: agents are
+//! chosen nearest first with ties broken by track id (l5kit takes a Python set's order),
+//! crosswalks nearest first (l5kit: map order), lanes are the map's centerlines (l5kit: the mean
+//! of its boundaries), and stop and yield control, speed limits and the route (where the planner
+//! is shown it) are in the input (l5kit has none of them).
 
 use harness::kinematics::{EgoPose, LocalFrame};
 use harness::EgoView;
@@ -44,7 +47,9 @@ pub const CROSSWALKS: usize = 20;
 /// Retrieval radius for agents, lanes and crosswalks, m.
 pub const RADIUS_M: f64 = 35.0;
 /// Number of type indices ([`type_index`]).
-pub const TYPES: i64 = 11;
+pub const TYPES: i64 = 21;
+/// What a lane of the route adds to its type.
+pub const ROUTE_TYPE_OFFSET: i64 = 8;
 
 /// First element index of each group.
 pub const FIRST_AGENT: usize = 1;
@@ -86,7 +91,9 @@ impl WorldPose {
 pub struct ObsInput<'a> {
     /// The ego now.
     pub ego: WorldPose,
-    /// The ego one frame earlier, if the scene has it.
+    /// The ego one frame earlier. At a scene's first frame, which has none, the constructors
+    /// put it a step behind at the current speed ([`step_behind`]), so that a network trained
+    /// with the ego history sees one at every frame of a closed loop.
     pub ego_prev: Option<WorldPose>,
     /// The ego's current speed, m/s.
     pub speed_mps: f64,
@@ -98,6 +105,8 @@ pub struct ObsInput<'a> {
     pub lights: &'a [LaneLight],
     /// The map.
     pub map: &'a Map,
+    /// The lanes of the ego's route, in order (empty where the planner is not shown it).
+    pub route: &'a [scenarios::LaneId],
 }
 
 impl<'a> ObsInput<'a> {
@@ -107,12 +116,17 @@ impl<'a> ObsInput<'a> {
         let t = view.frame_index();
         ObsInput {
             ego: WorldPose::of(view.ego()),
-            ego_prev: (h.len() >= 2).then(|| WorldPose::of(&h[h.len() - 2])),
+            ego_prev: Some(if h.len() >= 2 {
+                WorldPose::of(&h[h.len() - 2])
+            } else {
+                step_behind(WorldPose::of(view.ego()), view.ego().speed_mps, view.dt_s())
+            }),
             speed_mps: view.ego().speed_mps,
             agents: std::array::from_fn(|k| t.checked_sub(k).and_then(|f| view.agents_at(f))),
             agent_columns: std::array::from_fn(|k| t.checked_sub(k).and_then(|f| view.agent_columns_at(f))),
             lights: view.traffic_lights(),
             map: view.map(),
+            route: view.route(),
         }
     }
 
@@ -127,14 +141,22 @@ impl<'a> ObsInput<'a> {
     pub fn at_frame(scene: &'a Scene, t: usize, ego: WorldPose, ego_prev: Option<WorldPose>, speed_mps: f64) -> Self {
         ObsInput {
             ego,
-            ego_prev,
+            ego_prev: Some(ego_prev.unwrap_or_else(|| step_behind(ego, speed_mps, scene.dt_s))),
             speed_mps,
             agents: std::array::from_fn(|k| t.checked_sub(k).map(|f| scene.frames[f].agents.as_slice())),
             agent_columns: std::array::from_fn(|k| t.checked_sub(k).map(|f| scene.frame_columns(f))),
             lights: &scene.frames[t].traffic_lights,
             map: &scene.map,
+            route: scene.route(),
         }
     }
+}
+
+/// The pose a step of `dt_s` behind `ego` at `speed_mps` along its heading: the ego one frame
+/// before a scene's first frame, at constant velocity.
+pub fn step_behind(ego: WorldPose, speed_mps: f64, dt_s: f64) -> WorldPose {
+    let back = speed_mps.max(0.0) * dt_s;
+    WorldPose { x: ego.x - back * ego.yaw_rad.cos(), y: ego.y - back * ego.yaw_rad.sin(), yaw_rad: ego.yaw_rad }
 }
 
 /// A chosen agent's sort key and what an observation keeps of it: (distance, age, track id,
@@ -230,27 +252,32 @@ pub fn agent_type(kind: AgentKind) -> i64 {
     }
 }
 
-/// The light feature of a lane: 0 unknown, 1 green, 2 yellow, 3 red, 4 not signalised.
-pub fn light_feature(control: TrafficControl, light: Option<LightState>) -> i64 {
-    if control != TrafficControl::Signal {
-        return 4;
-    }
-    match light {
-        Some(LightState::Green) => 1,
-        Some(LightState::Yellow) => 2,
-        Some(LightState::Red) => 3,
-        Some(LightState::Unknown) | None => 0,
+/// The type index of a lane off the route (add [`ROUTE_TYPE_OFFSET`] for one on it): a signalised
+/// lane 5 + its light (5 unknown, 6 green, 7 yellow, 8 red), an uncontrolled lane 9, a lane
+/// ending at a stop sign 11, at a yield sign 12.
+pub fn lane_type(control: TrafficControl, light: Option<LightState>) -> i64 {
+    match control {
+        TrafficControl::Signal => match light {
+            Some(LightState::Green) => 6,
+            Some(LightState::Yellow) => 7,
+            Some(LightState::Red) => 8,
+            Some(LightState::Unknown) | None => 5,
+        },
+        TrafficControl::None => 9,
+        TrafficControl::Stop => 11,
+        TrafficControl::Yield => 12,
     }
 }
 
-/// The type index of an element of a group: see the module documentation.
-pub fn type_index(element: usize, agent_kind: Option<AgentKind>, lane_light: i64) -> i64 {
+/// The type index of an element of a group: see the module documentation (`lane` is the lane's
+/// [`lane_type`] and whether it is on the route).
+pub fn type_index(element: usize, agent_kind: Option<AgentKind>, lane: (i64, bool)) -> i64 {
     if element == 0 {
         0
     } else if element < FIRST_LANE {
         agent_kind.map(agent_type).unwrap_or(1)
     } else if element < FIRST_CROSSWALK {
-        5 + lane_light
+        lane.0 + if lane.1 { ROUTE_TYPE_OFFSET } else { 0 }
     } else {
         10
     }
@@ -407,14 +434,13 @@ pub fn select_agents(ego: WorldPose, agents: &[Option<&[AgentState]>]) -> Vec<(u
     out
 }
 
-/// The light feature of lane `id` under the frame's `lights`. Only a signalised lane reads its
-/// light: the frame's lights are not searched for the others (`light_feature` ignores the light
-/// of those).
-fn lane_light(map: &Map, lights: &[LaneLight], id: scenarios::LaneId) -> i64 {
+/// The [`lane_type`] of lane `id` under the frame's `lights`. Only a signalised lane reads its
+/// light: the frame's lights are not searched for the others.
+fn lane_type_of(map: &Map, lights: &[LaneLight], id: scenarios::LaneId) -> i64 {
     let control = map.lane(id).traffic_control;
     let light =
         if control == TrafficControl::Signal { lights.iter().find(|l| l.lane == id).map(|l| l.state) } else { None };
-    light_feature(control, light)
+    lane_type(control, light)
 }
 
 /// `hypot(x, y) < RADIUS_M`, with the square root only for points within a micrometre of the
@@ -494,16 +520,29 @@ fn fill(
     for &(_, _, _, _, dense) in chosen.iter() {
         element[dense as usize] = 0;
     }
-    // Lanes: the centerline at 20 evenly spaced points, with the lane's light as its type.
+    // Lanes: the centerline at 20 evenly spaced points with the lane's speed limit, typed by its
+    // control and light and whether it is on the route. The route's lanes in reach come first
+    // (nearest first), then the others; asking for `route.len()` more than are kept leaves none
+    // of the route's out.
     types[FIRST_LANE..FIRST_CROSSWALK].fill(5);
-    let lanes = input.map.nearest_lanes_near(near, scenarios::Point::new(input.ego.x, input.ego.y), RADIUS_M, LANES);
-    for (j, &(id, _)) in lanes.iter().enumerate() {
+    let route = input.route;
+    let on_route = |id: scenarios::LaneId| route.contains(&id);
+    let lanes = input.map.nearest_lanes_near(
+        near,
+        scenarios::Point::new(input.ego.x, input.ego.y),
+        RADIUS_M,
+        LANES + route.len(),
+    );
+    let ordered = lanes.iter().filter(|l| on_route(l.0)).chain(lanes.iter().filter(|l| !on_route(l.0)));
+    for (j, &(id, _)) in ordered.take(LANES).enumerate() {
         let e = FIRST_LANE + j;
-        types[e] = (5 + lane_light(input.map, input.lights, id)) as u8;
+        let kind = lane_type_of(input.map, input.lights, id);
+        types[e] = type_index(e, None, (kind, on_route(id))) as u8;
+        let limit = input.map.lane(id).speed_limit_mps.unwrap_or(0.0);
         for (p, q) in input.map.resampled_centerline(id, POINTS).iter().enumerate() {
             let l = ego_frame.point(*q);
             if within_radius(l.x, l.y) {
-                put(e, p, [l.x, l.y, 0.0]);
+                put(e, p, [l.x, l.y, limit]);
             }
         }
     }

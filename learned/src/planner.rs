@@ -132,17 +132,70 @@ impl Planner for LearnedPlanner {
             Some(Net::Rl(policy)) => return policy.plan(views),
             None => return Err(self.fail("plan before reset")),
         };
-        let inputs: Vec<ObsInput<'_>> = views.iter().map(ObsInput::from_view).collect();
-        self.batch.rebuild(&inputs);
-        let (p, a, t) = observation_tensors(&self.batch, self.device);
-        let decoded = tch::no_grad(|| {
-            let out = net.forward(&p, &a, &t);
-            match self.method {
-                Method::BcPerturb => bc_execution(&decode_open_loop(&out)),
-                Method::Bptt => decode_unroll_step(&out),
-                rl => unreachable!("{} plans through its policy", rl.name()),
-            }
-        });
-        trajectories(&decoded).map_err(|e| self.fail(e))
+        plan_imitation(net, self.method, &mut self.batch, self.device, views).map_err(|e| self.fail(e))
+    }
+}
+
+/// One lockstep frame of an imitation network (BC-perturb or BPTT): the observations of `views`
+/// rebuilt into `batch`, one forward pass, the plans.
+fn plan_imitation(
+    net: &crate::model::Backbone,
+    method: Method,
+    batch: &mut ObservationBatch,
+    device: Device,
+    views: &[EgoView<'_>],
+) -> Result<Vec<Plan>, String> {
+    let inputs: Vec<ObsInput<'_>> = views.iter().map(ObsInput::from_view).collect();
+    batch.rebuild(&inputs);
+    let (p, a, t) = observation_tensors(batch, device);
+    let decoded = tch::no_grad(|| {
+        let out = net.forward(&p, &a, &t);
+        match method {
+            Method::BcPerturb => bc_execution(&decode_open_loop(&out)),
+            Method::Bptt => decode_unroll_step(&out),
+            rl => unreachable!("{} plans through its policy", rl.name()),
+        }
+    });
+    trajectories(&decoded)
+}
+
+/// A copy of an imitation network that is still training, as a planner: the closed-loop
+/// validation of BC-perturb and BPTT drives it through the harness exactly as [`LearnedPlanner`]
+/// drives a saved checkpoint. (A planner is `Send`; the training run's own network is not shared.)
+pub struct TrainingPlanner {
+    method: Method,
+    _vs: tch::nn::VarStore,
+    net: crate::model::Backbone,
+    device: Device,
+    batch: ObservationBatch,
+}
+
+impl TrainingPlanner {
+    /// A planner with a copy of the weights in `vs`, a network of `method` with `config`.
+    pub fn copy_of(
+        method: Method,
+        config: crate::model::BackboneConfig,
+        vs: &tch::nn::VarStore,
+    ) -> Result<Self, crate::TrainError> {
+        let device = vs.device();
+        let mut own = tch::nn::VarStore::new(device);
+        let net = crate::model::Backbone::new(&own.root(), config);
+        own.copy(vs).map_err(|e| crate::TrainError::Torch(format!("copying the weights for validation: {e}")))?;
+        Ok(TrainingPlanner { method, _vs: own, net, device, batch: ObservationBatch::default() })
+    }
+}
+
+impl Planner for TrainingPlanner {
+    fn name(&self) -> &str {
+        self.method.name()
+    }
+
+    fn reset(&mut self, _scenes: &[SceneInfo], _seed: u64) -> Result<(), PlannerError> {
+        Ok(())
+    }
+
+    fn plan(&mut self, views: &[EgoView<'_>]) -> Result<Vec<Plan>, PlannerError> {
+        plan_imitation(&self.net, self.method, &mut self.batch, self.device, views)
+            .map_err(|reason| PlannerError::Failed { name: self.method.name().into(), reason })
     }
 }

@@ -142,7 +142,13 @@ pub struct RlConfig {
     /// Environment steps between closed-loop validation points of the training curve.
     pub eval_every: usize,
     /// Validation scenes (the profile's, training distribution) simulated whole at each point.
+    /// The saved actor is the one of the point with the fewest failures.
     pub eval_scenes: usize,
+    /// Share of training episodes that start off the log: the ego's pose and speed moved by a
+    /// draw of the profile's perturbation (every offset, whatever its probability), so RL also
+    /// learns in the drifted states where whole-scene failures happen (0: all start on the log).
+    #[serde(default)]
+    pub off_log_starts: f64,
     /// PPO's training (steps = environment transitions).
     pub ppo: MethodSettings,
     /// SAC's.
@@ -183,6 +189,7 @@ impl RlConfig {
             value_weight: 0.5,
             eval_every: kl_steps / 8,
             eval_scenes: 10,
+            off_log_starts: 0.0,
             ppo: s(kl_steps * 30),
             sac: s(kl_steps * 3 / 2),
             sac_exkl: s(kl_steps),
@@ -195,6 +202,8 @@ impl RlConfig {
     pub fn cpu() -> Self {
         let mut c = RlConfig::with_steps(60_000, 3e-4);
         c.residual_actor = true;
+        c.off_log_starts = 0.5;
+        c.eval_scenes = 40;
         c.ppo.steps = 300_000;
         c.eval_every = 10_000;
         c
@@ -245,6 +254,13 @@ pub struct Profile {
     pub perturbation: Perturbation,
     /// Steps between validation points of the loss curve.
     pub eval_every: usize,
+    /// Closed-loop validation of BC-perturb and BPTT: at step 0 and about this many more points
+    /// of training (every `steps / closed_loop_points` steps, rounded down to a multiple of
+    /// `eval_every`, and the last step), the network drives the validation scenes whole, and the
+    /// weights with the fewest failures are the ones kept. 0: no closed-loop validation, the
+    /// last weights are kept.
+    #[serde(default)]
+    pub closed_loop_points: usize,
     /// BC-perturb training.
     pub bc: MethodSettings,
     /// BPTT training.
@@ -307,6 +323,7 @@ impl Profile {
             discount: 0.8,
             perturbation: Perturbation::PAPER,
             eval_every: 100,
+            closed_loop_points: 0,
             bc,
             bptt,
             bptt_from_bc: false,
@@ -357,7 +374,7 @@ impl Profile {
                         heads: 4,
                         head_hidden: 256,
                         future_steps: 12,
-                        ego_history: false,
+                        ego_history: true,
                     },
                     800,
                     settings(3500, 64, 1e-3, 1e-4),
@@ -365,6 +382,8 @@ impl Profile {
                 );
                 p.bptt_from_bc = true;
                 p.eval_every = 100;
+                p.closed_loop_points = 7;
+                p.perturbation.speed_std_mps = 1.0;
                 Ok(p)
             }
             "paper" => {
@@ -413,6 +432,7 @@ impl Profile {
             "perturbation": self.perturbation,
             "settings": self.settings(method),
             "from_bc": method == Method::Bptt && self.bptt_from_bc,
+            "closed_loop_points": if method.is_rl() { 0 } else { self.closed_loop_points },
             "code": crate::TRAINING_CODE_VERSION,
         });
         if self.train_scenes > self.resident_scenes {
@@ -429,11 +449,18 @@ impl Profile {
 
     /// How this profile differs from the paper's setup, in words (printed into manifests).
     pub fn differences(&self) -> Vec<String> {
+        let common = [
+            "the input also carries stop and yield control (lane types 11, 12), lane speed limits and the route's lanes (types + 8, chosen first); the paper's carries none of them".to_string(),
+            "BC-perturb's recovery targets close the along-track gap to the log (at most 3 m/s² more than the log's acceleration) and steer toward the logged path at least 4 m ahead (l5kit: a least-squares Ackermann fit)".to_string(),
+        ];
         if self.base_name() == "paper" {
-            return vec![
+            return [
                 "none in sizes; generated urban scenes instead of Lyft Level 5".into(),
                 "RL planners: the BC-perturb backbone is frozen and shared by actor and critics (paper: SAC's actor and critics fine-tune their own copies)".into(),
-            ];
+            ]
+            .into_iter()
+            .chain(common)
+            .collect();
         }
         vec![
             format!(
@@ -466,6 +493,26 @@ impl Profile {
         .chain(self.rl.residual_actor.then(|| {
             "RL planners: the actor's mean is π0's plus a learned correction starting at zero, so training starts from BC-perturb's behaviour (paper: a fresh actor head)".to_string()
         }))
+        .chain((self.rl.off_log_starts > 0.0).then(|| {
+            format!(
+                "RL planners: {:.0} % of training episodes start off the log, moved by a draw of the perturbation (paper: all on the log)",
+                100.0 * self.rl.off_log_starts
+            )
+        }))
+        .chain((self.perturbation.speed_std_mps > 0.0).then(|| {
+            format!(
+                "BC-perturb's perturbation also offsets the speed (std {} m/s), which the ego history shows (l5kit: pose only)",
+                self.perturbation.speed_std_mps
+            )
+        }))
+        .chain((self.closed_loop_points > 0).then(|| {
+            format!(
+                "BC-perturb and BPTT keep the weights of the closed-loop validation point (of {} over training, {} validation scenes of the train split) with the fewest failures (paper: the last weights)",
+                self.closed_loop_points + 1,
+                self.val_scenes
+            )
+        }))
+        .chain(common)
         .collect()
     }
 }

@@ -42,6 +42,35 @@ pub struct Perturbation {
     pub yaw_std_rad: f64,
     /// Chance that a sample is perturbed (l5kit 0.5).
     pub probability: f64,
+    /// Speed offset std, m/s (l5kit 0: its perturbation moves the pose only). With it, the ego
+    /// history of a perturbed sample shows another speed than the log's, and its target starts
+    /// at that speed and returns to the log's, so a network that sees its history cannot just
+    /// repeat the speed it sees.
+    #[serde(default)]
+    pub speed_std_mps: f64,
+}
+
+/// How a training sample is moved off the log: in the ego frame of its frame, and in speed.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Offset {
+    /// Along the ego's heading, m.
+    pub longitudinal_m: f64,
+    /// To the ego's left, m.
+    pub lateral_m: f64,
+    /// Heading, rad.
+    pub yaw_rad: f64,
+    /// Speed, m/s (the perturbed speed is never below 0).
+    pub speed_mps: f64,
+}
+
+impl Offset {
+    /// No offset: the logged sample.
+    pub const NONE: Offset = Offset { longitudinal_m: 0.0, lateral_m: 0.0, yaw_rad: 0.0, speed_mps: 0.0 };
+
+    /// A pose offset (longitudinal m, lateral m, yaw rad) at the logged speed.
+    pub fn pose(longitudinal_m: f64, lateral_m: f64, yaw_rad: f64) -> Self {
+        Offset { longitudinal_m, lateral_m, yaw_rad, speed_mps: 0.0 }
+    }
 }
 
 impl Perturbation {
@@ -51,17 +80,32 @@ impl Perturbation {
         longitudinal_std_m: 1.5,
         yaw_std_rad: std::f64::consts::FRAC_PI_6,
         probability: 0.5,
+        speed_std_mps: 0.0,
     };
     /// No perturbation.
-    pub const NONE: Perturbation =
-        Perturbation { lateral_std_m: 0.0, longitudinal_std_m: 0.0, yaw_std_rad: 0.0, probability: 0.0 };
+    pub const NONE: Perturbation = Perturbation {
+        lateral_std_m: 0.0,
+        longitudinal_std_m: 0.0,
+        yaw_std_rad: 0.0,
+        probability: 0.0,
+        speed_std_mps: 0.0,
+    };
 
-    /// Draws the offset (longitudinal m, lateral m, yaw rad) of one sample.
-    pub fn draw(&self, rng: &mut Rng) -> (f64, f64, f64) {
+    /// Draws the offset of one sample: [`Offset::NONE`] but with chance `probability`.
+    pub fn draw(&self, rng: &mut Rng) -> Offset {
         if self.probability <= 0.0 || !rng.chance(self.probability) {
-            return (0.0, 0.0, 0.0);
+            return Offset::NONE;
         }
-        (rng.normal() * self.longitudinal_std_m, rng.normal() * self.lateral_std_m, rng.normal() * self.yaw_std_rad)
+        self.draw_offset(rng)
+    }
+
+    /// Draws an offset of every kind, whatever `probability` says (the off-log starts of RL
+    /// episodes).
+    pub fn draw_offset(&self, rng: &mut Rng) -> Offset {
+        let (lon, lat, yaw) =
+            (rng.normal() * self.longitudinal_std_m, rng.normal() * self.lateral_std_m, rng.normal() * self.yaw_std_rad);
+        let speed = if self.speed_std_mps > 0.0 { rng.normal() * self.speed_std_mps } else { 0.0 };
+        Offset { longitudinal_m: lon, lateral_m: lat, yaw_rad: yaw, speed_mps: speed }
     }
 }
 
@@ -76,33 +120,87 @@ pub struct OpenLoopBatch {
 }
 
 /// The current ego pose moved by an offset (longitudinal, lateral, yaw) in its own frame.
-fn offset_pose(p: WorldPose, (lon, lat, dyaw): (f64, f64, f64)) -> WorldPose {
+fn offset_pose(p: WorldPose, o: &Offset) -> WorldPose {
     let (s, c) = p.yaw_rad.sin_cos();
-    WorldPose { x: p.x + c * lon - s * lat, y: p.y + s * lon + c * lat, yaw_rad: p.yaw_rad + dyaw }
+    let (lon, lat) = (o.longitudinal_m, o.lateral_m);
+    WorldPose { x: p.x + c * lon - s * lat, y: p.y + s * lon + c * lat, yaw_rad: p.yaw_rad + o.yaw_rad }
 }
 
-/// Steps of the logged path ahead that the recovery of a perturbed sample steers toward.
-const RECOVERY_LOOKAHEAD: usize = 5;
+/// Least distance ahead of the ego's projection on the logged path that the recovery steers
+/// toward, m.
+const RECOVERY_AIM_MIN_M: f64 = 4.0;
+/// Time ahead at the current speed that the recovery steers toward, s (where that is farther).
+const RECOVERY_AIM_TIME_S: f64 = 0.5;
 /// Largest heading change per step of the recovery, rad (45°/s at 10 Hz, the simulator's limit).
 const RECOVERY_MAX_YAW_STEP_RAD: f64 = std::f64::consts::FRAC_PI_4 * 0.1;
+/// Largest acceleration, m/s², that the recovery adds to the log's to close the along-track gap.
+pub const RECOVERY_MAX_ACCEL_MPS2: f64 = 3.0;
+/// Natural frequency of the along-track correction, rad/s (critically damped: a 1.5 m gap is
+/// down to about 0.2 m after the 1.2 s horizon, as fast as 3 m/s² allows without overshoot).
+const RECOVERY_OMEGA: f64 = 4.0;
+/// Length of the straight extensions before and after the logged path, m: projections and aim
+/// points always land on the path, even behind its start or past its end.
+const RECOVERY_EXTENSION_M: f64 = 50.0;
 
-/// The recovery targets of a perturbed sample: a unicycle from the perturbed pose, at the logged
-/// speed of each step, steering (at most 45°/s) toward the logged path `RECOVERY_LOOKAHEAD`
-/// steps ahead: kinematically consistent, and back on the logged path within the horizon for
-/// the usual offsets.
-fn recovery(scene: &Scene, t: usize, start: WorldPose, future: usize) -> Vec<WorldPose> {
-    let last = scene.frames.len() - 1;
+/// The logged path of the ego from frame `t` on (frames up to `t + frames`), with straight
+/// extensions at both ends, and the arc length of each logged frame on it.
+fn logged_path(scene: &Scene, t: usize, frames: usize) -> (scenarios::geometry::Path, Vec<f64>) {
+    let last = (t + frames).min(scene.frames.len() - 1);
+    let ego = |k: usize| &scene.frames[k].ego;
+    let along = |k: usize, d: f64| {
+        let e = ego(k);
+        Point::new(e.position.x + d * e.yaw_rad.cos(), e.position.y + d * e.yaw_rad.sin())
+    };
+    let mut points = vec![along(t, -RECOVERY_EXTENSION_M)];
+    let mut arc = Vec::with_capacity(last - t + 1);
+    let mut s = RECOVERY_EXTENSION_M;
+    for k in t..=last {
+        let p = ego(k).position;
+        if k > t {
+            s += p.distance(ego(k - 1).position);
+        }
+        arc.push(s);
+        if points.last().is_none_or(|q| q.distance(p) > 1e-6) {
+            points.push(p);
+        }
+    }
+    points.push(along(last, RECOVERY_EXTENSION_M));
+    (scenarios::geometry::Path::new(points), arc)
+}
+
+/// The recovery targets of a perturbed sample: a unicycle from the perturbed pose and speed.
+/// - Along the path it tracks the log's progress: each step it drives the log's speed plus a
+///   relative speed that a critically damped correction of the along-track gap (measured by
+///   projection on the logged path) changes by at most [`RECOVERY_MAX_ACCEL_MPS2`]; it never
+///   reverses.
+/// - Across, it follows the pure-pursuit arc (at most 45°/s) toward the logged path at an arc
+///   length ahead of its own projection, never less than [`RECOVERY_AIM_MIN_M`]: the aim is never
+///   behind it, and the heading turns with the distance driven, so an ego queued behind a leader
+///   has nothing to turn toward, and a stopped one keeps its heading.
+fn recovery(scene: &Scene, t: usize, start: WorldPose, offset: &Offset, future: usize) -> Vec<WorldPose> {
+    let dt = scene.dt_s;
+    let (path, arc) = logged_path(scene, t, future + 20);
     let mut pose = start;
+    // The ego's speed relative to the log's.
+    let mut relative_mps = offset.speed_mps.max(-log_speed(scene, t));
     let mut out = Vec::with_capacity(future);
     for k in 1..=future {
-        let (a, b) = (WorldPose::of_log(scene, t + k - 1), WorldPose::of_log(scene, t + k));
-        let step = (b.x - a.x).hypot(b.y - a.y);
-        let aim = WorldPose::of_log(scene, (t + k + RECOVERY_LOOKAHEAD).min(last));
-        let want = (aim.y - pose.y).atan2(aim.x - pose.x);
-        let turn = scenarios::geometry::wrap_angle(want - pose.yaw_rad)
-            .clamp(-RECOVERY_MAX_YAW_STEP_RAD, RECOVERY_MAX_YAW_STEP_RAD);
-        // Where the ego is already at its aim (stopped), it keeps its heading.
-        let turn = if step < 1e-3 { 0.0 } else { turn };
+        let (along, _) = path.project(Point::new(pose.x, pose.y));
+        let gap = along - arc[k - 1];
+        let accel = (-RECOVERY_OMEGA * RECOVERY_OMEGA * gap - 2.0 * RECOVERY_OMEGA * relative_mps)
+            .clamp(-RECOVERY_MAX_ACCEL_MPS2, RECOVERY_MAX_ACCEL_MPS2);
+        relative_mps += accel * dt;
+        let log_mps = (arc[k] - arc[k - 1]) / dt;
+        let speed = (log_mps + relative_mps).max(0.0);
+        relative_mps = speed - log_mps;
+        let step = speed * dt;
+        let aim = path.pose_at(along + (speed * RECOVERY_AIM_TIME_S).max(RECOVERY_AIM_MIN_M), 0).position;
+        // Pure pursuit: the arc through the aim point has curvature 2·sin(α)/L, so the heading
+        // turns in proportion to the distance driven (an ego that barely moves barely turns).
+        let (dx, dy) = (aim.x - pose.x, aim.y - pose.y);
+        let alpha = scenarios::geometry::wrap_angle(dy.atan2(dx) - pose.yaw_rad);
+        let curvature = 2.0 * alpha.sin() / dx.hypot(dy).max(1e-6);
+        let turn = (curvature * step).clamp(-RECOVERY_MAX_YAW_STEP_RAD, RECOVERY_MAX_YAW_STEP_RAD);
         pose.yaw_rad += turn;
         pose.x += step * pose.yaw_rad.cos();
         pose.y += step * pose.yaw_rad.sin();
@@ -111,27 +209,64 @@ fn recovery(scene: &Scene, t: usize, start: WorldPose, future: usize) -> Vec<Wor
     out
 }
 
-/// Moves `p` by the rigid motion that takes `from` to `to` (rotation about `from`, then the
-/// translation), so that `p` keeps its pose relative to `from`.
-fn carry_along(p: WorldPose, from: WorldPose, to: WorldPose) -> WorldPose {
+/// The logged ego's speed over the step into frame `t` (0 at the first frame), m/s.
+fn log_speed(scene: &Scene, t: usize) -> f64 {
+    if t == 0 {
+        return scene.frames[0].ego.speed_mps.max(0.0);
+    }
+    scene.frames[t].ego.position.distance(scene.frames[t - 1].ego.position) / scene.dt_s
+}
+
+/// The previous ego pose of a perturbed sample: the logged previous pose `prev`, carried with
+/// the current pose from `from` to `to` (keeping its pose relative to the current one), and its
+/// distance from the current pose scaled to the perturbed speed `speed_mps` over the step `dt_s`
+/// (a logged ego at rest gets a step straight behind it).
+fn previous_pose(prev: WorldPose, from: WorldPose, to: WorldPose, speed_mps: f64, dt_s: f64) -> WorldPose {
     let dyaw = to.yaw_rad - from.yaw_rad;
     let (s, c) = dyaw.sin_cos();
-    let (dx, dy) = (p.x - from.x, p.y - from.y);
-    WorldPose { x: to.x + c * dx - s * dy, y: to.y + s * dx + c * dy, yaw_rad: p.yaw_rad + dyaw }
+    let (mut dx, mut dy) = (prev.x - from.x, prev.y - from.y);
+    let logged = dx.hypot(dy);
+    let wanted = speed_mps * dt_s;
+    if logged > 1e-6 {
+        (dx, dy) = (dx * wanted / logged, dy * wanted / logged);
+    } else {
+        (dx, dy) = (-wanted * from.yaw_rad.cos(), -wanted * from.yaw_rad.sin());
+    }
+    WorldPose { x: to.x + c * dx - s * dy, y: to.y + s * dx + c * dy, yaw_rad: prev.yaw_rad + dyaw }
+}
+
+/// The ego of `scene` at frame `t` moved off the log by `offset`: now (pose and speed, never
+/// below 0) and one frame earlier ([`previous_pose`]; `None` at the first frame). An off-log
+/// start of an RL episode, as BC-perturb's perturbed samples see it.
+pub fn perturbed_ego(
+    scene: &Scene,
+    t: usize,
+    offset: &Offset,
+) -> (harness::kinematics::EgoPose, Option<harness::kinematics::EgoPose>) {
+    let logged = WorldPose::of_log(scene, t);
+    let moved = offset_pose(logged, offset);
+    let speed_mps = (scene.frames[t].ego.speed_mps + offset.speed_mps).max(0.0);
+    let step_mps = (log_speed(scene, t) + offset.speed_mps).max(0.0);
+    let pose = |p: WorldPose, speed_mps: f64| harness::kinematics::EgoPose {
+        position: Point::new(p.x, p.y),
+        yaw_rad: p.yaw_rad,
+        speed_mps,
+    };
+    let prev = t.checked_sub(1).map(|k| {
+        let p = previous_pose(WorldPose::of_log(scene, k), logged, moved, step_mps, scene.dt_s);
+        pose(p, step_mps)
+    });
+    (pose(moved, speed_mps), prev)
 }
 
 /// Builds the open-loop batch of `refs`. A perturbed sample moves the ego's current pose by its
-/// offset (longitudinal, lateral, yaw in the ego frame) and carries the previous pose along
-/// rigidly, so the ego history still shows the logged speed and heading change; its targets are
-/// the [`recovery`] from there back to the logged path. l5kit fits an Ackermann trajectory by
+/// offset (longitudinal, lateral, yaw in the ego frame) and its speed by the speed offset; the
+/// previous pose moves with the current one, at the distance that the perturbed speed covers in
+/// a step ([`previous_pose`]), so the history shows the perturbed speed and heading change. Its
+/// targets are the [`recovery`] from there back to the log. l5kit fits an Ackermann trajectory by
 /// bounded least squares instead and perturbs only the current frame, which leaves the speed
-/// the history shows wrong by up to metres per step; here the history stays a true speed signal.
-pub fn open_loop_batch(
-    scenes: &[Scene],
-    refs: &[SampleRef],
-    future: usize,
-    offsets: &[(f64, f64, f64)],
-) -> OpenLoopBatch {
+/// the history shows wrong by up to metres per step.
+pub fn open_loop_batch(scenes: &[Scene], refs: &[SampleRef], future: usize, offsets: &[Offset]) -> OpenLoopBatch {
     assert_eq!(refs.len(), offsets.len());
     let inputs: Vec<ObsInput<'_>> = refs
         .iter()
@@ -139,22 +274,26 @@ pub fn open_loop_batch(
         .map(|(r, off)| {
             let scene = &scenes[r.scene];
             let mut input = ObsInput::from_log(scene, r.frame);
-            let moved = offset_pose(input.ego, *off);
-            input.ego_prev = input.ego_prev.map(|p| carry_along(p, input.ego, moved));
-            input.ego = moved;
+            if *off != Offset::NONE {
+                let moved = offset_pose(input.ego, off);
+                let step_mps = (log_speed(scene, r.frame) + off.speed_mps).max(0.0);
+                input.ego_prev = input.ego_prev.map(|p| previous_pose(p, input.ego, moved, step_mps, scene.dt_s));
+                input.ego = moved;
+                input.speed_mps = (input.speed_mps + off.speed_mps).max(0.0);
+            }
             input
         })
         .collect();
     let obs = ObservationBatch::build(&inputs);
     let mut targets = Vec::with_capacity(refs.len() * future * 3);
-    for (r, &off) in refs.iter().zip(offsets) {
+    for (r, off) in refs.iter().zip(offsets) {
         let scene = &scenes[r.scene];
         let start = offset_pose(WorldPose::of_log(scene, r.frame), off);
         let now = start.ego_pose();
-        let poses: Vec<WorldPose> = if off == (0.0, 0.0, 0.0) {
+        let poses: Vec<WorldPose> = if *off == Offset::NONE {
             (1..=future).map(|k| WorldPose::of_log(scene, r.frame + k)).collect()
         } else {
-            recovery(scene, r.frame, start, future)
+            recovery(scene, r.frame, start, off, future)
         };
         for p in poses {
             let l = to_local(&now, Point::new(p.x, p.y), p.yaw_rad);
@@ -242,13 +381,35 @@ mod tests {
         (1..scene.frames.len() - 30).find(|&t| scene.frames[t].ego.speed_mps > 5.0).expect("a moving frame")
     }
 
+    /// The targets of sample `i` of `b` back in the world, from the perturbed start pose.
+    fn world_targets(b: &OpenLoopBatch, i: usize, start: WorldPose) -> Vec<WorldPose> {
+        let start = start.ego_pose();
+        (0..b.future)
+            .map(|k| {
+                let at = (i * b.future + k) * 3;
+                let local = harness::kinematics::LocalPose {
+                    x: b.targets[at] as f64,
+                    y: b.targets[at + 1] as f64,
+                    yaw_rad: b.targets[at + 2] as f64,
+                };
+                let (p, yaw_rad) = harness::kinematics::to_world(&start, local);
+                WorldPose { x: p.x, y: p.y, yaw_rad }
+            })
+            .collect()
+    }
+
     #[test]
     fn unperturbed_targets_are_the_log_and_perturbed_ones_recover_to_it() {
         let scenes = scenarios::set::generate_range(scenarios::generated::Split::Train, 0, 1).unwrap();
         let s = &scenes[0];
         let t = moving_frame(s);
-        let refs = [SampleRef { scene: 0, frame: t }; 3];
-        let offsets = [(0.0, 0.0, 0.0), (0.0, 1.0, 0.0), (1.5, -0.5, 0.4)];
+        let refs = [SampleRef { scene: 0, frame: t }; 4];
+        let offsets = [
+            Offset::NONE,
+            Offset::pose(0.0, 1.0, 0.0),
+            Offset::pose(1.5, -0.5, 0.4),
+            Offset { speed_mps: -2.0, ..Offset::pose(0.0, 0.0, 0.0) },
+        ];
         let b = open_loop_batch(&scenes, &refs, 12, &offsets);
         // Unperturbed: the logged future in the logged ego frame.
         let now = WorldPose::of_log(s, t).ego_pose();
@@ -258,46 +419,119 @@ mod tests {
             let at = (k - 1) * 3;
             assert!((b.targets[at] as f64 - l.x).abs() < 1e-4 && (b.targets[at + 1] as f64 - l.y).abs() < 1e-4);
         }
-        // Perturbed: the history moved with the ego, so it shows the same previous step.
+        // The history moved with the ego: the same previous step for a pose offset, a step as
+        // long as the perturbed speed covers for a speed offset.
         let prev = |i: usize| b.obs.point(i, 0, 1);
         for i in 1..3 {
             for c in 0..3 {
                 assert!((prev(i)[c] - prev(0)[c]).abs() < 1e-4, "sample {i}: {:?} vs {:?}", prev(i), prev(0));
             }
         }
-        // ... and the targets end closer to the logged path than they start, each step as long
-        // as the logged one.
+        let logged_step = log_speed(s, t) * s.dt_s;
+        let slower = (prev(3)[0] as f64).hypot(prev(3)[1] as f64);
+        assert!((slower - (logged_step - 2.0 * s.dt_s)).abs() < 1e-4, "{slower} vs {logged_step} - 0.2");
+        assert!((b.obs.speed_mps[3] - (b.obs.speed_mps[0] - 2.0)).abs() < 1e-4);
+        // The targets end closer to the logged path than they start.
         let path: Vec<Point> = (t..=t + 12).map(|k| s.frames[k].ego.position).collect();
-        for (i, off) in offsets.iter().enumerate().skip(1) {
-            let start = offset_pose(WorldPose::of_log(s, t), *off).ego_pose();
-            let world = |k: usize| {
-                let at = (i * 12 + k) * 3;
-                harness::kinematics::to_world(
-                    &start,
-                    harness::kinematics::LocalPose {
-                        x: b.targets[at] as f64,
-                        y: b.targets[at + 1] as f64,
-                        yaw_rad: b.targets[at + 2] as f64,
-                    },
-                )
-                .0
-            };
-            if off.2 == 0.0 {
-                let d0 = scenarios::geometry::point_polyline_distance(start.position, &path);
-                let d12 = scenarios::geometry::point_polyline_distance(world(11), &path);
+        for (i, off) in offsets.iter().enumerate().skip(1).take(2) {
+            let start = offset_pose(WorldPose::of_log(s, t), off);
+            let poses = world_targets(&b, i, start);
+            if off.yaw_rad == 0.0 {
+                let d0 = scenarios::geometry::point_polyline_distance(Point::new(start.x, start.y), &path);
+                let d12 = scenarios::geometry::point_polyline_distance(Point::new(poses[11].x, poses[11].y), &path);
                 assert!(d12 < 0.5 * d0, "offset {off:?}: {d0} m from the path at first, {d12} m at the end");
             } else {
                 // A heading offset is turned back at the simulator's 45°/s at most.
-                let at = (i * 12 + 11) * 3 + 2;
-                let end_yaw = start.yaw_rad + b.targets[at] as f64;
-                let err = scenarios::geometry::wrap_angle(end_yaw - WorldPose::of_log(s, t + 12).yaw_rad).abs();
-                assert!(err < 0.5 * off.2.abs(), "offset {off:?}: heading error {err} rad at the end");
+                let err = scenarios::geometry::wrap_angle(poses[11].yaw_rad - WorldPose::of_log(s, t + 12).yaw_rad).abs();
+                assert!(err < 0.5 * off.yaw_rad.abs(), "offset {off:?}: heading error {err} rad at the end");
             }
-            let step = world(0).distance(start.position);
-            let logged = s.frames[t + 1].ego.position.distance(s.frames[t].ego.position);
-            assert!((step - logged).abs() < 1e-3, "{step} vs {logged}");
+            let mut last = start;
+            for p in &poses {
+                let turn = scenarios::geometry::wrap_angle(p.yaw_rad - last.yaw_rad).abs();
+                assert!(turn <= RECOVERY_MAX_YAW_STEP_RAD + 1e-6, "turn {turn}");
+                last = *p;
+            }
         }
-        assert_eq!(b.obs.element_type(0, FIRST_AGENT), b.obs.element_type(1, FIRST_AGENT));
+        // A slower start speeds back up toward the log's speed, at most 3 m/s² beyond the log's
+        // own change of speed.
+        let slow = world_targets(&b, 3, WorldPose::of_log(s, t));
+        let logged = |k: usize| log_speed(s, t + k);
+        let mut last = (WorldPose::of_log(s, t), logged(0) - 2.0);
+        for (k, p) in slow.iter().enumerate() {
+            let v = (p.x - last.0.x).hypot(p.y - last.0.y) / s.dt_s;
+            let log_change = logged(k + 1) - logged(k);
+            let extra = (v - last.1) - log_change;
+            // (The targets are f32: a micrometre of rounding is 1e-5 m/s here.)
+            assert!(extra.abs() <= RECOVERY_MAX_ACCEL_MPS2 * s.dt_s + 1e-4, "step {k}: {extra} m/s beyond the log");
+            last = (*p, v);
+        }
+        assert!(last.1 > logged(12) - 1.0, "the speed recovers: {} vs {}", last.1, logged(12));
+    }
+
+    /// The along-track gap to the log at each target step: the target's arc length on the
+    /// logged path minus the log's own.
+    fn gaps(s: &Scene, t: usize, b: &OpenLoopBatch, i: usize, start: WorldPose) -> Vec<f64> {
+        let (path, arc) = logged_path(s, t, 40);
+        world_targets(b, i, start).iter().enumerate().map(|(k, p)| path.project(Point::new(p.x, p.y)).0 - arc[k + 1]).collect()
+    }
+
+    #[test]
+    fn a_longitudinal_offset_is_closed_within_the_horizon() {
+        let scenes = scenarios::set::generate_range(scenarios::generated::Split::Train, 0, 1).unwrap();
+        let s = &scenes[0];
+        let t = moving_frame(s);
+        let offsets = [Offset::pose(-1.5, 0.0, 0.0), Offset::pose(1.5, 0.0, 0.0)];
+        let b = open_loop_batch(&scenes, &[SampleRef { scene: 0, frame: t }; 2], 12, &offsets);
+        for (i, off) in offsets.iter().enumerate() {
+            let g = gaps(s, t, &b, i, offset_pose(WorldPose::of_log(s, t), off));
+            assert!(g[11].abs() < 0.25, "offset {off:?}: gap {:?}", g);
+            // It closes without overshoot.
+            assert!(g.iter().all(|x| x * off.longitudinal_m >= -1e-6), "offset {off:?}: gap {:?}", g);
+        }
+    }
+
+    #[test]
+    fn a_stopped_or_creeping_ego_in_a_queue_gets_no_turn() {
+        let scenes = scenarios::set::generate_range(scenarios::generated::Split::Train, 0, 8).unwrap();
+        // Frames whose logged ego moves less than 1 m/s over the next 2 s.
+        let slow: Vec<(usize, usize)> = scenes
+            .iter()
+            .enumerate()
+            .flat_map(|(i, s)| {
+                (1..s.frames.len() - 21).filter(move |&t| (t..t + 20).all(|k| log_speed(s, k + 1) < 1.0)).map(move |t| (i, t))
+            })
+            .step_by(7)
+            .take(40)
+            .collect();
+        assert!(slow.len() >= 10, "the scenes have queued frames ({})", slow.len());
+        let stopped = slow.iter().filter(|&&(i, t)| (t..t + 13).all(|k| log_speed(&scenes[i], k + 1) < 1e-3)).count();
+        assert!(stopped >= 3, "some are at rest ({stopped})");
+        for off in [Offset::pose(1.5, 0.0, 0.0), Offset::pose(-1.5, 0.0, 0.0), Offset::pose(0.8, 0.0, 0.0)] {
+            let refs: Vec<SampleRef> = slow.iter().map(|&(scene, frame)| SampleRef { scene, frame }).collect();
+            let b = open_loop_batch(&scenes, &refs, 12, &vec![off; refs.len()]);
+            for (i, r) in refs.iter().enumerate() {
+                let start = offset_pose(WorldPose::of_log(&scenes[r.scene], r.frame), &off);
+                let turned: f64 = world_targets(&b, i, start)
+                    .iter()
+                    .scan(start.yaw_rad, |last, p| {
+                        let d = scenarios::geometry::wrap_angle(p.yaw_rad - *last).abs();
+                        *last = p.yaw_rad;
+                        Some(d)
+                    })
+                    .sum();
+                // No more than the log itself turns over the horizon (a queue in a curve).
+                let s = &scenes[r.scene];
+                let logged: f64 = (r.frame..r.frame + 12)
+                    .map(|k| scenarios::geometry::wrap_angle(s.frames[k + 1].ego.yaw_rad - s.frames[k].ego.yaw_rad).abs())
+                    .sum();
+                assert!(
+                    turned < logged + 0.02,
+                    "scene {}, frame {}, offset {off:?}: turned {turned} rad, the log {logged}",
+                    r.scene,
+                    r.frame
+                );
+            }
+        }
     }
 
     /// The unroll's agent timeline holds each chosen track's first row in each frame (none

@@ -5,9 +5,9 @@
 //!
 //! | name | shape | dtype | meaning |
 //! |---|---|---|---|
-//! | `points` | `[B, 81, 20, 3]` | float32 | x, y (m), yaw (rad) in the ego frame (yaw 0 for map points) |
+//! | `points` | `[B, 81, 20, 3]` | float32 | x, y (m) in the ego frame; third: yaw (rad) of the ego and agents, speed limit (m/s, 0 unknown) of lanes, 0 for crosswalks |
 //! | `avail` | `[B, 81, 20]` | float32 | 1 where a point exists |
-//! | `types` | `[B, 81]` | int64 | element type (0 ego, 1–4 agents, 5–9 lanes by light, 10 crosswalk) |
+//! | `types` | `[B, 81]` | int64 | element type (0 ego, 1–4 agents, 5–9 lanes by light, 10 crosswalk, 11 stop-sign lane, 12 yield lane; a lane of the route + 8, where the run shows the route) |
 //!
 //! It returns future poses in the ego frame, in one of three forms: a tensor `[B, T, 3]` of
 //! (x m, y m, yaw rad); or, like l5kit's vectorized models, a dict with `positions` `[B, T, 2]`

@@ -13,7 +13,7 @@ use crate::model::{observation_tensors, xy_scale, xy_scales, Backbone};
 use crate::observation::{AGENTS, AGENT_FRAMES, ELEMENTS, FEATURES, POINTS};
 use crate::profile::{Method, Profile};
 use crate::samples::{
-    open_loop_batch, sample_refs, unroll_batch, SampleRef, UnrollBatch, FIRST_STATIC, STATIC_ELEMENTS,
+    open_loop_batch, sample_refs, unroll_batch, Offset, SampleRef, UnrollBatch, FIRST_STATIC, STATIC_ELEMENTS,
 };
 use crate::TrainError;
 
@@ -62,6 +62,25 @@ pub struct Trained {
     pub samples_per_s: f64,
     /// Wall time, s.
     pub seconds: f64,
+    /// The step whose weights these are, where closed-loop validation chose them (the point with
+    /// the fewest failures); `None`: the last step's.
+    pub kept_step: Option<usize>,
+}
+
+/// Whether closed-loop validation point `a` is better than `b`: fewer failures, then fewer
+/// colliding frames, then a smaller mean distance to the logged path.
+pub fn better_closed_loop(a: &crate::rl::policy::ClosedLoopPoint, b: &crate::rl::policy::ClosedLoopPoint) -> bool {
+    (a.failures, a.collision_frames).cmp(&(b.failures, b.collision_frames)).then(a.d2r_mean_m.total_cmp(&b.d2r_mean_m))
+        == std::cmp::Ordering::Less
+}
+
+/// The steps between closed-loop validation points of a run of `steps` (see
+/// [`Profile::closed_loop_points`]); `None` when the profile asks for none.
+pub fn closed_loop_interval(profile: &Profile, steps: usize) -> Option<usize> {
+    (profile.closed_loop_points > 0).then(|| {
+        let every = profile.eval_every.max(1);
+        ((steps / profile.closed_loop_points) / every * every).max(every)
+    })
 }
 
 /// The open-loop L1 loss of Urban Driver: mean over B·T·3 of |out − target|, with target positions
@@ -212,9 +231,9 @@ fn batch_loss(
 ) -> Tensor {
     match method {
         Method::BcPerturb => {
-            let offsets: Vec<(f64, f64, f64)> = match perturb {
+            let offsets: Vec<Offset> = match perturb {
                 Some(rng) => refs.iter().map(|_| profile.perturbation.draw(rng)).collect(),
-                None => vec![(0.0, 0.0, 0.0); refs.len()],
+                None => vec![Offset::NONE; refs.len()],
             };
             let b = open_loop_batch(scenes, refs, profile.horizon, &offsets);
             let (p, a, t) = observation_tensors(&b.obs, device);
@@ -294,9 +313,28 @@ pub fn train(
             sum / n as f64
         })
     };
+    // Closed-loop validation: the network drives the validation scenes whole; the best point's
+    // weights are kept (copies, restored at the end).
+    let cl_every = closed_loop_interval(profile, settings.steps);
+    let config = net.config;
+    let mut best: Option<(crate::rl::policy::ClosedLoopPoint, usize, Vec<Tensor>)> = None;
+    let mut consider = |step: usize, vs: &nn::VarStore| -> Result<_, TrainError> {
+        let mut planner = crate::planner::TrainingPlanner::copy_of(method, config, vs)?;
+        let point = crate::rl::policy::closed_loop_point(&mut planner, val);
+        if best.as_ref().is_none_or(|(b, _, _)| better_closed_loop(&point, b)) {
+            let weights = tch::no_grad(|| vs.trainable_variables().iter().map(|v| v.detach().copy()).collect());
+            best = Some((point.clone(), step, weights));
+        }
+        Ok(point)
+    };
     let started = Instant::now();
-    let first =
-        CurvePoint { step: 0, train_loss: None, val_loss: validate(&net), samples_per_s: 0.0, closed_loop: None };
+    let first = CurvePoint {
+        step: 0,
+        train_loss: None,
+        val_loss: validate(&net),
+        samples_per_s: 0.0,
+        closed_loop: cl_every.map(|_| consider(0, &vs)).transpose()?,
+    };
     on_event(TrainEvent::Curve(&first));
     let mut curve = vec![first];
     let (mut since_loss, mut since_steps, mut since) = (0.0, 0usize, Instant::now());
@@ -320,13 +358,19 @@ pub fn train(
         since_loss += l;
         since_steps += 1;
         on_event(TrainEvent::Step { done: step + 1, loss: l });
-        if (step + 1) % profile.eval_every == 0 || step + 1 == settings.steps {
+        let done = step + 1;
+        if done % profile.eval_every == 0 || done == settings.steps {
+            let samples_per_s = (since_steps * settings.batch) as f64 / since.elapsed().as_secs_f64();
+            let closed_loop = cl_every
+                .filter(|every| done % every == 0 || done == settings.steps)
+                .map(|_| consider(done, &vs))
+                .transpose()?;
             let p = CurvePoint {
-                step: step + 1,
+                step: done,
                 train_loss: Some(since_loss / since_steps as f64),
                 val_loss: validate(&net),
-                samples_per_s: (since_steps * settings.batch) as f64 / since.elapsed().as_secs_f64(),
-                closed_loop: None,
+                samples_per_s,
+                closed_loop,
             };
             on_event(TrainEvent::Curve(&p));
             curve.push(p);
@@ -334,5 +378,21 @@ pub fn train(
         }
     }
     let seconds = started.elapsed().as_secs_f64();
-    Ok(Trained { vs, net, curve, samples_per_s: (settings.steps * settings.batch) as f64 / seconds.max(1e-9), seconds })
+    let mut kept_step = None;
+    if let Some((_, step, weights)) = best {
+        tch::no_grad(|| {
+            for (mut v, w) in vs.trainable_variables().into_iter().zip(&weights) {
+                v.copy_(w);
+            }
+        });
+        kept_step = Some(step);
+    }
+    Ok(Trained {
+        vs,
+        net,
+        curve,
+        samples_per_s: (settings.steps * settings.batch) as f64 / seconds.max(1e-9),
+        seconds,
+        kept_step,
+    })
 }

@@ -93,8 +93,10 @@ fn check(config: BackboneConfig) {
         // judged against the gradients' overall scale.
         let s = max_abs(y).max(1e-2 * overall);
         // Gradients are sums over the whole batch, rounded in an order that also depends on how
-        // libtorch splits them over threads (tests run side by side): 1e-4 of their scale.
-        assert!(d <= 1e-4 * s, "{config:?}: gradient of weight {i} differs by {d} (scale {s})");
+        // libtorch splits them over threads (tests and other work run side by side; seen up to
+        // 2.5e-4 of the scale on a loaded machine): 1e-3 of their scale. A wrong gradient path is
+        // off by the order of the scale itself.
+        assert!(d <= 1e-3 * s, "{config:?}: gradient of weight {i} differs by {d} (scale {s})");
     }
 }
 

@@ -41,13 +41,15 @@ fn agent(id: u64, kind: AgentKind, x: f64, y: f64, yaw: f64) -> AgentState {
 
 /// The ego drives north (yaw π/2) along x = 10 at 1 m per frame; frame 3 has it at (10, 5).
 fn scene() -> Scene {
+    let mut own = lane(0, Point::new(10.0, -20.0), Point::new(10.0, 60.0), TrafficControl::Signal);
+    own.speed_limit_mps = Some(13.9);
     let map = Map::new(MapData {
         id: "m".into(),
         lanes: vec![
-            // Along the ego's path, signalised; 80 m long so its far end is beyond 35 m.
-            lane(0, Point::new(10.0, -20.0), Point::new(10.0, 60.0), TrafficControl::Signal),
-            // A crossing road 20 m ahead, not signalised.
-            lane(1, Point::new(-10.0, 25.0), Point::new(30.0, 25.0), TrafficControl::None),
+            // Along the ego's path, signalised, 13.9 m/s; 80 m long so its far end is beyond 35 m.
+            own,
+            // A crossing road 20 m ahead, ending at a stop sign.
+            lane(1, Point::new(-10.0, 25.0), Point::new(30.0, 25.0), TrafficControl::Stop),
             // Far away: not retrieved.
             lane(2, Point::new(200.0, 0.0), Point::new(210.0, 0.0), TrafficControl::None),
         ],
@@ -127,17 +129,19 @@ fn agents_lanes_and_crosswalks_land_in_the_ego_frame() {
         assert_eq!(b.element_type(0, e), 1);
     }
 
-    // Lanes: the ego's own (distance 0, red light → 5 + 3) before the crossing road (20 m ahead,
-    // not signalised → 5 + 4); the far lane is absent.
+    // Lanes: the ego's own (distance 0, red light → 8, on the logged route → + 8) before the
+    // crossing road (20 m ahead, a stop sign → 11, off the route); the far lane is absent.
     let (own, cross) = (FIRST_LANE, FIRST_LANE + 1);
-    assert_eq!(b.element_type(0, own), 8);
-    assert_eq!(b.element_type(0, cross), 9);
-    // The own lane's 20 points run from (−25, 0) to (55, 0) every 80/19 m; only those within 35 m
-    // of the ego are available (unavailable points are all zero, as every padding).
+    assert_eq!(s.route(), &[LaneId(0)][..], "the ego drives lane 0 only");
+    assert_eq!(b.element_type(0, own), 8 + ROUTE_TYPE_OFFSET);
+    assert_eq!(b.element_type(0, cross), 11);
+    // The own lane's 20 points run from (−25, 0) to (55, 0) every 80/19 m, with its speed limit;
+    // only those within 35 m of the ego are available (unavailable points are all zero, as every
+    // padding).
     for p in 0..POINTS {
         let x = -25.0 + 80.0 * p as f64 / 19.0;
         let within = x.abs() < 35.0;
-        let want = if within { [x, 0.0, 0.0] } else { [0.0; 3] };
+        let want = if within { [x, 0.0, 13.9] } else { [0.0; 3] };
         assert!(close(b.point(0, own, p), want), "point {p}: {:?}", b.point(0, own, p));
         assert_eq!(b.available(0, own, p), within, "point {p} at x = {x}");
     }
@@ -156,15 +160,33 @@ fn agents_lanes_and_crosswalks_land_in_the_ego_frame() {
 }
 
 #[test]
-fn the_first_frame_has_no_history_and_a_green_light_changes_the_lane_type() {
+fn the_first_frame_has_a_constant_velocity_history_and_a_green_light_changes_the_lane_type() {
     let mut s = scene();
     s.frames[0].traffic_lights[0].state = LightState::Green;
     let b = ObservationBatch::build(&[ObsInput::from_log(&s, 0), ObsInput::from_log(&s, 3)]);
     assert_eq!(b.len, 2);
-    assert!(!b.available(0, 0, 1), "no frame before the first");
+    // No frame before the first: the ego a step behind at its speed (10 m/s, 0.1 s) stands in.
+    assert!(b.available(0, 0, 1) && close(b.point(0, 0, 1), [-1.0, 0.0, 0.0]), "{:?}", b.point(0, 0, 1));
     assert!((1..AGENT_FRAMES).all(|k| !b.available(0, FIRST_AGENT, k)));
-    assert_eq!(b.element_type(0, FIRST_LANE), 6, "green");
-    assert_eq!(b.element_type(1, FIRST_LANE), 8, "the second observation is at frame 3: red");
+    let route = ROUTE_TYPE_OFFSET;
+    assert_eq!(b.element_type(0, FIRST_LANE), 6 + route, "green");
+    assert_eq!(b.element_type(1, FIRST_LANE), 8 + route, "the second observation is at frame 3: red");
+}
+
+#[test]
+fn the_route_is_flagged_and_its_lanes_come_first() {
+    let s = scene();
+    // Shown no route (`bench run --route off`), no lane is flagged.
+    let hidden = ObsInput { route: &[], ..ObsInput::from_log(&s, 3) };
+    // A route through the crossing road: it comes first, flagged, though 20 m away.
+    let crossing = [LaneId(1)];
+    let other = ObsInput { route: &crossing, ..ObsInput::from_log(&s, 3) };
+    let b = ObservationBatch::build(&[hidden, other]);
+    assert_eq!((b.element_type(0, FIRST_LANE), b.element_type(0, FIRST_LANE + 1)), (8, 11));
+    assert_eq!((b.element_type(1, FIRST_LANE), b.element_type(1, FIRST_LANE + 1)), (11 + ROUTE_TYPE_OFFSET, 8));
+    assert!(close(b.point(1, FIRST_LANE, 0), [20.0, 20.0, 0.0]), "the crossing road, no speed limit known");
+    // Every type is below the embedding's size.
+    assert!(b.types.iter().all(|&t| (t as i64) < TYPES));
 }
 
 #[test]

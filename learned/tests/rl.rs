@@ -57,6 +57,15 @@ fn each_rl_planner_trains_from_bc_perturb_saves_and_drives_heldout_scenes() {
             assert!(c.mean_return.is_finite() && c.mean_return < 0.0 && c.d2r_mean_m >= 0.0, "{name}: {c:?}");
             assert_eq!(p.val_loss, -c.mean_return);
         }
+        // The saved actor is that of the first point with the fewest failures.
+        let kept = m.kept_step.expect("the kept point is recorded");
+        let at = m.curve.iter().position(|p| p.step == kept).expect("the kept step is a curve point");
+        let best = m.curve[at].closed_loop.as_ref().unwrap();
+        for (i, p) in m.curve.iter().enumerate() {
+            let c = p.closed_loop.as_ref().unwrap();
+            assert!(!learned::train::better_closed_loop(c, best), "{name}: step {} beats the kept {kept}", p.step);
+            assert!(i >= at || c != best, "{name}: an earlier point ties the kept one");
+        }
         let bc = checkpoint::read_manifest(dir.path(), "bc-perturb", "smoke", 0).unwrap().unwrap();
         assert_eq!(m.initialised_from.as_deref(), Some(bc.weights_sha256.as_str()));
         assert_eq!(checkpoint::status(dir.path(), method, &profile, 0), Ok(()));

@@ -108,6 +108,33 @@ fn bc_perturb_smoke_trains_plans_and_exports_to_torchscript() {
 }
 
 #[test]
+fn closed_loop_validation_keeps_the_weights_of_the_best_point() {
+    let (mut profile, data) = smoke();
+    profile.closed_loop_points = 3;
+    let dir = tempfile::tempdir().unwrap();
+    let m = checkpoint::train_and_save(Method::BcPerturb, &profile, 0, &data, dir.path(), Device::Cpu, |_| {}).unwrap();
+    let points: Vec<(usize, &learned::rl::policy::ClosedLoopPoint)> =
+        m.curve.iter().filter_map(|p| p.closed_loop.as_ref().map(|c| (p.step, c))).collect();
+    let steps = profile.bc.steps;
+    assert!(points.len() >= 3, "{points:?}");
+    assert_eq!((points[0].0, points.last().unwrap().0), (0, steps));
+    assert!(points.iter().all(|(_, c)| c.scenes == data.val.len()));
+    let kept = m.kept_step.expect("the kept step is recorded");
+    let best = points.iter().find(|(s, _)| *s == kept).expect("a closed-loop point").1;
+    assert!(points.iter().all(|(_, c)| !learned::train::better_closed_loop(c, best)));
+    // The saved weights drive the validation scenes exactly as the kept point did.
+    let loaded = checkpoint::load(dir.path(), "bc-perturb", "smoke", 0, Device::Cpu).unwrap();
+    let mut planner =
+        learned::planner::TrainingPlanner::copy_of(Method::BcPerturb, loaded.net.config, &loaded.vs).unwrap();
+    assert_eq!(&learned::rl::policy::closed_loop_point(&mut planner, &data.val), best);
+    // Without closed-loop points the last weights are kept and none is recorded.
+    let plain = Profile::named("smoke").unwrap();
+    assert_eq!(plain.closed_loop_points, 0);
+    assert!(!plain.differences().iter().any(|d| d.contains("closed-loop validation point")));
+    assert!(profile.differences().iter().any(|d| d.contains("closed-loop validation point")));
+}
+
+#[test]
 fn bptt_smoke_trains_and_plans_one_bounded_step() {
     let dir = tempfile::tempdir().unwrap();
     train_checks(Method::Bptt, dir.path());

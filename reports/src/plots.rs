@@ -233,7 +233,8 @@ fn density(xs: &[f64], lo: f64, hi: f64, bins: usize) -> Vec<(f64, f64)> {
     let mut counts = vec![0usize; bins];
     for x in xs {
         if *x >= lo && *x < hi {
-            counts[((x - lo) / w) as usize] += 1;
+            // (x − lo)/w can round up to `bins` for x just below `hi`.
+            counts[(((x - lo) / w) as usize).min(bins - 1)] += 1;
         }
     }
     let total = xs.len().max(1) as f64;
@@ -607,4 +608,22 @@ where
         draw_legend(&mut chart, 12)?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn density_keeps_values_just_below_the_top_in_the_last_bin() {
+        let (lo, hi, bins) = (-6.0f64, 6.0f64, 60);
+        let just_below = f64::from_bits(hi.to_bits() - 1);
+        assert_eq!(((just_below - lo) / ((hi - lo) / bins as f64)) as usize, bins, "the case that rounds up");
+        let d = density(&[lo, just_below, hi, 0.1], lo, hi, bins);
+        assert_eq!(d.len(), bins);
+        let w = (hi - lo) / bins as f64;
+        let counts: Vec<f64> = d.iter().map(|(_, p)| p * 4.0 * w).collect();
+        assert!((counts[0] - 1.0).abs() < 1e-9 && (counts[bins - 1] - 1.0).abs() < 1e-9);
+        assert!((counts.iter().sum::<f64>() - 3.0).abs() < 1e-9, "hi itself is outside");
+    }
 }

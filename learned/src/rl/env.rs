@@ -93,6 +93,8 @@ pub struct TrainingEnv<'a> {
     episode_steps: usize,
     limits: KinematicLimits,
     rng: Rng,
+    /// Share of episodes started off the log, and the perturbation they start with.
+    off_log: (f64, crate::samples::Perturbation),
 }
 
 impl<'a> TrainingEnv<'a> {
@@ -109,8 +111,15 @@ impl<'a> TrainingEnv<'a> {
         if !scenes.iter().any(|s| s.frames.len() > episode_steps + 1) {
             return Err(format!("no training scene is longer than an episode of {episode_steps} steps"));
         }
-        let mut env =
-            TrainingEnv { scenes, episodes: Vec::with_capacity(envs), episode_steps, limits, rng: Rng::new(seed) };
+        let off_log = (0.0, crate::samples::Perturbation::NONE);
+        let mut env = TrainingEnv {
+            scenes,
+            episodes: Vec::with_capacity(envs),
+            episode_steps,
+            limits,
+            rng: Rng::new(seed),
+            off_log,
+        };
         for _ in 0..envs {
             let e = env.start();
             env.episodes.push(e);
@@ -118,19 +127,27 @@ impl<'a> TrainingEnv<'a> {
         Ok(env)
     }
 
-    /// The episodes of RL training under `rl` (its `envs` and `episode_steps`) for `seed` over
-    /// training window `window` (`scenes`), with the default kinematic limits.
+    /// The episodes of RL training under `profile` (its RL `envs`, `episode_steps` and
+    /// off-log starts with its perturbation) for `seed` over training window `window`
+    /// (`scenes`), with the default kinematic limits.
     pub fn for_training(
         scenes: Cow<'a, [Scene]>,
-        rl: &crate::profile::RlConfig,
+        profile: &crate::Profile,
         seed: u64,
         window: usize,
     ) -> Result<Self, crate::TrainError> {
+        let rl = &profile.rl;
         let seed = match window {
             0 => scenarios::rng::mix_seed(&[seed, 0x656e76]),
             k => scenarios::rng::mix_seed(&[seed, 0x656e76, k as u64]),
         };
-        Self::new(scenes, rl.envs, rl.episode_steps, KinematicLimits::DEFAULT, seed).map_err(crate::TrainError::Data)
+        let mut env = Self::new(scenes, rl.envs, rl.episode_steps, KinematicLimits::DEFAULT, seed)
+            .map_err(crate::TrainError::Data)?;
+        if rl.off_log_starts > 0.0 {
+            env.off_log = (rl.off_log_starts, profile.perturbation);
+            env.restart_all();
+        }
+        Ok(env)
     }
 
     fn start(&mut self) -> Episode {
@@ -139,6 +156,12 @@ impl<'a> TrainingEnv<'a> {
             let s = &self.scenes[scene];
             let Some(room) = s.frames.len().checked_sub(self.episode_steps + 1).filter(|r| *r > 0) else { continue };
             let frame = self.rng.below(room);
+            let (share, perturbation) = self.off_log;
+            if share > 0.0 && self.rng.chance(share) {
+                let offset = perturbation.draw_offset(&mut self.rng);
+                let (ego, prev) = crate::samples::perturbed_ego(s, frame, &offset);
+                return Episode { scene, frame, steps: 0, ego, prev };
+            }
             let pose = |t: usize| EgoPose::from(&s.frames[t].ego);
             return Episode { scene, frame, steps: 0, ego: pose(frame), prev: frame.checked_sub(1).map(pose) };
         }
@@ -257,6 +280,38 @@ mod tests {
         assert_eq!(env.episodes[1].steps, 5);
         assert_eq!((env.episodes[1].scene, env.episodes[1].frame), before[1]);
         assert_eq!(env.episodes[0].steps, 0);
+    }
+
+    #[test]
+    fn off_log_starts_move_the_ego_by_the_perturbation_and_show_its_speed() {
+        let scenes = scenes();
+        let mut profile = crate::Profile::named("smoke").unwrap();
+        profile.rl.envs = 64;
+        profile.rl.off_log_starts = 1.0;
+        profile.perturbation.speed_std_mps = 1.0;
+        let env = TrainingEnv::for_training(Cow::Borrowed(&scenes[..]), &profile, 3, 0).unwrap();
+        let again = TrainingEnv::for_training(Cow::Borrowed(&scenes[..]), &profile, 3, 0).unwrap();
+        let mut moved = 0;
+        for (e, f) in env.episodes.iter().zip(&again.episodes) {
+            assert_eq!((e.scene, e.frame, e.ego.position, e.ego.speed_mps), (f.scene, f.frame, f.ego.position, f.ego.speed_mps));
+            let log = &scenes[e.scene].frames[e.frame].ego;
+            assert!(e.ego.speed_mps >= 0.0);
+            if e.ego.position.distance(log.position) > 1e-3 && (e.ego.speed_mps - log.speed_mps).abs() > 1e-3 {
+                moved += 1;
+            }
+            // The previous pose is a step behind at the perturbed speed.
+            if let Some(p) = e.prev {
+                let step = p.position.distance(e.ego.position);
+                assert!((step - p.speed_mps * scenes[e.scene].dt_s).abs() < 1e-9, "{step} vs {}", p.speed_mps);
+            }
+        }
+        assert!(moved > 55, "{moved} of 64 episodes start off the log");
+        // With no share, every episode starts on the log.
+        profile.rl.off_log_starts = 0.0;
+        let on = TrainingEnv::for_training(Cow::Borrowed(&scenes[..]), &profile, 3, 0).unwrap();
+        for e in &on.episodes {
+            assert_eq!(e.ego.position, scenes[e.scene].frames[e.frame].ego.position);
+        }
     }
 
     #[test]

@@ -33,7 +33,7 @@ use crate::TrainError;
 pub use policy::RlPolicy;
 
 /// Version of the RL training code: part of the RL planners' config hash.
-pub const RL_CODE_VERSION: u32 = 1;
+pub const RL_CODE_VERSION: u32 = 2;
 
 /// What a training loop returns: the named tensors of its heads, its curve and the environment
 /// transitions it collected.
@@ -49,6 +49,9 @@ pub struct RlTrained {
     pub samples_per_s: f64,
     /// Wall time, s.
     pub seconds: f64,
+    /// The step of the closed-loop validation point whose actor was saved (the first with the
+    /// fewest failures, [`crate::train::better_closed_loop`]).
+    pub kept_step: Option<usize>,
 }
 
 /// Trains RL `method` under `profile` with `seed` on `train` scenes (window by window when they
@@ -69,13 +72,20 @@ pub fn train(
     let encoder = nets::Encoder { backbone: &bc.net, limits: harness::kinematics::KinematicLimits::DEFAULT, device };
     let val = &val[..profile.rl.eval_scenes.min(val.len())];
     let backbone = named(&bc.vs, "backbone");
-    // A validation point: the actor as it is now, in an owned policy, through the harness.
+    // A validation point: the actor as it is now, in an owned policy, through the harness. The
+    // heads of the best point so far are kept (the first with the fewest failures).
+    let mut best: Option<(policy::ClosedLoopPoint, Vec<(String, Tensor)>)> = None;
     let mut validate = |actor_vs: &tch::nn::VarStore| {
+        let heads = named(actor_vs, "");
         let mut tensors: Vec<(String, Tensor)> = backbone.iter().map(|(k, v)| (k.clone(), v.shallow_clone())).collect();
-        tensors.extend(named(actor_vs, ""));
+        tensors.extend(heads.iter().map(|(k, v)| (k.clone(), v.shallow_clone())));
         let mut policy = RlPolicy::from_tensors(method.name(), &tensors, profile, device)
             .expect("the policy of the training run has the profile's shapes");
-        policy::closed_loop_point(&mut policy, val)
+        let point = policy::closed_loop_point(&mut policy, val);
+        if best.as_ref().is_none_or(|(b, _)| crate::train::better_closed_loop(&point, b)) {
+            best = Some((point.clone(), heads));
+        }
+        point
     };
     let (tensors, curve, transitions) = match method {
         Method::Ppo => ppo::train(profile, seed, train, &mut validate, &encoder, on_event)?,
@@ -86,11 +96,27 @@ pub fn train(
             return Err(TrainError::Data(format!("{} is not an RL planner", method.name())))
         }
     };
+    // The kept point's heads replace the last ones (for SAC the actor: its critics and
+    // temperature stay the last step's; for PPO actor and value together).
+    let kept = best.map(|(point, heads)| {
+        let step = curve.iter().find(|p| p.closed_loop.as_ref() == Some(&point)).map(|p| p.step);
+        (step, heads)
+    });
+    let mut tensors = tensors;
+    let mut kept_step = None;
+    if let Some((step, heads)) = kept {
+        for (name, t) in heads {
+            if let Some(slot) = tensors.iter_mut().find(|(k, _)| *k == name) {
+                slot.1 = t;
+            }
+        }
+        kept_step = step;
+    }
     let mut all = backbone;
     all.extend(tensors);
     all.sort_by(|a, b| a.0.cmp(&b.0));
     let seconds = started.elapsed().as_secs_f64();
-    Ok(RlTrained { tensors: all, curve, samples_per_s: transitions as f64 / seconds.max(1e-9), seconds })
+    Ok(RlTrained { tensors: all, curve, samples_per_s: transitions as f64 / seconds.max(1e-9), seconds, kept_step })
 }
 
 /// Every variable of `vs` with `prefix.` before its name, detached copies.

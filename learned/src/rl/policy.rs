@@ -115,6 +115,23 @@ pub struct ClosedLoopPoint {
     pub d2r_mean_m: f64,
     /// Mean over scenes of the undiscounted sum of the training reward.
     pub mean_return: f64,
+    /// The failures by kind: scenes with D2R over its bound, and with front, rear and side
+    /// collisions (they sum to `failures`).
+    #[serde(default)]
+    pub by_kind: FailureKinds,
+}
+
+/// Failures of a closed-loop validation by kind (the paper's Failure is their sum).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FailureKinds {
+    /// Scenes whose distance to the logged path broke its bound.
+    pub d2r: usize,
+    /// Scenes with a front collision.
+    pub front: usize,
+    /// Scenes with a rear collision.
+    pub rear: usize,
+    /// Scenes with a side collision.
+    pub side: usize,
 }
 
 /// Drives `scenes` whole with the deterministic policy `planner` and scores it.
@@ -127,10 +144,24 @@ pub fn closed_loop_point(planner: &mut dyn Planner, scenes: &[Scene]) -> ClosedL
     let config = SimConfig { step_budget: std::time::Duration::MAX, ..SimConfig::default() };
     let runs = simulate(planner, &indexed, 0, &config, |_| {});
     let n = runs.len().max(1) as f64;
-    let mut point =
-        ClosedLoopPoint { scenes: runs.len(), failures: 0, collision_frames: 0, d2r_mean_m: 0.0, mean_return: 0.0 };
+    let mut point = ClosedLoopPoint {
+        scenes: runs.len(),
+        failures: 0,
+        collision_frames: 0,
+        d2r_mean_m: 0.0,
+        mean_return: 0.0,
+        by_kind: FailureKinds::default(),
+    };
     for (run, scene) in runs.iter().zip(scenes) {
-        point.failures += run.metrics.failure();
+        let m = &run.metrics;
+        point.failures += m.failure();
+        let k = &mut point.by_kind;
+        (k.d2r, k.front, k.rear, k.side) = (
+            k.d2r + m.d2r_fail as usize,
+            k.front + m.cf_fail() as usize,
+            k.rear + m.cr_fail() as usize,
+            k.side + m.cs_fail() as usize,
+        );
         point.collision_frames += run.metrics.cl_frames();
         point.d2r_mean_m += run.metrics.d2r_mean_m / n;
         point.mean_return +=
