@@ -387,6 +387,16 @@ impl ObservationBatch {
             });
     }
 
+    /// Hides the ego one frame ago from observation `i` (ChauffeurNet's past-motion dropout: a
+    /// network trained so must also read its speed from the scene, not only copy it).
+    pub fn drop_ego_history(&mut self, i: usize) {
+        for p in 1..EGO_FRAMES {
+            let at = i * ELEMENTS * POINTS + p;
+            self.avail[at] = 0;
+            self.points[at * FEATURES..(at + 1) * FEATURES].fill(0.0);
+        }
+    }
+
     /// The point (x, y, yaw) of observation `i`, element `e`, point `p`.
     pub fn point(&self, i: usize, e: usize, p: usize) -> [f32; 3] {
         let at = ((i * ELEMENTS + e) * POINTS + p) * FEATURES;

@@ -252,6 +252,10 @@ pub struct Profile {
     pub discount: f64,
     /// Perturbation of BC-perturb.
     pub perturbation: Perturbation,
+    /// Share of BC-perturb's training samples whose ego history is hidden (ChauffeurNet's
+    /// past-motion dropout), so the network cannot rely on copying its own speed.
+    #[serde(default)]
+    pub history_dropout: f64,
     /// Steps between validation points of the loss curve.
     pub eval_every: usize,
     /// Closed-loop validation of BC-perturb and BPTT: at step 0 and about this many more points
@@ -322,6 +326,7 @@ impl Profile {
             horizon: 12,
             discount: 0.8,
             perturbation: Perturbation::PAPER,
+            history_dropout: 0.0,
             eval_every: 100,
             closed_loop_points: 0,
             bc,
@@ -377,13 +382,14 @@ impl Profile {
                         ego_history: true,
                     },
                     800,
-                    settings(3500, 64, 1e-3, 1e-4),
+                    settings(7000, 64, 1e-3, 1e-4),
                     settings(150, 32, 1e-4, 1e-5),
                 );
                 p.bptt_from_bc = true;
                 p.eval_every = 100;
                 p.closed_loop_points = 7;
                 p.perturbation.speed_std_mps = 1.0;
+                p.history_dropout = 0.5;
                 Ok(p)
             }
             "paper" => {
@@ -430,6 +436,7 @@ impl Profile {
             "horizon": self.horizon,
             "discount": self.discount,
             "perturbation": self.perturbation,
+            "history_dropout": self.history_dropout,
             "settings": self.settings(method),
             "from_bc": method == Method::Bptt && self.bptt_from_bc,
             "closed_loop_points": if method.is_rl() { 0 } else { self.closed_loop_points },
@@ -503,6 +510,12 @@ impl Profile {
             format!(
                 "BC-perturb's perturbation also offsets the speed (std {} m/s), which the ego history shows (l5kit: pose only)",
                 self.perturbation.speed_std_mps
+            )
+        }))
+        .chain((self.history_dropout > 0.0).then(|| {
+            format!(
+                "BC-perturb hides the ego history in {:.0} % of its samples (ChauffeurNet's past-motion dropout; Urban Driver: none)",
+                100.0 * self.history_dropout
             )
         }))
         .chain((self.closed_loop_points > 0).then(|| {

@@ -231,11 +231,21 @@ fn batch_loss(
 ) -> Tensor {
     match method {
         Method::BcPerturb => {
-            let offsets: Vec<Offset> = match perturb {
-                Some(rng) => refs.iter().map(|_| profile.perturbation.draw(rng)).collect(),
-                None => vec![Offset::NONE; refs.len()],
+            let (offsets, dropped): (Vec<Offset>, Vec<bool>) = match perturb {
+                Some(rng) => refs
+                    .iter()
+                    .map(|_| {
+                        let offset = profile.perturbation.draw(rng);
+                        let drop = profile.history_dropout > 0.0 && rng.chance(profile.history_dropout);
+                        (offset, drop)
+                    })
+                    .unzip(),
+                None => (vec![Offset::NONE; refs.len()], vec![false; refs.len()]),
             };
-            let b = open_loop_batch(scenes, refs, profile.horizon, &offsets);
+            let mut b = open_loop_batch(scenes, refs, profile.horizon, &offsets);
+            for (i, _) in dropped.iter().enumerate().filter(|(_, d)| **d) {
+                b.obs.drop_ego_history(i);
+            }
             let (p, a, t) = observation_tensors(&b.obs, device);
             let targets = tensor(&b.targets, &[b.obs.len as i64, profile.horizon as i64, 3], device);
             open_loop_loss(&net.forward(&p, &a, &t), &targets)

@@ -174,6 +174,18 @@ fn the_first_frame_has_a_constant_velocity_history_and_a_green_light_changes_the
 }
 
 #[test]
+fn past_motion_dropout_hides_only_the_ego_history_of_that_observation() {
+    let s = scene();
+    let mut b = ObservationBatch::build(&[ObsInput::from_log(&s, 3), ObsInput::from_log(&s, 3)]);
+    let before = b.clone();
+    b.drop_ego_history(0);
+    assert!(!b.available(0, 0, 1) && b.point(0, 0, 1) == [0.0; 3]);
+    assert!(b.available(0, 0, 0) && b.available(1, 0, 1), "the ego now and the other observation stay");
+    assert_eq!(b.point(1, 0, 1), before.point(1, 0, 1));
+    assert_eq!(b.point(0, FIRST_AGENT + 1, 1), before.point(0, FIRST_AGENT + 1, 1), "agents' histories stay");
+}
+
+#[test]
 fn the_route_is_flagged_and_its_lanes_come_first() {
     let s = scene();
     // Shown no route (`bench run --route off`), no lane is flagged.
