@@ -81,8 +81,9 @@ fn check(config: BackboneConfig) {
         q.grad()
     };
     let (qp, qd) = (point_grad(&|q| net.features(q, &a, &t)), point_grad(&|q| net.features_dense(q, &a, &t)));
-    let d = max_abs_diff(&qp, &qd);
-    assert!(d <= 1e-5 * max_abs(&qd).max(1.0), "{config:?}: gradients of the points differ by {d}");
+    // Sums over the batch as well, so the same tolerance as the weights' (below).
+    let (d, scale) = (max_abs_diff(&qp, &qd), max_abs(&qd).max(1.0));
+    assert!(d <= 1e-3 * scale, "{config:?}: gradients of the points differ by {d} (scale {scale})");
     assert!(gd.iter().filter(|g| g.is_some()).count() > 10, "the backbone's weights have gradients");
     let overall = gd.iter().flatten().map(max_abs).fold(0.0, f64::max);
     for (i, (x, y)) in gp.iter().zip(&gd).enumerate() {
