@@ -335,9 +335,7 @@ fn main() -> Result<()> {
     if let Some(n) = cli.threads {
         rayon::ThreadPoolBuilder::new().num_threads(n).build_global().context("setting up the thread pool")?;
     }
-    learned::set_torch_threads(cli.threads.unwrap_or_else(|| {
-        std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
-    }));
+    learned::set_torch_threads(cli.threads);
     let cache = cli.cache_dir.clone().unwrap_or_else(set::default_cache_dir);
     match cli.command {
         Command::Scenes(cmd) => scenes(cmd, cache),

@@ -14,7 +14,7 @@ fn inputs(scenes: &[scenarios::Scene], n: usize) -> Vec<ObsInput<'_>> {
 }
 
 fn bench(c: &mut Criterion) {
-    learned::set_torch_threads(std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+    learned::set_torch_threads(None);
     let scenes = scenarios::set::generate_range(Split::Heldout, 0, 4).unwrap();
     let mut obs = c.benchmark_group("observation");
     for n in [1usize, 100] {

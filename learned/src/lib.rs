@@ -95,11 +95,12 @@ pub fn parse_device(s: &str) -> Result<tch::Device, String> {
     }
 }
 
-/// Sets libtorch's intra-op pool to `threads` and its inter-op pool to 1. The planners and the
+/// Sets libtorch's intra-op pool to `threads` (`None`: every core) and its inter-op pool to 1. The planners and the
 /// training run one graph at a time, so inter-op threads would only compete with the intra-op
 /// ones; left alone, OpenMP picks its own count whatever `--threads` says. Call once, before the
 /// first tensor operation (libtorch refuses to resize the inter-op pool after it has started).
-pub fn set_torch_threads(threads: usize) {
+pub fn set_torch_threads(threads: Option<usize>) {
+    let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
     tch::set_num_interop_threads(1);
     tch::set_num_threads(threads.max(1) as i32);
 }

@@ -164,7 +164,7 @@ fn plan_imitation(
 /// drives a saved checkpoint. (A planner is `Send`; the training run's own network is not shared.)
 pub struct TrainingPlanner {
     method: Method,
-    _vs: tch::nn::VarStore,
+    vs: tch::nn::VarStore,
     net: crate::model::Backbone,
     device: Device,
     batch: ObservationBatch,
@@ -181,7 +181,12 @@ impl TrainingPlanner {
         let mut own = tch::nn::VarStore::new(device);
         let net = crate::model::Backbone::new(&own.root(), config);
         own.copy(vs).map_err(|e| crate::TrainError::Torch(format!("copying the weights for validation: {e}")))?;
-        Ok(TrainingPlanner { method, _vs: own, net, device, batch: ObservationBatch::default() })
+        Ok(TrainingPlanner { method, vs: own, net, device, batch: ObservationBatch::default() })
+    }
+
+    /// Its copy of the weights (what closed-loop validation keeps of its best point).
+    pub fn into_weights(self) -> tch::nn::VarStore {
+        self.vs
     }
 }
 

@@ -323,17 +323,16 @@ pub fn train(
             sum / n as f64
         })
     };
-    // Closed-loop validation: the network drives the validation scenes whole; the best point's
-    // weights are kept (copies, restored at the end).
+    // Closed-loop validation: a copy of the network drives the validation scenes whole; the copy
+    // of the best point is kept, and its weights restored at the end.
     let cl_every = closed_loop_interval(profile, settings.steps);
     let config = net.config;
-    let mut best: Option<(crate::rl::policy::ClosedLoopPoint, usize, Vec<Tensor>)> = None;
+    let mut best: Option<(crate::rl::policy::ClosedLoopPoint, usize, nn::VarStore)> = None;
     let mut consider = |step: usize, vs: &nn::VarStore| -> Result<_, TrainError> {
         let mut planner = crate::planner::TrainingPlanner::copy_of(method, config, vs)?;
         let point = crate::rl::policy::closed_loop_point(&mut planner, val);
         if best.as_ref().is_none_or(|(b, _, _)| better_closed_loop(&point, b)) {
-            let weights = tch::no_grad(|| vs.trainable_variables().iter().map(|v| v.detach().copy()).collect());
-            best = Some((point.clone(), step, weights));
+            best = Some((point.clone(), step, planner.into_weights()));
         }
         Ok(point)
     };
@@ -390,11 +389,7 @@ pub fn train(
     let seconds = started.elapsed().as_secs_f64();
     let mut kept_step = None;
     if let Some((_, step, weights)) = best {
-        tch::no_grad(|| {
-            for (mut v, w) in vs.trainable_variables().into_iter().zip(&weights) {
-                v.copy_(w);
-            }
-        });
+        vs.copy(&weights).map_err(|e| TrainError::Torch(format!("restoring the kept weights: {e}")))?;
         kept_step = Some(step);
     }
     Ok(Trained {

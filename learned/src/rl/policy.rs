@@ -156,12 +156,10 @@ pub fn closed_loop_point(planner: &mut dyn Planner, scenes: &[Scene]) -> ClosedL
         let m = &run.metrics;
         point.failures += m.failure();
         let k = &mut point.by_kind;
-        (k.d2r, k.front, k.rear, k.side) = (
-            k.d2r + m.d2r_fail as usize,
-            k.front + m.cf_fail() as usize,
-            k.rear + m.cr_fail() as usize,
-            k.side + m.cs_fail() as usize,
-        );
+        k.d2r += m.d2r_fail as usize;
+        k.front += m.cf_fail() as usize;
+        k.rear += m.cr_fail() as usize;
+        k.side += m.cs_fail() as usize;
         point.collision_frames += run.metrics.cl_frames();
         point.d2r_mean_m += run.metrics.d2r_mean_m / n;
         point.mean_return +=
