@@ -2,14 +2,25 @@
 //! through) — its lane among those the ego is on, its successor at a junction, its neighbour
 //! where the route changes lanes — or, where no route is given (`--route off`) or the ego is off
 //! it, the lane the ego is on and straight on at junctions; keep a distance to whatever is ahead
-//! on that path with the Intelligent Driver Model, and stop at the end of a lane whose light is
-//! red (or yellow, when it can stop comfortably).
+//! on that path with the Intelligent Driver Model, slowing ahead of slower lanes (turns); stop
+//! at the end of a lane whose light is red (or yellow, when it can stop comfortably), halt at a
+//! stop sign, and at stop and yield lines wait for a gap in the traffic with priority.
 
 use harness::kinematics::{to_local, Action};
 use harness::{EgoView, Plan, Planner, PlannerError, SceneInfo};
 use rayon::prelude::*;
-use scenarios::geometry::{wrap_angle, Path, Point};
-use scenarios::{LaneId, LightState, Map, TrafficControl};
+use scenarios::geometry::{point_in_polygon, point_polyline_distance, wrap_angle, Path, Point};
+use scenarios::{AgentKind, LaneId, LightState, Map, TrafficControl};
+
+/// How far back in the ego's history a halt at a stop sign is remembered (frames).
+const STOP_MEMORY_FRAMES: usize = 300;
+/// The time gap to priority traffic the ego accepts at a stop or yield line, s (the
+/// generated world's drivers accept 5.5–8 s).
+const GAP_ACCEPT_S: f64 = 6.0;
+/// How far ahead of the ego's front crosswalks are looked for, m.
+const CROSSWALK_LOOKAHEAD_M: f64 = 40.0;
+/// Points at which priority traffic is predicted within [`GAP_ACCEPT_S`].
+const GAP_STEPS: usize = 12;
 
 /// Parameters of the IDM baseline.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -64,6 +75,61 @@ impl IdmPlanner {
         p.accel_mps2 * (free - inter)
     }
 
+    /// The speed to aim for now: the limit of the lane the ego is on, lowered ahead of slower
+    /// lanes (turns) so that braking at `brake_mps2` reaches their limit at their start.
+    fn desired_speed(&self, map: &Map, lanes: &[LaneId], from: Point) -> f64 {
+        let limit = |l: LaneId| map.lane(l).speed_limit_mps.unwrap_or(self.params.default_speed_mps);
+        let mut v0 = limit(lanes[0]);
+        let first = Path::new(map.lane(lanes[0]).centerline.clone());
+        let mut dist = first.length() - first.project(from).0;
+        for l in &lanes[1..] {
+            let vl = limit(*l);
+            v0 = v0.min((vl * vl + 2.0 * self.params.brake_mps2 * dist.max(0.0)).sqrt());
+            dist += Path::new(map.lane(*l).centerline.clone()).length();
+        }
+        v0
+    }
+
+    /// Whether the ego has come to a halt at the end of stop-controlled `lane` (within 4 m of
+    /// its stop line, below 0.3 m/s) since it last drove onto it: its history, read backwards
+    /// while it stays near the lane.
+    fn halted_at(&self, view: &EgoView<'_>, lane: &scenarios::Lane) -> bool {
+        let line = *lane.centerline.last().expect("a lane has points");
+        let reach = 0.5 * view.ego_extent().length_m + 4.0;
+        view.ego_history()
+            .iter()
+            .rev()
+            .take(STOP_MEMORY_FRAMES)
+            .any(|p| p.speed_mps < 0.3 && p.position.distance(line) < reach)
+    }
+
+    /// Whether a road user with priority would meet the ego on junction lane `connector` too
+    /// soon: a moving vehicle (or an agent already on the connector) that, at constant
+    /// velocity, comes within reach of the connector's centerline within the gap the ego
+    /// accepts. Users on the ego's own path behind it (its queue) or ahead of it (its leader,
+    /// kept by the car-following law) are not counted.
+    fn priority_traffic(&self, view: &EgoView<'_>, map: &Map, connector: LaneId, path: &Path, s_ego: f64) -> bool {
+        let conn = Path::new(map.lane(connector).centerline.clone());
+        let ego_half_w = 0.5 * view.ego_extent().width_m;
+        view.agents().iter().any(|a| {
+            let (s, d) = path.project(a.centroid);
+            let along = a.velocity_mps.dot(Point::from_heading(path.pose_at(s, 0).heading));
+            if d < ego_half_w + 0.5 * a.extent.width_m && (s <= s_ego || along > 0.5 * a.velocity_mps.norm()) {
+                return false;
+            }
+            let reach = ego_half_w + 0.5 * a.extent.width_m + 1.0;
+            let speed = a.velocity_mps.norm();
+            if speed < 1.0 {
+                // Standing still: in the way only where it stands on the connector.
+                return a.kind.is_vehicle() && conn.project(a.centroid).1 < reach;
+            }
+            (0..=GAP_STEPS).any(|i| {
+                let t = i as f64 * GAP_ACCEPT_S / GAP_STEPS as f64;
+                conn.project(a.centroid + a.velocity_mps * t).1 < reach
+            })
+        })
+    }
+
     fn plan_one(&self, view: &EgoView<'_>) -> Plan {
         let ego = *view.ego();
         let map = view.map();
@@ -104,31 +170,83 @@ impl IdmPlanner {
                 leader = Some((gap, along.max(0.0)));
             }
         }
-        let v0 = map.lane(lane).speed_limit_mps.unwrap_or(self.params.default_speed_mps);
+        let v0 = self.desired_speed(map, &lanes, ego.position);
         let mut accel = self.idm(v, v0, leader);
-        // Red lights: stop at the end of a controlled lane ahead.
+        // A crosswalk ahead with someone walking on it: stop before it.
+        if let Some(at) = busy_crosswalk_ahead(view, &path, s_ego + half_len) {
+            let gap = at - s_ego - half_len - 1.0;
+            if gap > v * v / (2.0 * 6.0) - 0.5 {
+                accel = accel.min(self.idm(v, v0, Some((gap, 0.0))));
+            }
+        }
+        // Junction entry: stop at the end of a lane ahead whose light is red, whose stop sign
+        // the ego has not yet halted at, or whose priority traffic leaves no gap.
         let mut end = 0.0;
         for (k, l) in lanes.iter().enumerate() {
             let ln = map.lane(*l);
             let lane_path = Path::new(ln.centerline.clone());
             let len = lane_path.length();
             end += if k == 0 { len - lane_path.project(ego.position).0 } else { len };
-            if ln.traffic_control != TrafficControl::Signal {
-                continue;
-            }
             let gap = end - half_len - 1.0;
-            let stop = match view.traffic_lights().iter().find(|t| t.lane == *l).map(|t| t.state) {
-                Some(LightState::Red) => gap > -0.5,
-                Some(LightState::Yellow) => gap > v * v / (2.0 * 3.0),
-                _ => false,
+            let stop = match ln.traffic_control {
+                TrafficControl::None => false,
+                TrafficControl::Signal => match view.traffic_lights().iter().find(|t| t.lane == *l).map(|t| t.state) {
+                    Some(LightState::Red) => gap > -0.5,
+                    Some(LightState::Yellow) => gap > v * v / (2.0 * 3.0),
+                    _ => false,
+                },
+                TrafficControl::Stop | TrafficControl::Yield => {
+                    // Past the point where a firm stop is possible, the ego is committed.
+                    let committed = gap < v * v / (2.0 * 6.0) - 0.5;
+                    let must_halt = ln.traffic_control == TrafficControl::Stop && !self.halted_at(view, ln);
+                    !committed
+                        && gap > -0.5
+                        && (must_halt
+                            || lanes.get(k + 1).is_some_and(|c| self.priority_traffic(view, map, *c, &path, s_ego)))
+                }
             };
             if stop {
                 accel = accel.min(self.idm(v, v0, Some((gap, 0.0))));
                 break;
             }
+            if end > self.params.horizon_m {
+                break;
+            }
         }
         Plan::Action(Action { yaw_rate_radps: yaw_rate, accel_mps2: accel.max(-6.0) })
     }
+}
+
+/// Where the path first enters a crosswalk with a moving pedestrian on it (or within 1 m of
+/// it), within [`CROSSWALK_LOOKAHEAD_M`] of `from` (the ego's front), as arc length; the path
+/// is sampled every half metre.
+fn busy_crosswalk_ahead(view: &EgoView<'_>, path: &Path, from: f64) -> Option<f64> {
+    let walkers: Vec<Point> = view
+        .agents()
+        .iter()
+        .filter(|a| a.kind == AgentKind::Pedestrian && a.velocity_mps.norm() > 0.3)
+        .map(|a| a.centroid)
+        .collect();
+    if walkers.is_empty() {
+        return None;
+    }
+    let busy: Vec<&[Point]> = view
+        .map()
+        .crosswalks()
+        .iter()
+        .map(|c| c.polygon.as_slice())
+        .filter(|poly| walkers.iter().any(|w| point_in_polygon(*w, poly) || point_polyline_distance(*w, poly) < 1.0))
+        .collect();
+    let end = (from + CROSSWALK_LOOKAHEAD_M).min(path.length());
+    let mut s = from.max(0.0);
+    while !busy.is_empty() && s <= end {
+        let p = path.pose_at(s, 0).position;
+        if busy.iter().any(|poly| point_in_polygon(p, poly)) {
+            return Some(s);
+        }
+        s += 0.5;
+    }
+    None
 }
 
 /// The route lane a vehicle at `p` heading `yaw_rad` is on: the nearest lane of `route` within
