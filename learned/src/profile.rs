@@ -256,6 +256,10 @@ pub struct Profile {
     /// past-motion dropout), so the network cannot rely on copying its own speed.
     #[serde(default)]
     pub history_dropout: f64,
+    /// Decay of the exponential moving average of the imitation networks' weights that
+    /// closed-loop validation drives and the checkpoint keeps (0: the raw weights).
+    #[serde(default)]
+    pub weight_ema: f64,
     /// Steps between validation points of the loss curve.
     pub eval_every: usize,
     /// Closed-loop validation of BC-perturb and BPTT: at step 0 and about this many more points
@@ -327,6 +331,7 @@ impl Profile {
             discount: 0.8,
             perturbation: Perturbation::PAPER,
             history_dropout: 0.0,
+            weight_ema: 0.0,
             eval_every: 100,
             closed_loop_points: 0,
             bc,
@@ -390,6 +395,7 @@ impl Profile {
                 p.closed_loop_points = 7;
                 p.perturbation.speed_std_mps = 1.0;
                 p.history_dropout = 0.5;
+                p.weight_ema = 0.999;
                 Ok(p)
             }
             "paper" => {
@@ -442,6 +448,9 @@ impl Profile {
             "closed_loop_points": if method.is_rl() { 0 } else { self.closed_loop_points },
             "code": crate::TRAINING_CODE_VERSION,
         });
+        if self.weight_ema > 0.0 && !method.is_rl() {
+            v["weight_ema"] = self.weight_ema.into();
+        }
         if self.train_scenes > self.resident_scenes {
             // Streamed in windows: the window decides which scenes each step draws from.
             v["resident_scenes"] = self.resident_scenes.into();
@@ -516,6 +525,12 @@ impl Profile {
             format!(
                 "BC-perturb hides the ego history in {:.0} % of its samples (ChauffeurNet's past-motion dropout; Urban Driver: none)",
                 100.0 * self.history_dropout
+            )
+        }))
+        .chain((self.weight_ema > 0.0).then(|| {
+            format!(
+                "BC-perturb and BPTT validate and keep an exponential moving average of their weights (decay {}; paper: the raw weights)",
+                self.weight_ema
             )
         }))
         .chain((self.closed_loop_points > 0).then(|| {

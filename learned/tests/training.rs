@@ -135,6 +135,39 @@ fn closed_loop_validation_keeps_the_weights_of_the_best_point() {
 }
 
 #[test]
+fn the_moving_average_of_the_weights_is_what_is_validated_and_kept() {
+    let (mut profile, data) = smoke();
+    profile.closed_loop_points = 3;
+    let raw_hash = profile.config_hash(Method::BcPerturb);
+    profile.weight_ema = 0.9;
+    assert_ne!(profile.config_hash(Method::BcPerturb), raw_hash, "the average decides the weights");
+    assert!(profile.differences().iter().any(|d| d.contains("moving average")));
+    let dir = tempfile::tempdir().unwrap();
+    let m = checkpoint::train_and_save(Method::BcPerturb, &profile, 0, &data, dir.path(), Device::Cpu, |_| {}).unwrap();
+    let kept = m.kept_step.expect("a kept step");
+    let best = m.curve.iter().find(|p| p.step == kept).and_then(|p| p.closed_loop.clone()).unwrap();
+    let loaded = checkpoint::load(dir.path(), "bc-perturb", "smoke", 0, Device::Cpu).unwrap();
+    let mut planner =
+        learned::planner::TrainingPlanner::copy_of(Method::BcPerturb, loaded.net.config, &loaded.vs).unwrap();
+    assert_eq!(learned::rl::policy::closed_loop_point(&mut planner, &data.val), best);
+    // Without closed-loop selection the average itself is kept, not the last weights: the same
+    // seed trained without it ends elsewhere.
+    let last = |ema: f64| {
+        let dir = tempfile::tempdir().unwrap();
+        let mut p = profile.clone();
+        (p.closed_loop_points, p.weight_ema) = (0, ema);
+        checkpoint::train_and_save(Method::BcPerturb, &p, 0, &data, dir.path(), Device::Cpu, |_| {}).unwrap();
+        checkpoint::load(dir.path(), "bc-perturb", "smoke", 0, Device::Cpu).unwrap()
+    };
+    let (averaged, other) = (last(0.9), last(0.0));
+    let differ = averaged.vs.variables().iter().any(|(name, v)| {
+        let w = &other.vs.variables()[name];
+        (v - w).abs().max().double_value(&[]) > 1e-6
+    });
+    assert!(differ, "the average and the raw weights are the same");
+}
+
+#[test]
 fn bptt_smoke_trains_and_plans_one_bounded_step() {
     let dir = tempfile::tempdir().unwrap();
     train_checks(Method::Bptt, dir.path());
