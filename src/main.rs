@@ -167,6 +167,12 @@ struct ReplayArgs {
 struct ReportArgs {
     /// The run directory (`bench run --out`).
     dir: PathBuf,
+    /// The planner every other is compared with in compare.md (default: bc-perturb where it ran, else idm).
+    #[arg(long)]
+    reference: Option<String>,
+    /// A claims file to check in claims.md instead of the SoftCTRL paper's (format: docs/reports.md).
+    #[arg(long)]
+    claims: Option<PathBuf>,
 }
 
 /// `bench run --kinematics` when not given (and the kinematics of every `bench sweep` run).
@@ -341,7 +347,10 @@ fn main() -> Result<()> {
         Command::Scenes(cmd) => scenes(cmd, cache),
         Command::Run(args) => run(args, cache),
         Command::Score(args) => score(args, cache),
-        Command::Report(args) => report(&args.dir),
+        Command::Report(args) => report_with(
+            &args.dir,
+            &reports::ReportOptions { reference: args.reference.clone(), claims: args.claims.clone() },
+        ),
         Command::Replay(args) => replay(args),
         Command::Merge(args) => merge(args),
         Command::Train(args) => train(args, cache),
@@ -876,9 +885,14 @@ fn replay(a: ReplayArgs) -> Result<()> {
     Ok(())
 }
 
-/// `bench report DIR`, also the last step of `bench run`: lists what it wrote.
+/// The report of `bench run` and `bench merge`: the default options.
 fn report(dir: &Path) -> Result<()> {
-    let wrote = reports::report(dir).with_context(|| format!("reporting {}", dir.display()))?;
+    report_with(dir, &reports::ReportOptions::default())
+}
+
+/// `bench report DIR`, also the last step of `bench run`: lists what it wrote.
+fn report_with(dir: &Path, options: &reports::ReportOptions) -> Result<()> {
+    let wrote = reports::report_with(dir, options).with_context(|| format!("reporting {}", dir.display()))?;
     for path in wrote {
         println!("wrote {}", path.display());
     }

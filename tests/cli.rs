@@ -711,7 +711,9 @@ fn a_planner_that_fails_every_scene_is_a_marked_row_and_a_nonzero_exit() {
     assert!(String::from_utf8_lossy(&done.stderr).contains("5 scene(s) failed in the planner"));
     // The report was written all the same, with the failed planner marked and never bold.
     let tables = std::fs::read_to_string(out.join("tables.md")).unwrap();
-    let rows: Vec<&str> = tables.lines().filter(|l| l.starts_with("| exec:true")).collect();
+    // Three tables with the mark, then the interval tables (intervals, IQM) without.
+    let rows: Vec<&str> =
+        tables.lines().filter(|l| l.starts_with("| exec:true") && !l.contains(" [")).take(3).collect();
     assert_eq!(rows.len(), 3, "{tables}");
     assert!(rows.iter().all(|r| r.starts_with("| exec:true † |") && !r.contains("**")), "{rows:?}");
     let summary: Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();

@@ -549,6 +549,7 @@ fn summary_json(
         KEYS.iter().map(|(k, d)| (k.to_string(), Value::String(d.to_string()))).collect();
     json!({
         "planners": planners_summary(planners, units),
+        "deterministic_planners": crate::summary::deterministic_planners(planners, units),
         "manifest": manifest,
         "keys": keys,
         "planner_failures": failures,
@@ -577,14 +578,14 @@ pub fn manifest_units(manifest: &Value, path: &Path) -> Result<(Vec<String>, Vec
     Ok((planners, seeds))
 }
 
-/// Rewrites `DIR/summary.json` from the manifest and the unit files of a finished run (what
-/// `bench report` does before it draws tables), and returns it. Every unit must be complete.
-pub fn summarise_dir(dir: &Path) -> Result<Value, RunError> {
+/// The unit rows of a finished run in `dir`, checked against the manifest's checksums: the
+/// manifest, its planners and seeds in table order, and (planner, seed, rows) for each unit in
+/// that order. Every unit must be complete.
+pub fn read_units(dir: &Path) -> Result<FinishedRun, RunError> {
     let manifest = read_manifest(dir)?;
     let (planners, seeds) = manifest_units(&manifest, dir)?;
     let sums = Checksums::of(&manifest);
     let mut units = Vec::new();
-    let mut failures = Vec::new();
     for name in &planners {
         for &seed in &seeds {
             let (scenes_file, _) = results::unit_files(dir, name, seed);
@@ -597,11 +598,39 @@ pub fn summarise_dir(dir: &Path) -> Result<Value, RunError> {
                 });
             }
             sums.verify(dir, &scenes_file)?;
-            let rows = results::read_scenes(&scenes_file)?;
-            for r in rows.iter().filter(|r| r.error.is_some()) {
-                failures.push(format!("{name} seed {seed} scene {}: {}", r.scene_id, r.error.as_deref().unwrap_or("")));
-            }
-            units.push((name.clone(), seed, rows));
+            units.push((name.clone(), seed, results::read_scenes(&scenes_file)?));
+        }
+    }
+    Ok(FinishedRun { manifest, planners, seeds, units })
+}
+
+/// What [`read_units`] reads.
+pub struct FinishedRun {
+    /// The run's manifest.
+    pub manifest: Value,
+    /// Planner names in table order.
+    pub planners: Vec<String>,
+    /// Seeds in order.
+    pub seeds: Vec<u64>,
+    /// (planner, seed, scene rows) per unit, planners in table order, then seeds.
+    pub units: Vec<(String, u64, Vec<SceneRow>)>,
+}
+
+impl FinishedRun {
+    /// The rows of `planner` at `seed`.
+    pub fn rows(&self, planner: &str, seed: u64) -> Option<&[SceneRow]> {
+        self.units.iter().find(|u| u.0 == planner && u.1 == seed).map(|u| u.2.as_slice())
+    }
+}
+
+/// Rewrites `DIR/summary.json` from the manifest and the unit files of a finished run (what
+/// `bench report` does before it draws tables), and returns it. Every unit must be complete.
+pub fn summarise_dir(dir: &Path) -> Result<Value, RunError> {
+    let FinishedRun { manifest, planners, units, .. } = read_units(dir)?;
+    let mut failures = Vec::new();
+    for (name, seed, rows) in &units {
+        for r in rows.iter().filter(|r| r.error.is_some()) {
+            failures.push(format!("{name} seed {seed} scene {}: {}", r.scene_id, r.error.as_deref().unwrap_or("")));
         }
     }
     let summary = summary_json(&planners, &units, manifest, failures);

@@ -61,7 +61,7 @@ pub struct FrameMetrics {
 }
 
 /// Metrics of one scene.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct SceneMetrics {
     /// Frames simulated (including the first, logged one).
     pub frames: usize,

@@ -10,9 +10,20 @@
 
 use std::collections::BTreeMap;
 
+use rayon::prelude::*;
 use serde::Serialize;
+use stats::interval::{iqms_with_intervals, metric_intervals, t_interval, Estimator, SeedCells};
 
 use crate::results::SceneRow;
+
+/// The level of every interval in `summary.json`.
+pub const LEVEL: f64 = 0.95;
+/// The seed of the bootstrap draws (fixed, so `summary.json` is the same on every run).
+pub const BOOTSTRAP_SEED: u64 = 0xB007_5EED;
+/// The keys that also get an interquartile mean over their (seed, scene) values: the per-scene
+/// metrics with a continuous value (the IQM of a 0/1 indicator or a small count is 0 or 1, and
+/// says nothing).
+pub const IQM_KEYS: [&str; 4] = ["ade_m", "d2r_mean_m", "cl_frames", "acc_abs_mean_mps2"];
 
 /// The keys of each planner's entry, with what each means (per seed).
 pub const KEYS: [(&str, &str); 17] = [
@@ -79,6 +90,82 @@ pub fn seed_metrics(rows: &[SceneRow]) -> BTreeMap<String, f64> {
     m
 }
 
+/// How each key of [`KEYS`] (in that order) is made from one seed's scenes, for the bootstrap:
+/// its estimator and per-scene cells, so that `cells.total(estimator)` is the value
+/// [`seed_metrics`] gives (but for a seed whose scored scenes have no acceleration frame at all,
+/// where the per-frame shares are NaN here and 0 there).
+pub fn seed_cells(rows: &[SceneRow]) -> Vec<(&'static str, Estimator, SeedCells)> {
+    let scored = |r: &SceneRow| r.error.is_none();
+    let of = |f: &dyn Fn(&SceneRow) -> (f64, f64)| {
+        let (num, den) = rows.iter().map(f).unzip();
+        SeedCells { num, den }
+    };
+    let mean_of = |f: fn(&SceneRow) -> f64| of(&move |r: &SceneRow| if scored(r) { (f(r), 1.0) } else { (0.0, 0.0) });
+    let count_of = |f: fn(&SceneRow) -> bool| of(&move |r: &SceneRow| ((scored(r) && f(r)) as u8 as f64, 0.0));
+    let per_frame = |f: fn(&SceneRow) -> f64| {
+        of(&move |r: &SceneRow| if scored(r) { (f(r), r.metrics.acc_frames as f64) } else { (0.0, 0.0) })
+    };
+    use Estimator::{Ratio, Sum};
+    KEYS.iter()
+        .map(|(key, _)| {
+            let (est, cells) = match *key {
+                "ade_m" => (Ratio, mean_of(|r| r.metrics.ade_m)),
+                "d2r_mean_m" => (Ratio, mean_of(|r| r.metrics.d2r_mean_m)),
+                "d2r_fail" => (Sum, count_of(|r| r.metrics.d2r_fail)),
+                "cl_frames" => (Ratio, mean_of(|r| r.metrics.cl_frames() as f64)),
+                "cf_frames" => (Ratio, mean_of(|r| r.metrics.cf_frames as f64)),
+                "cr_frames" => (Ratio, mean_of(|r| r.metrics.cr_frames as f64)),
+                "cs_frames" => (Ratio, mean_of(|r| r.metrics.cs_frames as f64)),
+                "cf_fail" => (Sum, count_of(|r| r.metrics.cf_fail())),
+                "cr_fail" => (Sum, count_of(|r| r.metrics.cr_fail())),
+                "cs_fail" => (Sum, count_of(|r| r.metrics.cs_fail())),
+                "cl_fail" => (
+                    Sum,
+                    of(&|r: &SceneRow| {
+                        let m = &r.metrics;
+                        let n = m.cf_fail() as u8 + m.cr_fail() as u8 + m.cs_fail() as u8;
+                        (if scored(r) { n as f64 } else { 0.0 }, 0.0)
+                    }),
+                ),
+                "acc_abs_mean_mps2" => {
+                    (Ratio, per_frame(|r| r.metrics.acc_abs_mean_mps2 * r.metrics.acc_frames as f64))
+                }
+                "acc_over_2_pct" => (Ratio, per_frame(|r| 100.0 * r.metrics.acc_over_2_frames as f64)),
+                "failure" => (Sum, of(&|r: &SceneRow| (if scored(r) { r.metrics.failure() as f64 } else { 1.0 }, 0.0))),
+                "failed_scenes_unique" => {
+                    (Sum, of(&|r: &SceneRow| ((!scored(r) || r.metrics.failure() > 0) as u8 as f64, 0.0)))
+                }
+                "planner_errors" => (Sum, of(&|r: &SceneRow| (!scored(r) as u8 as f64, 0.0))),
+                "scenes_scored" => (Sum, of(&|r: &SceneRow| (scored(r) as u8 as f64, 0.0))),
+                other => unreachable!("no cells for key {other}"),
+            };
+            (*key, est, cells)
+        })
+        .collect()
+}
+
+/// The per-scene value of `key` in `row`, for interquartile means and paired comparisons: NaN
+/// where the scene ended in a planner error, except `failure` (such a scene is one failure).
+/// Keys: `failure` (0–4), the indicators `cl_any` (some collision), `d2r_fail` and `passive`,
+/// and `ade_m`, `d2r_mean_m`, `cl_frames` and `acc_abs_mean_mps2`.
+pub fn scene_value(row: &SceneRow, key: &str) -> f64 {
+    let m = &row.metrics;
+    if row.error.is_some() {
+        return if key == "failure" { 1.0 } else { f64::NAN };
+    }
+    match key {
+        "failure" => m.failure() as f64,
+        "cl_any" => (m.cl_frames() > 0) as u8 as f64,
+        "d2r_fail" => m.d2r_fail as u8 as f64,
+        "passive" => m.passive as u8 as f64,
+        "ade_m" => m.ade_m,
+        "d2r_mean_m" => m.d2r_mean_m,
+        "cl_frames" => m.cl_frames() as f64,
+        "acc_abs_mean_mps2" => m.acc_abs_mean_mps2,
+        other => panic!("no per-scene value for key {other}"),
+    }
+}
+
 /// One metric over seeds.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct OverSeeds {
@@ -88,6 +175,16 @@ pub struct OverSeeds {
     pub std: Option<f64>,
     /// The value of each seed, in seed order (NaN, `null` in JSON, where it is missing).
     pub per_seed: Vec<f64>,
+    /// The 95 % Student t interval of the mean over seeds (`None` with fewer than two seeds).
+    pub t95: Option<[f64; 2]>,
+    /// The 95 % hierarchical bootstrap interval (seeds, then scenes within each).
+    pub boot95: Option<[f64; 2]>,
+    /// The interquartile mean over all (seed, scene) values, for [`IQM_KEYS`].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub iqm: Option<f64>,
+    /// Its 95 % hierarchical bootstrap interval.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub iqm95: Option<[f64; 2]>,
 }
 
 /// Mean and sample std (ddof 1) of the finite values of `xs` (a missing metric is NaN), as
@@ -97,27 +194,88 @@ pub fn over_seeds(xs: Vec<f64>) -> OverSeeds {
     let n = present.len() as f64;
     let mean = if present.is_empty() { f64::NAN } else { present.iter().sum::<f64>() / n };
     let std = (present.len() > 1).then(|| (present.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt());
-    OverSeeds { mean, std, per_seed: xs }
+    let t95 = t_interval(&xs, LEVEL).map(|i| [i.lo, i.hi]);
+    OverSeeds { mean, std, per_seed: xs, t95, boot95: None, iqm: None, iqm95: None }
+}
+
+/// Whether `seeds` (one planner's rows per seed) are the same at every seed, scene by scene
+/// (metrics and errors compared exactly, NaN equal to NaN): a deterministic planner, whose
+/// copies are one measurement, not several. Needs two seeds or more.
+pub fn identical_seeds(seeds: &[&[SceneRow]]) -> bool {
+    let key = |rows: &[SceneRow]| -> Vec<String> {
+        rows.iter().map(|r| format!("{}|{:?}|{:?}", r.scene_index, r.error, r.metrics)).collect()
+    };
+    seeds.len() > 1 && {
+        let first = key(seeds[0]);
+        seeds[1..].iter().all(|s| key(s) == first)
+    }
+}
+
+/// The planners of `order` whose seeds are identical ([`identical_seeds`]).
+pub fn deterministic_planners(order: &[String], units: &[(String, u64, Vec<SceneRow>)]) -> Vec<String> {
+    order
+        .iter()
+        .filter(|name| {
+            let seeds: Vec<&[SceneRow]> = units.iter().filter(|u| &u.0 == *name).map(|u| u.2.as_slice()).collect();
+            identical_seeds(&seeds)
+        })
+        .cloned()
+        .collect()
 }
 
 /// The `planners` object of `summary.json`: for each planner (in the order given), each key over
-/// its seeds (`units` holds (planner, seed, rows) in seed order).
+/// its seeds (`units` holds (planner, seed, rows) in seed order), with its intervals (over one
+/// seed's scenes for a planner whose seeds are identical, [`identical_seeds`]). Planners
+/// are summarised in parallel; the numbers do not depend on the thread count.
 pub fn planners_summary(
     order: &[String],
     units: &[(String, u64, Vec<SceneRow>)],
 ) -> serde_json::Map<String, serde_json::Value> {
-    let mut out = serde_json::Map::new();
-    for name in order {
-        let per_seed: Vec<BTreeMap<String, f64>> =
-            units.iter().filter(|u| &u.0 == name).map(|u| seed_metrics(&u.2)).collect();
-        let mut entry = serde_json::Map::new();
-        for (key, _) in KEYS {
-            let xs: Vec<f64> = per_seed.iter().map(|m| m[key]).collect();
-            entry.insert(key.to_string(), serde_json::to_value(over_seeds(xs)).expect("plain numbers"));
-        }
-        out.insert(name.clone(), serde_json::Value::Object(entry));
-    }
-    out
+    let entries: Vec<serde_json::Value> = order
+        .par_iter()
+        .map(|name| {
+            let all: Vec<&[SceneRow]> = units.iter().filter(|u| &u.0 == name).map(|u| u.2.as_slice()).collect();
+            let per_seed: Vec<BTreeMap<String, f64>> = all.iter().map(|r| seed_metrics(r)).collect();
+            // A deterministic planner's copies are one measurement: its intervals are over the
+            // scenes of one, and it has no interval over seeds.
+            let deterministic = identical_seeds(&all);
+            let rows = if deterministic { &all[..1] } else { &all[..] };
+            let cells: Vec<Vec<(&str, Estimator, SeedCells)>> = rows.iter().map(|r| seed_cells(r)).collect();
+            let by_key: Vec<(Estimator, Vec<SeedCells>)> =
+                (0..KEYS.len()).map(|k| (cells[0][k].1, cells.iter().map(|c| c[k].2.clone()).collect())).collect();
+            let metrics: Vec<(Estimator, &[SeedCells])> = by_key.iter().map(|(e, c)| (*e, c.as_slice())).collect();
+            let boot = if rows.is_empty() {
+                vec![None; KEYS.len()]
+            } else {
+                metric_intervals(&metrics, stats::RESAMPLES, BOOTSTRAP_SEED, LEVEL)
+            };
+            let iqm_values: Vec<Vec<Vec<f64>>> = IQM_KEYS
+                .iter()
+                .map(|key| rows.iter().map(|r| r.iter().map(|row| scene_value(row, key)).collect()).collect())
+                .collect();
+            let iqms = if rows.is_empty() {
+                vec![(f64::NAN, None); IQM_KEYS.len()]
+            } else {
+                iqms_with_intervals(&iqm_values, stats::RESAMPLES, BOOTSTRAP_SEED, LEVEL)
+            };
+            let mut entry = serde_json::Map::new();
+            for (k, (key, _)) in KEYS.iter().enumerate() {
+                let mut o = over_seeds(per_seed.iter().map(|m| m[*key]).collect());
+                if deterministic {
+                    o.t95 = None;
+                }
+                o.boot95 = boot[k].map(|i| [i.lo, i.hi]);
+                if let Some(j) = IQM_KEYS.iter().position(|q| q == key) {
+                    let (point, interval) = iqms[j];
+                    o.iqm = point.is_finite().then_some(point);
+                    o.iqm95 = interval.map(|i| [i.lo, i.hi]);
+                }
+                entry.insert(key.to_string(), serde_json::to_value(o).expect("plain numbers"));
+            }
+            serde_json::Value::Object(entry)
+        })
+        .collect();
+    order.iter().cloned().zip(entries).collect()
 }
 
 #[cfg(test)]
@@ -130,5 +288,61 @@ mod tests {
         assert_eq!(s.mean, 2.0);
         assert!((s.std.unwrap() - 1.0).abs() < 1e-12);
         assert_eq!(over_seeds(vec![5.0]).std, None);
+    }
+
+    fn row(i: usize, error: bool) -> SceneRow {
+        let mut metrics = crate::metrics::SceneMetrics::default();
+        metrics.ade_m = 1.0 + i as f64;
+        metrics.d2r_mean_m = 0.5 * i as f64;
+        metrics.d2r_fail = i % 3 == 0;
+        metrics.cf_frames = i % 2;
+        metrics.cr_frames = 3 * (i % 4 == 1) as usize;
+        metrics.cs_frames = (i % 5 == 2) as usize;
+        metrics.acc_frames = 10 + i;
+        metrics.acc_abs_mean_mps2 = 0.1 * i as f64;
+        metrics.acc_over_2_frames = i % 3;
+        metrics.passive = i % 4 == 0;
+        SceneRow { scene_index: i, scene_id: format!("s{i}"), error: error.then(|| "broke".to_string()), metrics }
+    }
+
+    #[test]
+    fn the_cells_of_every_key_make_the_seed_metric() {
+        let rows: Vec<SceneRow> = (0..12).map(|i| row(i, i == 7)).collect();
+        let metrics = seed_metrics(&rows);
+        let cells = seed_cells(&rows);
+        assert_eq!(cells.len(), KEYS.len());
+        for (key, est, c) in cells {
+            let (got, want) = (c.total(est), metrics[key]);
+            assert!((got - want).abs() < 1e-12, "{key}: {got} from the cells, {want} from seed_metrics");
+        }
+    }
+
+    #[test]
+    fn summary_entries_carry_intervals_that_hold_the_mean() {
+        let units: Vec<(String, u64, Vec<SceneRow>)> =
+            (0..3).map(|s| ("p".to_string(), s, (0..20).map(|i| row(i + s as usize, false)).collect())).collect();
+        let out = planners_summary(&["p".to_string()], &units);
+        for key in ["ade_m", "failure", "cl_frames"] {
+            let e = &out["p"][key];
+            let mean = e["mean"].as_f64().unwrap();
+            for k in ["t95", "boot95"] {
+                let (lo, hi) = (e[k][0].as_f64().unwrap(), e[k][1].as_f64().unwrap());
+                assert!(lo <= mean && mean <= hi, "{key} {k}: {lo} {mean} {hi}");
+                assert!(key != "ade_m" || lo < hi, "ade_m differs between seeds: {lo} {hi}");
+            }
+        }
+        assert!(out["p"]["ade_m"]["iqm"].as_f64().is_some() && out["p"]["failure"].get("iqm").is_none());
+        // One seed: no t interval, a bootstrap one over scenes.
+        let one = planners_summary(&["p".to_string()], &units[..1]);
+        assert!(one["p"]["ade_m"]["t95"].is_null() && one["p"]["ade_m"]["boot95"].is_array());
+        // Three identical seeds are one measurement: the intervals of one seed, no t interval.
+        let same: Vec<(String, u64, Vec<SceneRow>)> =
+            (0..3).map(|s| ("p".to_string(), s, units[0].2.clone())).collect();
+        let copies = planners_summary(&["p".to_string()], &same);
+        assert!(copies["p"]["ade_m"]["t95"].is_null());
+        assert_eq!(copies["p"]["ade_m"]["boot95"], one["p"]["ade_m"]["boot95"]);
+        assert_eq!(deterministic_planners(&["p".to_string()], &same), vec!["p".to_string()]);
+        assert!(deterministic_planners(&["p".to_string()], &units).is_empty());
+        assert!(deterministic_planners(&["p".to_string()], &units[..1]).is_empty(), "one seed decides nothing");
     }
 }

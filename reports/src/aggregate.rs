@@ -39,12 +39,29 @@ pub const METRICS: [&str; 21] = [
 ];
 
 /// One metric of one planner over seeds.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct Stat {
     /// Mean over seeds.
     pub mean: f64,
     /// Sample standard deviation (ddof 1); `None` with one seed.
     pub std: Option<f64>,
+    /// Intervals and the interquartile mean, from `summary.json` ([`Aggregate::attach_intervals`]).
+    pub intervals: Intervals,
+}
+
+/// A metric's 95 % intervals (`harness::summary`): over seeds (Student t), over seeds and
+/// scenes (hierarchical bootstrap), and the interquartile mean of its per-scene values with its
+/// bootstrap interval, where `summary.json` has them.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Intervals {
+    /// Student t interval of the mean over seeds.
+    pub t95: Option<stats::Interval>,
+    /// Hierarchical bootstrap interval.
+    pub boot95: Option<stats::Interval>,
+    /// Interquartile mean over the (seed, scene) values.
+    pub iqm: Option<f64>,
+    /// Its bootstrap interval.
+    pub iqm95: Option<stats::Interval>,
 }
 
 /// What a report is made of.
@@ -58,12 +75,38 @@ pub struct Aggregate {
     pub seeds: Vec<u64>,
     /// Planners in table (registry) order, each with its metrics keyed as [`METRICS`].
     pub planners: Vec<(String, BTreeMap<String, Stat>)>,
+    /// Planners whose seeds gave identical results (from `summary.json`): shown once, without a
+    /// spread.
+    pub deterministic: Vec<String>,
 }
 
 impl Aggregate {
     /// The metric `key` of `planner`.
     pub fn get(&self, planner: &str, key: &str) -> Option<&Stat> {
         self.planners.iter().find(|(p, _)| p == planner).and_then(|(_, m)| m.get(key))
+    }
+
+    /// Copies the intervals of `summary` (a `summary.json` of the same run) into the metrics
+    /// that have them.
+    pub fn attach_intervals(&mut self, summary: &serde_json::Value) {
+        self.deterministic = summary["deterministic_planners"]
+            .as_array()
+            .map(|a| a.iter().filter_map(|v| v.as_str().map(str::to_string)).collect())
+            .unwrap_or_default();
+        let interval = |v: &serde_json::Value| -> Option<stats::Interval> {
+            Some(stats::Interval { lo: v.get(0)?.as_f64()?, hi: v.get(1)?.as_f64()? })
+        };
+        for (planner, metrics) in &mut self.planners {
+            for (key, stat) in metrics.iter_mut() {
+                let e = &summary["planners"][planner.as_str()][key.as_str()];
+                stat.intervals = Intervals {
+                    t95: interval(&e["t95"]),
+                    boot95: interval(&e["boot95"]),
+                    iqm: e["iqm"].as_f64(),
+                    iqm95: interval(&e["iqm95"]),
+                };
+            }
+        }
     }
 }
 
@@ -172,7 +215,7 @@ pub fn aggregate(dir: &Path) -> Result<Aggregate, ReportError> {
             let mean = get(&format!("{k}:mean"))?.unwrap_or(f64::NAN);
             // A single seed gives a null (ddof 1 over one value); keep it as "no std".
             let std = get(&format!("{k}:std"))?.filter(|s| s.is_finite() && seeds.len() > 1);
-            m.insert(k.to_string(), Stat { mean, std });
+            m.insert(k.to_string(), Stat { mean, std, intervals: Intervals::default() });
         }
         by_planner.insert(name, m);
     }
@@ -190,5 +233,6 @@ pub fn aggregate(dir: &Path) -> Result<Aggregate, ReportError> {
         scenes: manifest["scenes"]["count"].as_u64().unwrap_or(0) as usize,
         seeds,
         planners: ordered,
+        deterministic: Vec::new(),
     })
 }

@@ -3,6 +3,10 @@
 //! - [`report`]: `bench report DIR` — `summary.json` (plain Rust, `harness::summary`), then the
 //!   tables of the paper from the unit files with polars ([`aggregate`], [`tables`]): markdown,
 //!   LaTeX (booktabs, with a standalone wrapper) and CSV.
+//! - [`compare`]: every planner against a reference, paired by (seed, scene), with bootstrap
+//!   intervals, permutation p-values (Holm-corrected) and verdicts: `compare.md/.tex/.csv`;
+//!   [`claims`]: a paper's claims decided by such comparisons: `claims.md`. The intervals of
+//!   `summary.json` (`harness::summary`, computed with the `stats` crate) also go into the tables.
 //! - [`plots`]: failures with error bars, action distributions against the logs, the worst units'
 //!   speed and acceleration, as SVG and PNG under `DIR/plots/`.
 //! - [`replay()`]: `bench replay DIR --worst K` — the worst units as Rerun recordings in one
@@ -11,6 +15,8 @@
 //! - [`scene_svg`]: a top view of a scene as SVG: lanes, crosswalks, stop lines, the agents of one
 //!   frame coloured by kind, and the logged ego path.
 pub mod aggregate;
+pub mod claims;
+pub mod compare;
 pub mod foxglove;
 pub mod plots;
 pub mod replay;
@@ -52,24 +58,62 @@ fn write(path: PathBuf, text: &str, wrote: &mut Vec<PathBuf>) -> Result<(), Repo
     Ok(())
 }
 
-/// Writes the report of the finished run in `dir`: `summary.json`, `tables.md`, `tables.tex`
-/// (with `tables-standalone.tex`), `tables.csv`, and the plots. Returns the files written, in order.
+/// Choices of a report beyond the run itself.
+#[derive(Clone, Debug, Default)]
+pub struct ReportOptions {
+    /// The reference of `compare.*` ([`compare::default_reference`] where `None`).
+    pub reference: Option<String>,
+    /// A claims file to check instead of the SoftCTRL paper's ([`claims::SOFTCTRL`]).
+    pub claims: Option<PathBuf>,
+}
+
+/// Writes the report of the finished run in `dir` with the default options ([`report_with`]).
 pub fn report(dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
+    report_with(dir, &ReportOptions::default())
+}
+
+/// Writes the report of the finished run in `dir`: `summary.json`, `tables.md`, `tables.tex`
+/// (with `tables-standalone.tex`), `tables.csv`, `compare.md/.tex/.csv` (where a planner other
+/// than the reference ran), `claims.md`, and the plots. Returns the files written, in order.
+pub fn report_with(dir: &Path, options: &ReportOptions) -> Result<Vec<PathBuf>, ReportError> {
     if dir.join("sweep.json").exists() {
         return sweep::report(dir);
     }
     if !dir.join("manifest.json").exists() {
         return Err(ReportError::Run(format!("{}: not a run directory (no manifest.json)", dir.display())));
     }
+    let claim_set = match &options.claims {
+        None => claims::parse(claims::SOFTCTRL),
+        Some(path) => std::fs::read_to_string(path)
+            .map_err(|source| ReportError::Io { path: path.clone(), source })
+            .and_then(|text| claims::parse(&text).map_err(|what| ReportError::Invalid { path: path.clone(), what }))
+            .map_err(|e| e.to_string()),
+    }
+    .map_err(ReportError::Run)?;
     let _lock = harness::experiment::RunLock::acquire(dir).map_err(|e| ReportError::Run(e.to_string()))?;
-    harness::experiment::summarise_dir(dir).map_err(|e| ReportError::Run(e.to_string()))?;
+    let summary = harness::experiment::summarise_dir(dir).map_err(|e| ReportError::Run(e.to_string()))?;
     let mut wrote = vec![dir.join("summary.json")];
-    let agg = aggregate::aggregate(dir)?;
+    let mut agg = aggregate::aggregate(dir)?;
+    agg.attach_intervals(&summary);
     write(dir.join("tables.md"), &tables::markdown(&agg), &mut wrote)?;
     write(dir.join("tables.tex"), &tables::latex(&agg), &mut wrote)?;
     write(dir.join("tables-standalone.tex"), tables::LATEX_WRAPPER, &mut wrote)?;
     write(dir.join("tables.csv"), &tables::csv(&agg), &mut wrote)?;
-    match plots::write_plots(dir, &agg)? {
+    let run = harness::experiment::read_units(dir).map_err(|e| ReportError::Run(e.to_string()))?;
+    let reference = match &options.reference {
+        Some(r) => Some(r.clone()),
+        None => compare::default_reference(&run.planners),
+    };
+    let comparison = reference.map(|r| compare::compare(&run, &r)).transpose().map_err(ReportError::Run)?;
+    if let Some(c) = comparison.as_ref().filter(|c| !c.rows.is_empty()) {
+        write(dir.join("compare.md"), &compare::markdown(c), &mut wrote)?;
+        write(dir.join("compare.tex"), &compare::latex(c), &mut wrote)?;
+        write(dir.join("compare.csv"), &compare::csv(c), &mut wrote)?;
+    }
+    let checked = claims::check(&run, &claim_set);
+    let scenes = run.units.first().map_or(0, |u| u.2.len());
+    write(dir.join("claims.md"), &claims::markdown(&claim_set, &checked, scenes, run.seeds.len()), &mut wrote)?;
+    match plots::write_plots(dir, &agg, comparison.as_ref())? {
         Ok(files) => wrote.extend(files),
         Err(why) => tracing::warn!("plots skipped: {why}"),
     }

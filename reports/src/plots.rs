@@ -1,6 +1,7 @@
 //! Plots of a run, each as SVG and PNG (plotters), in `DIR/plots/`:
 //! - `failures`: per planner, the paper's Failure (sum over validators), scenes failed at least
-//!   once, D2R(≥4 m) and CL(≥1), mean over seeds with ±1 sample std error bars;
+//!   once, D2R(≥4 m) and CL(≥1), mean over seeds with 95 % interval error bars (t over seeds, else
+//!   the bootstrap over scenes);
 //! - `actions`: the marginal distributions of acceleration and yaw rate of each planner over every
 //!   simulated frame of every seed, against the logs' (the `log-replay` rows), like the SoftCTRL
 //!   paper's Fig. 3;
@@ -146,13 +147,18 @@ where
     let top = agg
         .planners
         .iter()
-        .flat_map(|(p, _)| metrics.iter().filter_map(|(k, _)| agg.get(p, k)).map(|s| s.mean + s.std.unwrap_or(0.0)))
+        .flat_map(|(p, _)| metrics.iter().filter_map(|(k, _)| agg.get(p, k)).map(|s| error_bar(s).1.max(s.mean)))
         .fold(1.0f64, f64::max)
         * 1.15;
     let names: Vec<String> = agg.planners.iter().map(|(p, _)| p.clone()).collect();
     let mut chart = ChartBuilder::on(root)
         .caption(
-            format!("Failures on {} ({} scenes), mean ± std over {} seed(s)", agg.set, agg.scenes, agg.seeds.len()),
+            format!(
+                "Failures on {} ({} scenes), mean over {} seed(s), 95 % intervals",
+                agg.set,
+                agg.scenes,
+                agg.seeds.len()
+            ),
             (FONT, 22),
         )
         .margin(14)
@@ -179,22 +185,25 @@ where
     let width = 0.8 / metrics.len() as f64;
     for (j, (key, label)) in metrics.iter().enumerate() {
         let colour = PALETTE[(j + 1) % PALETTE.len()];
-        let bars: Vec<(f64, f64, f64)> = (0..n)
+        let bars: Vec<(f64, f64, f64, f64)> = (0..n)
             .filter_map(|i| {
-                agg.get(&names[i], key).map(|s| (i as f64 + 0.1 + j as f64 * width, s.mean, s.std.unwrap_or(0.0)))
+                agg.get(&names[i], key).map(|s| {
+                    let (lo, hi) = error_bar(s);
+                    (i as f64 + 0.1 + j as f64 * width, s.mean, lo, hi)
+                })
             })
             .collect();
         chart
             .draw_series(
-                bars.iter().map(|(x, m, _)| Rectangle::new([(*x, 0.0), (*x + width * 0.9, *m)], colour.filled())),
+                bars.iter().map(|(x, m, _, _)| Rectangle::new([(*x, 0.0), (*x + width * 0.9, *m)], colour.filled())),
             )
             .map_err(e2s)?
             .label(*label)
             .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], colour.filled()));
         chart
-            .draw_series(bars.iter().filter(|b| b.2 > 0.0).map(|(x, m, s)| {
+            .draw_series(bars.iter().filter(|b| b.3 > b.2).map(|(x, _, lo, hi)| {
                 let c = x + width * 0.45;
-                PathElement::new(vec![(c, m - s), (c, m + s)], BLACK.stroke_width(2))
+                PathElement::new(vec![(c, *lo), (c, *hi)], BLACK.stroke_width(2))
             }))
             .map_err(e2s)?;
     }
@@ -207,6 +216,15 @@ where
         .draw()
         .map_err(e2s)?;
     Ok(())
+}
+
+/// The error bar of a failures bar: the t interval over seeds where there is one, else the
+/// bootstrap interval (one seed, or a deterministic planner: over its scenes), else the mean.
+fn error_bar(s: &crate::aggregate::Stat) -> (f64, f64) {
+    match s.intervals.t95.or(s.intervals.boot95) {
+        Some(i) => (i.lo, i.hi),
+        None => (s.mean, s.mean),
+    }
 }
 
 /// Values of the columns `names` of every frames file of `planner` (all seeds), one list per
@@ -490,15 +508,82 @@ where
     draw_curves(root, curves, &metrics, "environment steps")
 }
 
-/// Writes every plot of the run in `dir` under `DIR/plots/`; returns the files written, or the
-/// reason plots were skipped.
-pub fn write_plots(dir: &Path, agg: &Aggregate) -> Result<Result<Vec<PathBuf>, String>, ReportError> {
+/// The paired differences in failures against the reference, one row per planner, with their
+/// 95 % bootstrap intervals and a line at no difference (a forest plot of `compare.md`).
+fn draw_compare<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, c: &crate::compare::Comparison) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(e2s)?;
+    let rows: Vec<(String, f64, f64, f64)> = c
+        .rows
+        .iter()
+        .map(|(name, cells)| {
+            let cell = &cells[0];
+            let (m, s) = (cell.paired.mean_diff * cell.scale, cell.scale);
+            let (lo, hi) = cell.paired.interval.map_or((m, m), |i| (i.lo * s, i.hi * s));
+            (name.clone(), m, lo, hi)
+        })
+        .collect();
+    let reach = rows.iter().flat_map(|r| [r.2.abs(), r.3.abs()]).fold(1.0f64, f64::max) * 1.1;
+    let n = rows.len();
+    let mut chart = ChartBuilder::on(root)
+        .caption(
+            format!("Failures per {} scenes, planner − {} (paired, 95 % bootstrap intervals)", c.scenes, c.reference),
+            (FONT, 20),
+        )
+        .margin(14)
+        .x_label_area_size(40)
+        .y_label_area_size(130)
+        .build_cartesian_2d(-reach..reach, 0f64..n.max(1) as f64)
+        .map_err(e2s)?;
+    let names: Vec<String> = rows.iter().map(|r| r.0.clone()).collect();
+    chart
+        .configure_mesh()
+        .disable_y_mesh()
+        .y_labels(n.max(1) * 2 + 1)
+        .y_label_formatter(&|y| {
+            let i = y.floor() as usize;
+            if (y - i as f64 - 0.5).abs() < 0.26 {
+                names.get(n.saturating_sub(1 + i)).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
+        })
+        .x_desc("Δ failures (lower: fewer than the reference)")
+        .label_style((FONT, 15))
+        .draw()
+        .map_err(e2s)?;
+    chart
+        .draw_series(std::iter::once(PathElement::new(vec![(0.0, 0.0), (0.0, n as f64)], BLACK.mix(0.5))))
+        .map_err(e2s)?;
+    for (k, (_, m, lo, hi)) in rows.iter().enumerate() {
+        let y = (n - 1 - k) as f64 + 0.5;
+        let colour = PALETTE[(k + 1) % PALETTE.len()];
+        chart
+            .draw_series(std::iter::once(PathElement::new(vec![(*lo, y), (*hi, y)], colour.stroke_width(3))))
+            .map_err(e2s)?;
+        chart.draw_series(std::iter::once(Circle::new((*m, y), 5, colour.filled()))).map_err(e2s)?;
+    }
+    Ok(())
+}
+
+/// Writes every plot of the run in `dir` under `DIR/plots/` (with `compare.md`'s forest plot
+/// where `compare` is given); returns the files written, or the reason plots were skipped.
+pub fn write_plots(
+    dir: &Path,
+    agg: &Aggregate,
+    compare: Option<&crate::compare::Comparison>,
+) -> Result<Result<Vec<PathBuf>, String>, ReportError> {
     if let Err(why) = ensure_font() {
         return Ok(Err(why));
     }
     let out = dir.join("plots");
     std::fs::create_dir_all(&out).map_err(|source| ReportError::Io { path: out.clone(), source })?;
     let mut wrote = both(&out, "failures", &|r| draw_failures(r, agg), &|r| draw_failures(r, agg))?;
+    if let Some(c) = compare.filter(|c| !c.rows.is_empty()) {
+        wrote.extend(both(&out, "compare", &|r| draw_compare(r, c), &|r| draw_compare(r, c))?);
+    }
 
     let mut actions = Vec::new();
     for (planner, _) in &agg.planners {

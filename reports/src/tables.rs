@@ -97,6 +97,11 @@ rear, side); CL(≥1) etc.: scenes with at least one collision of the type (CL s
 scenes with any failure or planner error, each counted once; passive / aggressive: l5kit's validators (±5 m/s \
 against the log for more than 2.3 s); uncomfortable: scenes leaving nuPlan's comfort bounds.";
 
+/// The note under a table with a deterministic planner (‡).
+const DETERMINISTIC_NOTE: &str =
+    "‡ deterministic: the same results at every seed, so one measurement, shown without a \
+spread (its intervals are over the scenes of one seed).";
+
 /// The mean and the deviation as shown; `None` where the metric is missing.
 fn cell(s: Option<&Stat>) -> Option<(String, String)> {
     match s {
@@ -191,9 +196,11 @@ pub fn markdown(agg: &Aggregate) -> String {
         out.push('\n');
         for (i, (planner, _)) in agg.planners.iter().enumerate() {
             let mark = if has_errors(agg, planner) { " †" } else { "" };
-            out.push_str(&format!("| {}{mark} |", planner.replace('|', "\\|")));
+            let once = agg.deterministic.contains(planner);
+            out.push_str(&format!("| {}{mark}{} |", planner.replace('|', "\\|"), if once { " ‡" } else { "" }));
             for (j, c) in table.columns.iter().enumerate() {
                 let text = match cell(agg.get(planner, c.key)) {
+                    Some((mean, _)) if once => mean,
                     Some((mean, std)) => format!("{mean} ± {std}"),
                     None => "–".into(),
                 };
@@ -210,10 +217,85 @@ pub fn markdown(agg: &Aggregate) -> String {
             out.push_str(&note);
             out.push_str("\n\n");
         }
+        if !agg.deterministic.is_empty() {
+            out.push_str(DETERMINISTIC_NOTE);
+            out.push_str("\n\n");
+        }
     }
+    out.push_str(&interval_markdown(agg));
     out.push_str(LEGEND);
     out.push('\n');
     out
+}
+
+/// The closed-loop table's columns again with their 95 % hierarchical bootstrap intervals
+/// (seeds, then scenes within each), then the interquartile means of the per-scene metrics
+/// with theirs; empty where the aggregate carries no intervals.
+fn interval_markdown(agg: &Aggregate) -> String {
+    let any = agg.planners.iter().any(|(_, m)| m.values().any(|s| s.intervals.boot95.is_some()));
+    if !any {
+        return String::new();
+    }
+    let table = &TABLES[0];
+    let mut out = format!(
+        "**{} on {}: mean [95 % hierarchical bootstrap interval: {} resamples of the seeds, then of the scenes \
+         within each].**\n\n| Planner |",
+        table.title,
+        agg.set,
+        stats::RESAMPLES
+    );
+    for c in table.columns {
+        out.push_str(&format!(" {} |", c.header));
+    }
+    out.push_str("\n|:--|");
+    out.push_str(&"--:|".repeat(table.columns.len()));
+    out.push('\n');
+    for (planner, _) in &agg.planners {
+        out.push_str(&format!("| {} |", planner.replace('|', "\\|")));
+        for c in table.columns {
+            out.push_str(&format!(
+                " {} |",
+                with_interval(agg.get(planner, c.key).map(|s| (s.mean, s.intervals.boot95)))
+            ));
+        }
+        out.push('\n');
+    }
+    out.push_str(
+        "\n**Interquartile means (IQM) over all (seed, scene) values of the per-scene metrics: the mean of the middle \
+         half, robust to the few scenes where a planner goes wild [95 % hierarchical bootstrap interval].**\n\n| Planner |",
+    );
+    for key in harness::summary::IQM_KEYS {
+        out.push_str(&format!(" IQM {} |", header_of(key)));
+    }
+    out.push_str("\n|:--|");
+    out.push_str(&"--:|".repeat(harness::summary::IQM_KEYS.len()));
+    out.push('\n');
+    for (planner, _) in &agg.planners {
+        out.push_str(&format!("| {} |", planner.replace('|', "\\|")));
+        for key in harness::summary::IQM_KEYS {
+            let cell = agg.get(planner, key).and_then(|s| s.intervals.iqm.map(|m| (m, s.intervals.iqm95)));
+            out.push_str(&format!(" {} |", with_interval(cell)));
+        }
+        out.push('\n');
+    }
+    out.push('\n');
+    out
+}
+
+/// The header of `key` in the tables (its key where no table shows it).
+fn header_of(key: &str) -> &str {
+    TABLES.iter().flat_map(|t| t.columns.iter()).find(|c| c.key == key).map_or(key, |c| c.header)
+}
+
+/// "m [lo, hi]" with two decimals; "–" for a missing value.
+fn with_interval(v: Option<(f64, Option<stats::Interval>)>) -> String {
+    match v {
+        Some((m, i)) if m.is_finite() => match i {
+            Some(i) => format!("{m:.2} [{:.2}, {:.2}]", i.lo, i.hi),
+            None => format!("{m:.2}"),
+        },
+        _ => "–".into(),
+    }
 }
 
 /// Escapes text for LaTeX.
@@ -255,11 +337,23 @@ pub fn latex(agg: &Aggregate) -> String {
             if has_errors(agg, planner) {
                 out.push_str(r"$^\dagger$");
             }
+            let once = agg.deterministic.contains(planner);
+            if once {
+                out.push_str(r"$^\ddagger$");
+            }
             for (j, c) in table.columns.iter().enumerate() {
                 let Some((mean, std)) = cell(agg.get(planner, c.key)) else {
                     out.push_str(" & --");
                     continue;
                 };
+                if once {
+                    if best[i][j] {
+                        out.push_str(&format!(" & \\textbf{{{mean}}}"));
+                    } else {
+                        out.push_str(&format!(" & {mean}"));
+                    }
+                    continue;
+                }
                 let std = if std == "–" { "--".to_string() } else { std };
                 if best[i][j] {
                     out.push_str(&format!(" & \\textbf{{{mean}}} $\\pm$ \\textbf{{{std}}}"));
@@ -276,7 +370,38 @@ pub fn latex(agg: &Aggregate) -> String {
                 tex_escape(&note).replacen('†', r"$^\dagger$", 1)
             ));
         }
+        if !agg.deterministic.is_empty() {
+            out.push_str(&format!(
+                "\n\\smallskip\\footnotesize {}\n",
+                tex_escape(DETERMINISTIC_NOTE).replacen('‡', r"$^\ddagger$", 1)
+            ));
+        }
         out.push_str("\\end{table}\n\n");
+    }
+    if agg.planners.iter().any(|(_, m)| m.values().any(|s| s.intervals.boot95.is_some())) {
+        let table = &TABLES[0];
+        out.push_str("\\begin{table}[t]\n\\centering\n\\small\n");
+        out.push_str(&format!(
+            "\\caption{{{}}}\n\\label{{tab:bench-intervals}}\n",
+            tex_escape(&format!(
+                "{} on {}: mean and 95 % hierarchical bootstrap interval (seeds, then scenes within each).",
+                table.title, agg.set
+            ))
+        ));
+        out.push_str(&format!("\\begin{{tabular}}{{l{}}}\n\\toprule\nPlanner", "r".repeat(table.columns.len())));
+        for c in table.columns {
+            out.push_str(&format!(" & {}", c.tex));
+        }
+        out.push_str(" \\\\\n\\midrule\n");
+        for (planner, _) in &agg.planners {
+            out.push_str(&tex_escape(planner));
+            for c in table.columns {
+                let text = with_interval(agg.get(planner, c.key).map(|s| (s.mean, s.intervals.boot95)));
+                out.push_str(&format!(" & {}", tex_escape(&text)));
+            }
+            out.push_str(" \\\\\n");
+        }
+        out.push_str("\\bottomrule\n\\end{tabular}\n\\end{table}\n\n");
     }
     out
 }
@@ -285,7 +410,8 @@ pub fn latex(agg: &Aggregate) -> String {
 pub const LATEX_WRAPPER: &str = "\\documentclass{article}\n\\usepackage[T1]{fontenc}\n\\usepackage{booktabs}\n\
 \\begin{document}\n\\input{tables.tex}\n\\end{document}\n";
 
-fn csv_field(s: &str) -> String {
+/// A CSV field, quoted where it must be.
+pub(crate) fn csv_field(s: &str) -> String {
     if s.contains(',') || s.contains('"') || s.contains('\n') {
         format!("\"{}\"", s.replace('"', "\"\""))
     } else {
@@ -293,10 +419,14 @@ fn csv_field(s: &str) -> String {
     }
 }
 
-/// The tables as CSV, one row per (table, planner, column): `table,planner,metric,header,mean,std,seeds`,
-/// numbers at full precision; `std` is empty with one seed.
+/// The tables as CSV, one row per (table, planner, column):
+/// `table,planner,metric,header,mean,std,seeds,t95_lo,t95_hi,boot95_lo,boot95_hi,iqm,iqm95_lo,iqm95_hi`,
+/// numbers at full precision; `std` and the t interval are empty with one seed, the IQM columns
+/// where the metric has none.
 pub fn csv(agg: &Aggregate) -> String {
-    let mut out = String::from("table,planner,metric,header,mean,std,seeds\n");
+    let mut out = String::from(
+        "table,planner,metric,header,mean,std,seeds,t95_lo,t95_hi,boot95_lo,boot95_hi,iqm,iqm95_lo,iqm95_hi\n",
+    );
     for table in &TABLES {
         for (planner, _) in &agg.planners {
             for c in table.columns {
@@ -306,15 +436,23 @@ pub fn csv(agg: &Aggregate) -> String {
                     }
                     _ => (String::new(), String::new()),
                 };
+                let iv = agg.get(planner, c.key).map(|s| s.intervals.clone()).unwrap_or_default();
+                let ends = |i: Option<stats::Interval>| {
+                    i.map(|i| format!("{},{}", i.lo, i.hi)).unwrap_or_else(|| ",".to_string())
+                };
                 out.push_str(&format!(
-                    "{},{},{},{},{},{},{}\n",
+                    "{},{},{},{},{},{},{},{},{},{},{}\n",
                     table.name,
                     csv_field(planner),
                     c.key,
                     csv_field(c.header),
                     mean,
                     std,
-                    agg.seeds.len()
+                    agg.seeds.len(),
+                    ends(iv.t95),
+                    ends(iv.boot95),
+                    iv.iqm.map(|m| m.to_string()).unwrap_or_default(),
+                    ends(iv.iqm95)
                 ));
             }
         }
@@ -329,17 +467,18 @@ mod tests {
     use super::*;
 
     fn agg(seeds: usize) -> Aggregate {
-        let stat = |mean: f64| Stat { mean, std: (seeds > 1).then_some(0.5) };
+        let stat = |mean: f64| Stat { mean, std: (seeds > 1).then_some(0.5), ..Default::default() };
         let metrics = |base: f64| -> BTreeMap<String, Stat> {
             let mut m: BTreeMap<String, Stat> =
                 crate::aggregate::METRICS.iter().map(|k| (k.to_string(), stat(base))).collect();
-            m.insert("planner_errors".into(), Stat { mean: 0.0, std: None });
+            m.insert("planner_errors".into(), Stat { mean: 0.0, std: None, ..Default::default() });
             m
         };
         Aggregate {
             set: "heldout".into(),
             scenes: 3,
             seeds: (0..seeds as u64).collect(),
+            deterministic: vec![],
             planners: vec![
                 ("log-replay".into(), metrics(0.0)),
                 ("a_b".into(), metrics(2.0)),
@@ -370,6 +509,6 @@ mod tests {
         }
         assert!(markdown(&a).contains("2.00 ± –"));
         assert!(latex(&a).contains(r"2.00 $\pm$ --"));
-        assert!(csv(&a).contains("closed-loop,a_b,ade_m,μ_ADE (m),2,,1\n"));
+        assert!(csv(&a).contains("closed-loop,a_b,ade_m,μ_ADE (m),2,,1,,,,,,,\n"));
     }
 }

@@ -26,6 +26,10 @@ fn tables_agree_with_summary_json_and_each_other() {
     let md = std::fs::read_to_string(dir.join("tables.md")).unwrap();
     let tex = std::fs::read_to_string(dir.join("tables.tex")).unwrap();
     let csv = std::fs::read_to_string(dir.join("tables.csv")).unwrap();
+    // The baselines are deterministic: the same at every seed, so shown once.
+    let once: Vec<&str> =
+        summary["deterministic_planners"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
+    assert_eq!(once, ["log-replay", "constant-velocity", "idm"]);
     let mut checked = 0;
     for line in csv.lines().skip(1) {
         let f: Vec<&str> = line.split(',').collect();
@@ -39,13 +43,29 @@ fn tables_agree_with_summary_json_and_each_other() {
         let want_std = entry["std"].as_f64().unwrap();
         let got_std: f64 = std.parse().unwrap();
         assert!((got_std - want_std).abs() <= 1e-9 * want_std.abs().max(1.0), "{planner} {key} std");
-        // The same numbers, rounded, in the markdown and the LaTeX.
+        // The same numbers, rounded, in the markdown and the LaTeX: without a spread for a
+        // deterministic planner.
         let (m, s) = (fmt2(&entry["mean"]), fmt2(&entry["std"]));
-        assert!(md.contains(&format!("{m} ± {s}")), "{planner} {key}: {m} ± {s} not in tables.md");
-        assert!(tex.contains(&format!("{m}}} $\\pm$ \\textbf{{{s}")) || tex.contains(&format!("{m} $\\pm$ {s}")));
+        if once.contains(&planner) {
+            assert!(md.contains(&format!(" {m} |")) || md.contains(&format!(" **{m}** |")), "{planner} {key}: {m}");
+            assert!(tex.contains(&format!("& {m}")) || tex.contains(&format!("\\textbf{{{m}}}")), "{planner} {key}");
+        } else {
+            assert!(md.contains(&format!("{m} ± {s}")), "{planner} {key}: {m} ± {s} not in tables.md");
+            assert!(tex.contains(&format!("{m}}} $\\pm$ \\textbf{{{s}")) || tex.contains(&format!("{m} $\\pm$ {s}")));
+        }
+        // The intervals of summary.json in the CSV; none over seeds for a deterministic planner.
+        let (t_lo, boot_lo) = (f[7], f[9]);
+        assert_eq!(t_lo.is_empty(), once.contains(&planner) || entry["t95"].is_null(), "{planner} {key} t95");
+        if let Some(lo) = entry["boot95"][0].as_f64() {
+            assert!((boot_lo.parse::<f64>().unwrap() - lo).abs() <= 1e-9 * lo.abs().max(1.0));
+        }
         checked += 1;
     }
     assert!(checked >= 3 * 14, "only {checked} cells compared");
+    assert!(md.contains("‡ deterministic") && md.contains("| idm ‡ |"), "{md}");
+    for f in ["compare.md", "compare.tex", "compare.csv", "claims.md"] {
+        assert!(wrote.contains(&dir.join(f)), "{f} not listed in {wrote:?}");
+    }
     // The rows follow the registry order of the run.
     let rows: Vec<&str> = md.lines().filter(|l| l.starts_with("| ") && !l.starts_with("| Planner")).take(3).collect();
     assert!(
@@ -57,7 +77,7 @@ fn tables_agree_with_summary_json_and_each_other() {
     match reports::plots::ensure_font() {
         Err(why) => eprintln!("skipping the plot checks: {why}"),
         Ok(()) => {
-            for stem in ["failures", "actions", "worst-speed"] {
+            for stem in ["failures", "actions", "worst-speed", "compare"] {
                 let svg = dir.join("plots").join(format!("{stem}.svg"));
                 let png = dir.join("plots").join(format!("{stem}.png"));
                 assert!(wrote.contains(&svg) && wrote.contains(&png), "{stem} not listed");
@@ -129,21 +149,22 @@ fn a_planner_that_fails_every_scene_is_marked_never_bold_and_has_no_metrics() {
     assert!(stat("broken", "acc_abs_mean_mps2").mean.is_nan());
     assert_eq!(stat("idm", "scenes_scored").mean, 3.0);
     let md = std::fs::read_to_string(dir.join("tables.md")).unwrap();
-    let rows: Vec<&str> = md.lines().filter(|l| l.starts_with("| broken")).collect();
-    assert_eq!(rows.len(), 3, "{md}");
+    // Three tables with marks, then the interval tables (intervals, IQM) without.
+    assert_eq!(md.lines().filter(|l| l.starts_with("| broken")).count(), 5, "{md}");
+    let rows: Vec<&str> = md.lines().filter(|l| l.starts_with("| broken") && !l.contains(" [")).take(3).collect();
     for row in &rows {
-        assert!(row.starts_with("| broken † |") && !row.contains("**"), "{row}");
+        assert!(row.starts_with("| broken † ‡ |") && !row.contains("**"), "{row}");
     }
     assert!(rows[0].contains("| – |"), "missing metrics show as –: {}", rows[0]);
     assert!(md.contains("† broken: a planner error in 3.00 of 3.00 scenes per seed"), "{md}");
     // idm is the only ranked planner, so each of its cells is the best of its column.
-    let idm = md.lines().find(|l| l.starts_with("| idm |")).unwrap();
+    let idm = md.lines().find(|l| l.starts_with("| idm ‡ |")).unwrap();
     assert!(idm.matches("**").count() >= 2, "{idm}");
     let tex = std::fs::read_to_string(dir.join("tables.tex")).unwrap();
-    assert!(tex.contains(r"broken$^\dagger$ & --") && !tex.contains("NaN"), "{tex}");
+    assert!(tex.contains(r"broken$^\dagger$$^\ddagger$ & --") && !tex.contains("NaN"), "{tex}");
     let csv = std::fs::read_to_string(dir.join("tables.csv")).unwrap();
-    assert!(csv.contains("closed-loop,broken,ade_m,μ_ADE (m),,,2\n"), "{csv}");
-    assert!(csv.contains("closed-loop,broken,failure,Failure,3,0,2\n"), "{csv}");
+    assert!(csv.contains("closed-loop,broken,ade_m,μ_ADE (m),,,2,,,,,,,\n"), "{csv}");
+    assert!(csv.contains("closed-loop,broken,failure,Failure,3,0,2,,,3,3,,,\n"), "{csv}");
     // summary.json holds the same: null metrics, errors counted as failures.
     let summary: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert!(summary["planners"]["broken"]["ade_m"]["mean"].is_null());

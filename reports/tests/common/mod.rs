@@ -10,6 +10,7 @@ use serde_json::Value;
 
 /// Runs the baselines on the first `scenes` held-out scenes with `seeds` into `dir`; returns
 /// its `summary.json`.
+#[allow(dead_code)] // not every test file uses it
 pub fn run_baselines(dir: &Path, scenes: usize, seeds: &[u64]) -> Value {
     run_heldout(dir, scenes, seeds, &planners::expand("baselines").unwrap(), &|n| planners::create(n))
 }
