@@ -3,8 +3,6 @@
 //! real closed-loop results), held to golden files; and the paired statistics on it agree with
 //! the per-scene results. Set `BLESS=1` to rewrite the golden files after an intended change.
 
-use std::path::Path;
-
 use harness::{EgoView, Plan, Planner, PlannerError, SceneInfo};
 use planners::{IdmParams, IdmPlanner};
 
@@ -53,17 +51,10 @@ fn golden_compare_and_claims_of_a_small_run() {
         .collect();
     common::run_heldout(dir, 10, &[0, 1], &names, &stand_in);
     let wrote = reports::report(dir).unwrap();
-    let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden");
     for name in ["compare.md", "claims.md"] {
         assert!(wrote.contains(&dir.join(name)), "{name} not written");
-        let got = std::fs::read_to_string(dir.join(name)).unwrap();
-        let path = golden.join(name);
-        if std::env::var_os("BLESS").is_some() {
-            std::fs::write(&path, &got).unwrap();
-        }
-        let want = std::fs::read_to_string(&path).unwrap_or_default();
-        assert!(got == want, "{name} differs from {} (BLESS=1 rewrites it):\n{got}", path.display());
     }
+    common::assert_golden(dir, &["compare.md", "claims.md"]);
 
     // The reference is bc-perturb, and the mean differences are those of the per-scene results.
     let run = harness::experiment::read_units(dir).unwrap();

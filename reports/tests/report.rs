@@ -2,8 +2,6 @@
 //! without polars by `harness::summary`), and a golden test fixes the exact text of a small run.
 //! Set `BLESS=1` to rewrite the golden files after an intended change.
 
-use std::path::Path;
-
 use serde_json::Value;
 
 mod common;
@@ -99,16 +97,7 @@ fn golden_tables_of_a_small_run() {
     let dir = tmp.path();
     run_baselines(dir, 3, &[0]);
     reports::report(dir).unwrap();
-    let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden");
-    for name in ["tables.md", "tables.tex"] {
-        let got = std::fs::read_to_string(dir.join(name)).unwrap();
-        let path = golden.join(name);
-        if std::env::var_os("BLESS").is_some() {
-            std::fs::write(&path, &got).unwrap();
-        }
-        let want = std::fs::read_to_string(&path).unwrap_or_default();
-        assert!(got == want, "{name} differs from {} (BLESS=1 rewrites it):\n{got}", path.display());
-    }
+    common::assert_golden(dir, &["tables.md", "tables.tex"]);
 }
 
 /// Fails every scene at its first frame.

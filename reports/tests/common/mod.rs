@@ -34,3 +34,18 @@ pub fn run_heldout(dir: &Path, scenes: usize, seeds: &[u64], names: &[String], m
     };
     run(&spec, make, |_, _, _| {}, |_| {}).unwrap().expect("every unit ran")
 }
+
+/// Holds the files `names` of the run in `dir` to `tests/golden/`; `BLESS=1` rewrites them.
+#[allow(dead_code)] // not every test file uses it
+pub fn assert_golden(dir: &Path, names: &[&str]) {
+    let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden");
+    for name in names {
+        let got = std::fs::read_to_string(dir.join(name)).unwrap();
+        let path = golden.join(name);
+        if std::env::var_os("BLESS").is_some() {
+            std::fs::write(&path, &got).unwrap();
+        }
+        let want = std::fs::read_to_string(&path).unwrap_or_default();
+        assert!(got == want, "{name} differs from {} (BLESS=1 rewrites it):\n{got}", path.display());
+    }
+}
