@@ -539,18 +539,14 @@ pub fn merge(inputs: &[PathBuf], out: &Path, command: Vec<String>) -> Result<Val
     summarise_dir(out)
 }
 
-fn summary_json(
-    planners: &[String],
-    units: &[(String, u64, Vec<SceneRow>)],
-    manifest: Value,
-    failures: Vec<String>,
-) -> Value {
+fn summary_json(run: &FinishedRun, failures: Vec<String>) -> Value {
+    let (planners, units) = (&run.planners, &run.units);
     let keys: serde_json::Map<String, Value> =
         KEYS.iter().map(|(k, d)| (k.to_string(), Value::String(d.to_string()))).collect();
     json!({
-        "planners": planners_summary(planners, units),
-        "deterministic_planners": crate::summary::deterministic_planners(planners, units),
-        "manifest": manifest,
+        "planners": planners_summary(planners, units, &run.deterministic),
+        "deterministic_planners": run.deterministic,
+        "manifest": run.manifest,
         "keys": keys,
         "planner_failures": failures,
     })
@@ -601,7 +597,8 @@ pub fn read_units(dir: &Path) -> Result<FinishedRun, RunError> {
             units.push((name.clone(), seed, results::read_scenes(&scenes_file)?));
         }
     }
-    Ok(FinishedRun { manifest, planners, seeds, units })
+    let deterministic = crate::summary::deterministic_planners(&planners, &units);
+    Ok(FinishedRun { manifest, planners, seeds, units, deterministic })
 }
 
 /// What [`read_units`] reads.
@@ -614,6 +611,8 @@ pub struct FinishedRun {
     pub seeds: Vec<u64>,
     /// (planner, seed, scene rows) per unit, planners in table order, then seeds.
     pub units: Vec<(String, u64, Vec<SceneRow>)>,
+    /// The planners whose seeds gave identical results ([`crate::summary::identical_seeds`]).
+    pub deterministic: Vec<String>,
 }
 
 impl FinishedRun {
@@ -626,14 +625,20 @@ impl FinishedRun {
 /// Rewrites `DIR/summary.json` from the manifest and the unit files of a finished run (what
 /// `bench report` does before it draws tables), and returns it. Every unit must be complete.
 pub fn summarise_dir(dir: &Path) -> Result<Value, RunError> {
-    let FinishedRun { manifest, planners, units, .. } = read_units(dir)?;
+    summarise_run(dir).map(|(summary, _)| summary)
+}
+
+/// [`summarise_dir`], also returning the rows it read (for reports that need them, so the unit
+/// files are read once).
+pub fn summarise_run(dir: &Path) -> Result<(Value, FinishedRun), RunError> {
+    let run = read_units(dir)?;
     let mut failures = Vec::new();
-    for (name, seed, rows) in &units {
+    for (name, seed, rows) in &run.units {
         for r in rows.iter().filter(|r| r.error.is_some()) {
             failures.push(format!("{name} seed {seed} scene {}: {}", r.scene_id, r.error.as_deref().unwrap_or("")));
         }
     }
-    let summary = summary_json(&planners, &units, manifest, failures);
+    let summary = summary_json(&run, failures);
     write_json(&dir.join("summary.json"), &summary)?;
-    Ok(summary)
+    Ok((summary, run))
 }

@@ -190,10 +190,7 @@ pub struct OverSeeds {
 /// Mean and sample std (ddof 1) of the finite values of `xs` (a missing metric is NaN), as
 /// polars' `mean` and `std(1)` skip nulls in `reports`.
 pub fn over_seeds(xs: Vec<f64>) -> OverSeeds {
-    let present: Vec<f64> = xs.iter().copied().filter(|x| x.is_finite()).collect();
-    let n = present.len() as f64;
-    let mean = if present.is_empty() { f64::NAN } else { present.iter().sum::<f64>() / n };
-    let std = (present.len() > 1).then(|| (present.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt());
+    let (_, mean, std) = stats::interval::mean_sd(&xs);
     let t95 = t_interval(&xs, LEVEL).map(|i| [i.lo, i.hi]);
     OverSeeds { mean, std, per_seed: xs, t95, boot95: None, iqm: None, iqm95: None }
 }
@@ -225,11 +222,12 @@ pub fn deterministic_planners(order: &[String], units: &[(String, u64, Vec<Scene
 
 /// The `planners` object of `summary.json`: for each planner (in the order given), each key over
 /// its seeds (`units` holds (planner, seed, rows) in seed order), with its intervals (over one
-/// seed's scenes for a planner whose seeds are identical, [`identical_seeds`]). Planners
+/// seed's scenes for a planner of `deterministic`, [`deterministic_planners`]). Planners
 /// are summarised in parallel; the numbers do not depend on the thread count.
 pub fn planners_summary(
     order: &[String],
     units: &[(String, u64, Vec<SceneRow>)],
+    deterministic: &[String],
 ) -> serde_json::Map<String, serde_json::Value> {
     let entries: Vec<serde_json::Value> = order
         .par_iter()
@@ -238,7 +236,7 @@ pub fn planners_summary(
             let per_seed: Vec<BTreeMap<String, f64>> = all.iter().map(|r| seed_metrics(r)).collect();
             // A deterministic planner's copies are one measurement: its intervals are over the
             // scenes of one, and it has no interval over seeds.
-            let deterministic = identical_seeds(&all);
+            let deterministic = deterministic.contains(name);
             let rows = if deterministic { &all[..1] } else { &all[..] };
             let cells: Vec<Vec<(&str, Estimator, SeedCells)>> = rows.iter().map(|r| seed_cells(r)).collect();
             let by_key: Vec<(Estimator, Vec<SeedCells>)> =
@@ -321,7 +319,10 @@ mod tests {
     fn summary_entries_carry_intervals_that_hold_the_mean() {
         let units: Vec<(String, u64, Vec<SceneRow>)> =
             (0..3).map(|s| ("p".to_string(), s, (0..20).map(|i| row(i + s as usize, false)).collect())).collect();
-        let out = planners_summary(&["p".to_string()], &units);
+        let summary = |units: &[(String, u64, Vec<SceneRow>)]| {
+            planners_summary(&["p".to_string()], units, &deterministic_planners(&["p".to_string()], units))
+        };
+        let out = summary(&units);
         for key in ["ade_m", "failure", "cl_frames"] {
             let e = &out["p"][key];
             let mean = e["mean"].as_f64().unwrap();
@@ -333,12 +334,12 @@ mod tests {
         }
         assert!(out["p"]["ade_m"]["iqm"].as_f64().is_some() && out["p"]["failure"].get("iqm").is_none());
         // One seed: no t interval, a bootstrap one over scenes.
-        let one = planners_summary(&["p".to_string()], &units[..1]);
+        let one = summary(&units[..1]);
         assert!(one["p"]["ade_m"]["t95"].is_null() && one["p"]["ade_m"]["boot95"].is_array());
         // Three identical seeds are one measurement: the intervals of one seed, no t interval.
         let same: Vec<(String, u64, Vec<SceneRow>)> =
             (0..3).map(|s| ("p".to_string(), s, units[0].2.clone())).collect();
-        let copies = planners_summary(&["p".to_string()], &same);
+        let copies = summary(&same);
         assert!(copies["p"]["ade_m"]["t95"].is_null());
         assert_eq!(copies["p"]["ade_m"]["boot95"], one["p"]["ade_m"]["boot95"]);
         assert_eq!(deterministic_planners(&["p".to_string()], &same), vec!["p".to_string()]);

@@ -295,3 +295,26 @@ pub fn observation_tensors(b: &crate::observation::ObservationBatch, device: Dev
         Tensor::from_slice(&b.types).view([n, ELEMENTS as i64]).to_device(device).to_kind(Kind::Int64),
     )
 }
+
+/// Moves every parameter of `target` toward `online` (same names): t ← ρ·t + (1 − ρ)·o (SAC's
+/// target networks, and the imitation trainers' moving average of their weights).
+pub fn polyak(target: &tch::nn::VarStore, online: &tch::nn::VarStore, rho: f64) {
+    let from = online.variables();
+    tch::no_grad(|| {
+        for (name, mut t) in target.variables() {
+            let o = &from[&name];
+            t.copy_(&(&t * rho + o * (1.0 - rho)));
+        }
+    });
+}
+
+/// A network of `config` in a store of its own, holding a copy of the weights in `vs`.
+pub fn copy_weights(
+    config: BackboneConfig,
+    vs: &tch::nn::VarStore,
+) -> Result<(tch::nn::VarStore, Backbone), tch::TchError> {
+    let mut own = tch::nn::VarStore::new(vs.device());
+    let net = Backbone::new(&own.root(), config);
+    own.copy(vs)?;
+    Ok((own, net))
+}

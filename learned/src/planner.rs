@@ -177,11 +177,9 @@ impl TrainingPlanner {
         config: crate::model::BackboneConfig,
         vs: &tch::nn::VarStore,
     ) -> Result<Self, crate::TrainError> {
-        let device = vs.device();
-        let mut own = tch::nn::VarStore::new(device);
-        let net = crate::model::Backbone::new(&own.root(), config);
-        own.copy(vs).map_err(|e| crate::TrainError::Torch(format!("copying the weights for validation: {e}")))?;
-        Ok(TrainingPlanner { method, vs: own, net, device, batch: ObservationBatch::default() })
+        let (own, net) = crate::model::copy_weights(config, vs)
+            .map_err(|e| crate::TrainError::Torch(format!("copying the weights for validation: {e}")))?;
+        Ok(TrainingPlanner { method, vs: own, net, device: vs.device(), batch: ObservationBatch::default() })
     }
 
     /// Its copy of the weights (what closed-loop validation keeps of its best point).

@@ -280,18 +280,6 @@ pub fn init_from_bc(bptt: &mut nn::VarStore, bc: &nn::VarStore) -> Result<(), Tr
     })
 }
 
-/// `avg ← decay · avg + (1 − decay) · weights`, variable by variable.
-fn update_average(avg: &mut nn::VarStore, weights: &nn::VarStore, decay: f64) {
-    let current = weights.variables();
-    tch::no_grad(|| {
-        for (name, mut a) in avg.variables() {
-            let w = &current[&name];
-            let _ = a.g_mul_scalar_(decay);
-            let _ = a.g_add_(&(w * (1.0 - decay)));
-        }
-    });
-}
-
 /// Trains `method` under `profile` with `seed` on `train` scenes (window by window when they
 /// are streamed), validating on `val` scenes; `init` gives starting parameters (BPTT from
 /// BC-perturb, [`init_from_bc`]).
@@ -315,14 +303,10 @@ pub fn train(
     }
     let mut opt = nn::Adam::default().build(&vs, settings.lr).map_err(|e| TrainError::Torch(e.to_string()))?;
     // The moving average of the weights (Polyak averaging), where the profile asks for one.
-    let mut ema = (profile.weight_ema > 0.0)
-        .then(|| -> Result<nn::VarStore, TrainError> {
-            let mut copy = nn::VarStore::new(device);
-            let _ = Backbone::new(&copy.root(), net.config);
-            copy.copy(&vs).map_err(|e| TrainError::Torch(format!("starting the weight average: {e}")))?;
-            Ok(copy)
-        })
-        .transpose()?;
+    let ema = (profile.weight_ema > 0.0)
+        .then(|| crate::model::copy_weights(net.config, &vs).map(|(copy, _)| copy))
+        .transpose()
+        .map_err(|e| TrainError::Torch(format!("starting the weight average: {e}")))?;
     let mut window = (0, train.window(0)?);
     let mut refs = sample_refs(&window.1, profile.horizon);
     let val_refs_all = sample_refs(val, profile.horizon);
@@ -381,10 +365,10 @@ pub fn train(
         let batch = draw_refs(&mut rng, &refs, settings.batch);
         let loss = batch_loss(method, profile, &net, &window.1, &batch, Some(&mut rng), device);
         opt.backward_step(&loss);
-        if let Some(avg) = ema.as_mut() {
+        if let Some(avg) = &ema {
             // Warm-up as usual for Polyak averaging: early weights are forgotten quickly.
             let decay = profile.weight_ema.min((1.0 + step as f64) / (10.0 + step as f64));
-            update_average(avg, &vs, decay);
+            crate::model::polyak(avg, &vs, decay);
         }
         let l = loss.double_value(&[]);
         if !l.is_finite() {

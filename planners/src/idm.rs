@@ -19,6 +19,9 @@ const STOP_MEMORY_FRAMES: usize = 300;
 const GAP_ACCEPT_S: f64 = 6.0;
 /// How far ahead of the ego's front crosswalks are looked for, m.
 const CROSSWALK_LOOKAHEAD_M: f64 = 40.0;
+/// The firmest braking the ego plans with, m/s² (what decides whether it can still stop
+/// before a line, and the floor of its acceleration).
+const FIRM_BRAKE_MPS2: f64 = 6.0;
 /// Points at which priority traffic is predicted within [`GAP_ACCEPT_S`].
 const GAP_STEPS: usize = 12;
 
@@ -76,23 +79,21 @@ impl IdmPlanner {
     }
 
     /// The speed to aim for now: the limit of the lane the ego is on, lowered ahead of slower
-    /// lanes (turns) so that braking at `brake_mps2` reaches their limit at their start.
-    fn desired_speed(&self, map: &Map, lanes: &[LaneId], from: Point) -> f64 {
+    /// lanes (turns) so that braking at `brake_mps2` reaches their limit at their start
+    /// (`ends[k]`: the distance from the ego to the end of `lanes[k]`).
+    fn desired_speed(&self, map: &Map, lanes: &[LaneId], ends: &[f64]) -> f64 {
         let limit = |l: LaneId| map.lane(l).speed_limit_mps.unwrap_or(self.params.default_speed_mps);
         let mut v0 = limit(lanes[0]);
-        let first = Path::new(map.lane(lanes[0]).centerline.clone());
-        let mut dist = first.length() - first.project(from).0;
-        for l in &lanes[1..] {
+        for (l, dist) in lanes[1..].iter().zip(ends) {
             let vl = limit(*l);
             v0 = v0.min((vl * vl + 2.0 * self.params.brake_mps2 * dist.max(0.0)).sqrt());
-            dist += Path::new(map.lane(*l).centerline.clone()).length();
         }
         v0
     }
 
-    /// Whether the ego has come to a halt at the end of stop-controlled `lane` (within 4 m of
-    /// its stop line, below 0.3 m/s) since it last drove onto it: its history, read backwards
-    /// while it stays near the lane.
+    /// Whether the ego has come to a halt at the end of stop-controlled `lane` (below 0.3 m/s,
+    /// its centre within half its length plus 4 m of the stop line) in the last
+    /// [`STOP_MEMORY_FRAMES`] frames of its history.
     fn halted_at(&self, view: &EgoView<'_>, lane: &scenarios::Lane) -> bool {
         let line = *lane.centerline.last().expect("a lane has points");
         let reach = 0.5 * view.ego_extent().length_m + 4.0;
@@ -170,23 +171,30 @@ impl IdmPlanner {
                 leader = Some((gap, along.max(0.0)));
             }
         }
-        let v0 = self.desired_speed(map, &lanes, ego.position);
+        // The distance from the ego to the end of each lane of the path.
+        let ends: Vec<f64> = lanes
+            .iter()
+            .enumerate()
+            .scan(0.0, |end, (k, l)| {
+                let lane_path = Path::new(map.lane(*l).centerline.clone());
+                *end +=
+                    if k == 0 { lane_path.length() - lane_path.project(ego.position).0 } else { lane_path.length() };
+                Some(*end)
+            })
+            .collect();
+        let v0 = self.desired_speed(map, &lanes, &ends);
         let mut accel = self.idm(v, v0, leader);
         // A crosswalk ahead with someone walking on it: stop before it.
         if let Some(at) = busy_crosswalk_ahead(view, &path, s_ego + half_len) {
             let gap = at - s_ego - half_len - 1.0;
-            if gap > v * v / (2.0 * 6.0) - 0.5 {
+            if gap > v * v / (2.0 * FIRM_BRAKE_MPS2) - 0.5 {
                 accel = accel.min(self.idm(v, v0, Some((gap, 0.0))));
             }
         }
         // Junction entry: stop at the end of a lane ahead whose light is red, whose stop sign
         // the ego has not yet halted at, or whose priority traffic leaves no gap.
-        let mut end = 0.0;
-        for (k, l) in lanes.iter().enumerate() {
+        for (k, (l, end)) in lanes.iter().zip(&ends).enumerate() {
             let ln = map.lane(*l);
-            let lane_path = Path::new(ln.centerline.clone());
-            let len = lane_path.length();
-            end += if k == 0 { len - lane_path.project(ego.position).0 } else { len };
             let gap = end - half_len - 1.0;
             let stop = match ln.traffic_control {
                 TrafficControl::None => false,
@@ -197,7 +205,7 @@ impl IdmPlanner {
                 },
                 TrafficControl::Stop | TrafficControl::Yield => {
                     // Past the point where a firm stop is possible, the ego is committed.
-                    let committed = gap < v * v / (2.0 * 6.0) - 0.5;
+                    let committed = gap < v * v / (2.0 * FIRM_BRAKE_MPS2) - 0.5;
                     let must_halt = ln.traffic_control == TrafficControl::Stop && !self.halted_at(view, ln);
                     !committed
                         && gap > -0.5
@@ -209,11 +217,11 @@ impl IdmPlanner {
                 accel = accel.min(self.idm(v, v0, Some((gap, 0.0))));
                 break;
             }
-            if end > self.params.horizon_m {
+            if *end > self.params.horizon_m {
                 break;
             }
         }
-        Plan::Action(Action { yaw_rate_radps: yaw_rate, accel_mps2: accel.max(-6.0) })
+        Plan::Action(Action { yaw_rate_radps: yaw_rate, accel_mps2: accel.max(-FIRM_BRAKE_MPS2) })
     }
 }
 

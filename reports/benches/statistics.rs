@@ -42,10 +42,12 @@ fn run() -> FinishedRun {
             units.push((p.to_string(), seed, rows));
         }
     }
+    let planners: Vec<String> = PLANNERS.iter().map(|p| p.to_string()).collect();
     FinishedRun {
         manifest: serde_json::Value::Null,
-        planners: PLANNERS.iter().map(|p| p.to_string()).collect(),
+        planners: planners.clone(),
         seeds: vec![0, 1, 2],
+        deterministic: harness::summary::deterministic_planners(&planners, &units),
         units,
     }
 }
@@ -56,7 +58,10 @@ fn statistics(c: &mut Criterion) {
     let mut g = c.benchmark_group("statistics");
     g.sample_size(10);
     g.bench_function("summary_intervals_9x3x100", |b| {
-        b.iter(|| harness::summary::planners_summary(&run.planners, &run.units))
+        b.iter(|| {
+            let deterministic = harness::summary::deterministic_planners(&run.planners, &run.units);
+            harness::summary::planners_summary(&run.planners, &run.units, &deterministic)
+        })
     });
     g.bench_function("compare_and_claims_9x3x100", |b| {
         b.iter(|| {

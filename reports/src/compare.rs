@@ -117,7 +117,7 @@ fn seed_rows<'a>(run: &'a FinishedRun, planner: &str) -> Option<Vec<&'a [SceneRo
     let own: Vec<&[SceneRow]> = run.seeds.iter().filter_map(|s| run.rows(planner, *s)).collect();
     match own.len() {
         0 => None,
-        _ if harness::summary::identical_seeds(&own) => Some(own[..1].to_vec()),
+        _ if run.deterministic.iter().any(|p| p == planner) => Some(own[..1].to_vec()),
         _ => Some(own),
     }
 }

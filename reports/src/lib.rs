@@ -91,7 +91,7 @@ pub fn report_with(dir: &Path, options: &ReportOptions) -> Result<Vec<PathBuf>, 
     }
     .map_err(ReportError::Run)?;
     let _lock = harness::experiment::RunLock::acquire(dir).map_err(|e| ReportError::Run(e.to_string()))?;
-    let summary = harness::experiment::summarise_dir(dir).map_err(|e| ReportError::Run(e.to_string()))?;
+    let (summary, run) = harness::experiment::summarise_run(dir).map_err(|e| ReportError::Run(e.to_string()))?;
     let mut wrote = vec![dir.join("summary.json")];
     let mut agg = aggregate::aggregate(dir)?;
     agg.attach_intervals(&summary);
@@ -99,7 +99,6 @@ pub fn report_with(dir: &Path, options: &ReportOptions) -> Result<Vec<PathBuf>, 
     write(dir.join("tables.tex"), &tables::latex(&agg), &mut wrote)?;
     write(dir.join("tables-standalone.tex"), tables::LATEX_WRAPPER, &mut wrote)?;
     write(dir.join("tables.csv"), &tables::csv(&agg), &mut wrote)?;
-    let run = harness::experiment::read_units(dir).map_err(|e| ReportError::Run(e.to_string()))?;
     let reference = match &options.reference {
         Some(r) => Some(r.clone()),
         None => compare::default_reference(&run.planners),

@@ -170,14 +170,7 @@ where
         .configure_mesh()
         .disable_x_mesh()
         .x_labels(n.max(1) * 2 + 1)
-        .x_label_formatter(&|x| {
-            let i = x.floor() as usize;
-            if (x - i as f64 - 0.5).abs() < 0.26 {
-                names.get(i).cloned().unwrap_or_default()
-            } else {
-                String::new()
-            }
-        })
+        .x_label_formatter(&|x| band(*x).and_then(|i| names.get(i).cloned()).unwrap_or_default())
         .y_desc("scenes")
         .label_style((FONT, 15))
         .draw()
@@ -216,6 +209,13 @@ where
         .draw()
         .map_err(e2s)?;
     Ok(())
+}
+
+/// The band (one per planner, a unit wide) whose centre an axis label at `v` marks, if it marks
+/// one: labels fall at every half unit, and only the centres are named.
+fn band(v: f64) -> Option<usize> {
+    let i = v.floor() as usize;
+    ((v - i as f64 - 0.5).abs() < 0.26).then_some(i)
 }
 
 /// The error bar of a failures bar: the t interval over seeds where there is one, else the
@@ -542,14 +542,7 @@ where
         .configure_mesh()
         .disable_y_mesh()
         .y_labels(n.max(1) * 2 + 1)
-        .y_label_formatter(&|y| {
-            let i = y.floor() as usize;
-            if (y - i as f64 - 0.5).abs() < 0.26 {
-                names.get(n.saturating_sub(1 + i)).cloned().unwrap_or_default()
-            } else {
-                String::new()
-            }
-        })
+        .y_label_formatter(&|y| band(*y).and_then(|i| names.get(n.saturating_sub(1 + i)).cloned()).unwrap_or_default())
         .x_desc("Δ failures (lower: fewer than the reference)")
         .label_style((FONT, 15))
         .draw()

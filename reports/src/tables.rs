@@ -232,8 +232,7 @@ pub fn markdown(agg: &Aggregate) -> String {
 /// (seeds, then scenes within each), then the interquartile means of the per-scene metrics
 /// with theirs; empty where the aggregate carries no intervals.
 fn interval_markdown(agg: &Aggregate) -> String {
-    let any = agg.planners.iter().any(|(_, m)| m.values().any(|s| s.intervals.boot95.is_some()));
-    if !any {
+    if !has_intervals(agg) {
         return String::new();
     }
     let table = &TABLES[0];
@@ -280,6 +279,11 @@ fn interval_markdown(agg: &Aggregate) -> String {
     }
     out.push('\n');
     out
+}
+
+/// Whether the aggregate carries the intervals of `summary.json` ([`Aggregate::attach_intervals`]).
+fn has_intervals(agg: &Aggregate) -> bool {
+    agg.planners.iter().any(|(_, m)| m.values().any(|s| s.intervals.boot95.is_some()))
 }
 
 /// The header of `key` in the tables (its key where no table shows it).
@@ -378,7 +382,7 @@ pub fn latex(agg: &Aggregate) -> String {
         }
         out.push_str("\\end{table}\n\n");
     }
-    if agg.planners.iter().any(|(_, m)| m.values().any(|s| s.intervals.boot95.is_some())) {
+    if has_intervals(agg) {
         let table = &TABLES[0];
         out.push_str("\\begin{table}[t]\n\\centering\n\\small\n");
         out.push_str(&format!(

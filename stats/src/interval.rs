@@ -20,6 +20,17 @@ pub enum Estimator {
     Ratio,
 }
 
+impl Estimator {
+    /// The value from the sums of the numerators and denominators of the scenes taken.
+    pub fn of(self, num: f64, den: f64) -> f64 {
+        match self {
+            Estimator::Sum => num,
+            Estimator::Ratio if den > 0.0 => num / den,
+            Estimator::Ratio => f64::NAN,
+        }
+    }
+}
+
 /// One metric of one seed, scene by scene: `num[i]` and `den[i]` of scene `i`.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct SeedCells {
@@ -38,11 +49,7 @@ impl SeedCells {
             n += self.num[i];
             d += self.den[i];
         }
-        match est {
-            Estimator::Sum => n,
-            Estimator::Ratio if d > 0.0 => n / d,
-            Estimator::Ratio => f64::NAN,
-        }
+        est.of(n, d)
     }
 
     /// The seed's value over all its scenes.
@@ -69,15 +76,20 @@ pub fn mean_finite(xs: impl IntoIterator<Item = f64>) -> f64 {
 /// The `level` (e.g. 0.95) Student t interval of the mean of `xs` (the finite ones):
 /// x̄ ± t_{(1+level)/2, n−1} · s / √n. `None` with fewer than two values.
 pub fn t_interval(xs: &[f64], level: f64) -> Option<Interval> {
-    let v: Vec<f64> = xs.iter().copied().filter(|x| x.is_finite()).collect();
-    if v.len() < 2 {
-        return None;
-    }
-    let n = v.len() as f64;
-    let mean = v.iter().sum::<f64>() / n;
-    let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+    let (n, mean, sd) = mean_sd(xs);
+    let (n, sd) = (n as f64, sd?);
     let half = t_quantile(0.5 + 0.5 * level, n - 1.0) * sd / n.sqrt();
     Some(Interval { lo: mean - half, hi: mean + half })
+}
+
+/// The finite values of `xs`: how many, their mean (NaN where there is none) and their sample
+/// standard deviation (ddof 1; `None` with fewer than two).
+pub fn mean_sd(xs: &[f64]) -> (usize, f64, Option<f64>) {
+    let v: Vec<f64> = xs.iter().copied().filter(|x| x.is_finite()).collect();
+    let n = v.len() as f64;
+    let mean = if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / n };
+    let sd = (v.len() > 1).then(|| (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt());
+    (v.len(), mean, sd)
 }
 
 /// The interquartile mean: the mean of the middle half of the finite values (a quarter,
@@ -194,11 +206,7 @@ pub fn metric_intervals(
                 }
             }
             for ((a, x), (est, _)) in acc.iter_mut().zip(&sums).zip(metrics) {
-                let v = match est {
-                    Estimator::Sum => x.0,
-                    Estimator::Ratio if x.1 > 0.0 => x.0 / x.1,
-                    Estimator::Ratio => f64::NAN,
-                };
+                let v = est.of(x.0, x.1);
                 if v.is_finite() {
                     a.0 += v;
                     a.1 += 1;

@@ -8,7 +8,7 @@
 use scenarios::rng::Rng;
 
 use crate::dist::{t_cdf, t_quantile};
-use crate::interval::{hierarchical_bootstrap, percentile_interval};
+use crate::interval::{hierarchical_bootstrap, mean_finite, mean_sd, percentile_interval};
 use crate::Interval;
 
 /// What a paired comparison finds.
@@ -43,32 +43,23 @@ fn win(d: f64) -> f64 {
     }
 }
 
-/// Mean of the finite values and how many there are.
-fn mean_count(xs: impl Iterator<Item = f64>) -> (f64, usize) {
-    let (mut s, mut n) = (0.0, 0);
-    for x in xs.filter(|x| x.is_finite()) {
-        s += x;
-        n += 1;
-    }
-    (if n == 0 { f64::NAN } else { s / n as f64 }, n)
-}
-
 /// The paired comparison of `diffs` (see the module): bootstrap intervals from `resamples`
 /// resamples, the p-value from `permutations` sign flips, all drawn from `rng_seed`.
 pub fn compare(diffs: &[Vec<f64>], resamples: usize, permutations: usize, rng_seed: u64, level: f64) -> Paired {
-    compare_all(&[diffs.to_vec()], resamples, permutations, rng_seed, level).remove(0)
+    compare_all(&[diffs], resamples, permutations, rng_seed, level).remove(0)
 }
 
 /// [`compare`] of several metrics of one pair of planners at once (`metrics[m]` are metric `m`'s
 /// differences, all over the same seeds and scenes): the bootstrap resamples are shared, so
 /// each metric's result is the one [`compare`] gives it alone.
-pub fn compare_all(
-    metrics: &[Vec<Vec<f64>>],
+pub fn compare_all<D: AsRef<[Vec<f64>]>>(
+    metrics: &[D],
     resamples: usize,
     permutations: usize,
     rng_seed: u64,
     level: f64,
 ) -> Vec<Paired> {
+    let metrics: Vec<&[Vec<f64>]> = metrics.iter().map(AsRef::as_ref).collect();
     let Some(first) = metrics.first() else { return vec![] };
     let scenes: Vec<usize> = first.iter().map(Vec::len).collect();
     let k = metrics.len();
@@ -77,7 +68,7 @@ pub fn compare_all(
         acc.iter_mut().for_each(|a| *a = (0.0, 0.0, 0));
         for (s, pick) in r.draws {
             for &i in pick {
-                for (a, m) in acc.iter_mut().zip(metrics) {
+                for (a, m) in acc.iter_mut().zip(&metrics) {
                     let d = m[*s][i];
                     if d.is_finite() {
                         a.0 += d;
@@ -97,8 +88,8 @@ pub fn compare_all(
         .enumerate()
         .map(|(j, diffs)| {
             let pooled: Vec<f64> = finite(diffs).collect();
-            let (mean_diff, _) = mean_count(pooled.iter().copied());
-            let (prob_improvement, _) = mean_count(pooled.iter().map(|d| win(*d)));
+            let mean_diff = mean_finite(pooled.iter().copied());
+            let prob_improvement = mean_finite(pooled.iter().map(|d| win(*d)));
             let interval = percentile_interval(&mut draws[2 * j], level);
             let prob_improvement_interval = percentile_interval(&mut draws[2 * j + 1], level);
             Paired {
@@ -107,7 +98,7 @@ pub fn compare_all(
                 p_value: sign_flip_p(&pooled, permutations, rng_seed ^ 0x5157_4e46_4c49_5053),
                 prob_improvement,
                 prob_improvement_interval,
-                per_seed: diffs.iter().map(|s| mean_count(s.iter().copied()).0).collect(),
+                per_seed: diffs.iter().map(|s| mean_finite(s.iter().copied())).collect(),
             }
         })
         .collect()
@@ -179,13 +170,8 @@ pub enum SeedsNeeded {
 /// truth: power(n) ≈ 1 − T_{n−1}(t_{1−α/2, n−1} − |δ| √n / σ) (the shifted central t
 /// approximation of the noncentral t).
 pub fn seeds_needed(per_seed: &[f64], alpha: f64, power: f64, max: usize) -> SeedsNeeded {
-    let v: Vec<f64> = per_seed.iter().copied().filter(|x| x.is_finite()).collect();
-    if v.len() < 2 {
-        return SeedsNeeded::Unknown;
-    }
-    let n = v.len() as f64;
-    let mean = v.iter().sum::<f64>() / n;
-    let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+    let (_, mean, sd) = mean_sd(per_seed);
+    let Some(sd) = sd else { return SeedsNeeded::Unknown };
     if !(sd > 0.0) || mean == 0.0 {
         return SeedsNeeded::Unknown;
     }

@@ -182,16 +182,7 @@ impl Value {
     }
 }
 
-/// Moves every parameter of `target` toward `online` (same names): t ← ρ·t + (1 − ρ)·o.
-pub fn polyak(target: &nn::VarStore, online: &nn::VarStore, rho: f64) {
-    let from = online.variables();
-    tch::no_grad(|| {
-        for (name, mut t) in target.variables() {
-            let o = &from[&name];
-            t.copy_(&(&t * rho + o * (1.0 - rho)));
-        }
-    });
-}
+pub use crate::model::polyak;
 
 /// Actions `[N, 2]` as normalised actions.
 pub fn to_actions(a: &Tensor) -> Vec<NormalisedAction> {
