@@ -428,9 +428,9 @@ fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
     let step_budget = planners::exec::wait_from_secs("--step-budget-s", a.step_budget_s).map_err(anyhow::Error::msg)?;
     let registry = registry(&a.model, step_budget)?;
     // Fail on a planner that cannot be built before loading scenes.
-    for n in &names {
-        registry.create(n)?;
-    }
+    let built = names.iter().map(|n| registry.create(n)).collect::<Result<Vec<_>, _>>()?;
+    let run_once = harness::experiment::declared_deterministic(&built);
+    drop(built);
     let limits = match a.kinematics.as_str() {
         "default" => harness::kinematics::KinematicLimits::DEFAULT,
         "l5kit" => harness::kinematics::KinematicLimits::L5KIT_PARITY,
@@ -525,7 +525,16 @@ fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
     };
     // Held over the simulation and the report, so no other process writes the directory between.
     let _lock = harness::experiment::RunLock::acquire(&a.out)?;
-    let planned = harness::experiment::planned_units(&spec);
+    let planned = harness::experiment::planned_units(&spec, &run_once);
+    if seeds.len() > 1 && !run_once.is_empty() {
+        println!(
+            "{} deterministic: simulated at seed {} only, checked on {} scenes at seed {}",
+            run_once.join(", "),
+            seeds[0],
+            a.scene_block.min(scenes.len()),
+            seeds[1]
+        );
+    }
     let total: usize = planned
         .iter()
         .map(|(_, _, b)| scenes[b.first..b.end].iter().map(|s| s.frames.len().saturating_sub(1)).sum::<usize>())

@@ -241,10 +241,12 @@ fn a_killed_run_resumes_to_the_same_results() {
         serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap()
     };
     assert_eq!(read(&a)["planners"], read(&b)["planners"]);
-    for unit in ["constant-velocity-seed0", "constant-velocity-seed1", "idm-seed0", "idm-seed1"] {
+    for unit in ["constant-velocity-seed0", "idm-seed0"] {
         let f = format!("units/{unit}.scenes.parquet");
         assert_eq!(std::fs::read(a.join(&f)).unwrap(), std::fs::read(b.join(&f)).unwrap(), "{unit} differs");
     }
+    // Deterministic planners run at their first seed only.
+    assert!(!a.join("units/idm-seed1.scenes.parquet").exists() && !b.join("units/idm-seed1.scenes.parquet").exists());
 }
 
 #[test]
@@ -469,12 +471,12 @@ fn three_shards_merge_into_the_unsharded_run() {
     };
     assert_eq!(planners("merged"), planners("whole"));
     // Merging the same inputs again gives the same files.
-    let before = std::fs::read(d.join("merged/units/idm-seed1.frames.parquet")).unwrap();
+    let before = std::fs::read(d.join("merged/units/idm-seed0.frames.parquet")).unwrap();
     merge("merged");
-    assert_eq!(std::fs::read(d.join("merged/units/idm-seed1.frames.parquet")).unwrap(), before);
+    assert_eq!(std::fs::read(d.join("merged/units/idm-seed0.frames.parquet")).unwrap(), before);
     assert_eq!(
-        std::fs::read(d.join("merged/units/idm-seed1.frames.parquet")).unwrap(),
-        std::fs::read(d.join("whole/units/idm-seed1.frames.parquet")).unwrap()
+        std::fs::read(d.join("merged/units/idm-seed0.frames.parquet")).unwrap(),
+        std::fs::read(d.join("whole/units/idm-seed0.frames.parquet")).unwrap()
     );
     // Runs on another scene set do not merge.
     ok(&["run", "--planners", "idm", "--seeds", "1", "--count", "4", "--out", &path("other")], d);
@@ -836,4 +838,52 @@ fn a_failed_import_leaves_no_temporary_file() {
     assert_eq!(r.status.code(), Some(1), "{}", String::from_utf8_lossy(&r.stderr));
     let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().flatten().map(|e| e.file_name()).collect();
     assert!(!out.exists() && left.iter().all(|n| !n.to_string_lossy().ends_with(".tmp")), "{left:?}");
+}
+
+/// Ten seeds through training, running in shards, merging and the report.
+#[test]
+fn ten_seeds_train_run_in_shards_merge_and_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let path = |name: &str| d.join(name).to_str().unwrap().to_string();
+    let models = path("models");
+    for shard in ["0/2", "1/2"] {
+        let out = path(&format!("shard-{}", &shard[..1]));
+        ok(
+            &[
+                "run",
+                "--planners",
+                "idm,bc-perturb",
+                "--profile",
+                "smoke",
+                "--models",
+                &models,
+                "--seeds",
+                "10",
+                "--count",
+                "2",
+                "--scene-block",
+                "1",
+                "--shard",
+                shard,
+                "--out",
+                &out,
+            ],
+            d,
+        );
+    }
+    for seed in 0..10 {
+        assert!(d.join(format!("models/bc-perturb-smoke-seed{seed}.safetensors")).exists(), "seed {seed} trained");
+    }
+    ok(&["merge", &path("shard-0"), &path("shard-1"), "--out", &path("merged")], d);
+    let merged = d.join("merged");
+    let summary: Value = serde_json::from_str(&std::fs::read_to_string(merged.join("summary.json")).unwrap()).unwrap();
+    let per_seed = summary["planners"]["bc-perturb"]["ade_m"]["per_seed"].as_array().unwrap();
+    assert_eq!(per_seed.len(), 10);
+    assert!(summary["planners"]["bc-perturb"]["ade_m"]["t95"].is_array());
+    assert_eq!(summary["manifest"]["run_once"]["idm"]["skipped_seeds"], serde_json::json!([1, 2, 3, 4, 5, 6, 7, 8, 9]));
+    assert!(merged.join("units/bc-perturb-seed9.scenes.parquet").exists());
+    let compare = std::fs::read_to_string(merged.join("compare.md")).unwrap();
+    assert!(compare.contains("2 scenes and 10 seeds") && compare.contains("| idm |"), "{compare}");
+    assert!(std::fs::read_to_string(merged.join("claims.md")).unwrap().contains("(2 scenes, 10 seeds)"));
 }

@@ -38,6 +38,21 @@ pub enum RunError {
         /// Who holds it.
         what: String,
     },
+    /// A planner that declares itself deterministic ([`Planner::deterministic`]) gave other
+    /// results at another seed.
+    #[error(
+        "planner `{planner}` declares itself deterministic, but seed {seed} gave other results than seed {first} on scene {scene}; it must not declare it (Planner::deterministic), or must not depend on the seed"
+    )]
+    NotDeterministic {
+        /// Planner name.
+        planner: String,
+        /// The seed simulated for the whole set.
+        first: u64,
+        /// The seed of the check.
+        seed: u64,
+        /// The first scene id whose results differ.
+        scene: String,
+    },
     /// The run directory holds another run.
     #[error("{path}: {what}")]
     Mismatch {
@@ -176,7 +191,41 @@ fn planner_files(planners: &[String]) -> Value {
     Value::Object(planners.iter().map(|p| (p.clone(), json!(results::file_key(p)))).collect())
 }
 
-fn manifest_json(spec: &RunSpec<'_>) -> Value {
+/// The manifest's `run_once`: for each planner that declares itself deterministic, with two
+/// seeds or more, the seed it is simulated at and the seeds skipped (their results are that
+/// seed's, [`results_seed`]).
+fn run_once_json(spec: &RunSpec<'_>, once: &[String]) -> Value {
+    let Some((&first, rest)) = spec.seeds.split_first() else { return json!({}) };
+    if rest.is_empty() {
+        return json!({});
+    }
+    Value::Object(once.iter().map(|p| (p.clone(), json!({ "ran_seed": first, "skipped_seeds": rest }))).collect())
+}
+
+/// The seed whose result files hold the results of (`planner`, `seed`) in the run of `manifest`:
+/// `seed` itself, or for a seed skipped because the planner is deterministic (the manifest's
+/// `run_once`), the seed it was simulated at.
+pub fn results_seed(manifest: &Value, planner: &str, seed: u64) -> u64 {
+    let once = &manifest["run_once"][planner];
+    let skipped = once["skipped_seeds"].as_array().is_some_and(|s| s.iter().any(|v| v.as_u64() == Some(seed)));
+    match once["ran_seed"].as_u64() {
+        Some(ran) if skipped => ran,
+        _ => seed,
+    }
+}
+
+/// The unit files ([`results::unit_files`]) that hold the results of (`planner`, `seed`) in the
+/// run of `manifest` in `dir` ([`results_seed`]).
+pub fn results_files(dir: &Path, manifest: &Value, planner: &str, seed: u64) -> (PathBuf, PathBuf) {
+    results::unit_files(dir, planner, results_seed(manifest, planner, seed))
+}
+
+/// The names of `planners` that declare themselves deterministic ([`Planner::deterministic`]).
+pub fn declared_deterministic(planners: &[Box<dyn Planner>]) -> Vec<String> {
+    planners.iter().filter(|p| p.deterministic()).map(|p| p.name().to_string()).collect()
+}
+
+fn manifest_json(spec: &RunSpec<'_>, once: &[String]) -> Value {
     json!({
         "bench_version": env!("CARGO_PKG_VERSION"),
         "command": spec.command,
@@ -192,6 +241,7 @@ fn manifest_json(spec: &RunSpec<'_>) -> Value {
         "planners": spec.planners,
         "planner_files": planner_files(spec.planners),
         "seeds": spec.seeds,
+        "run_once": run_once_json(spec, once),
         "shard": spec.shard.map(|s| json!({ "index": s.index, "count": s.count })),
         "checkpoints": spec.checkpoints,
     })
@@ -353,12 +403,14 @@ fn load_block(
     }
 }
 
-/// The work units of `spec` this process runs (its shard's), in run order.
-pub fn planned_units(spec: &RunSpec<'_>) -> Vec<(String, u64, Block)> {
+/// The work units of `spec` this process runs (its shard's), in run order. A planner of `once`
+/// (the deterministic ones, [`declared_deterministic`]) runs at the first seed only.
+pub fn planned_units(spec: &RunSpec<'_>, once: &[String]) -> Vec<(String, u64, Block)> {
     let blocks = shard::blocks(spec.scenes.len(), spec.scene_block);
     let mut out = Vec::new();
     for name in spec.planners {
-        for &seed in spec.seeds {
+        let seeds = if once.contains(name) { &spec.seeds[..spec.seeds.len().min(1)] } else { spec.seeds };
+        for &seed in seeds {
             for &block in &blocks {
                 let unit = WorkUnit { planner: name, seed, block };
                 if spec.shard.is_none_or(|s| s.contains(&unit.key())) {
@@ -375,6 +427,12 @@ pub fn planned_units(spec: &RunSpec<'_>) -> Vec<(String, u64, Block)> {
 /// `progress` the scene-frames done so far in this call. Each (planner, seed) whose blocks are all
 /// in the directory is assembled into its unit files; when every one is, `summary.json` is
 /// written and returned, else `None` (a shard: `bench merge` puts the shards together).
+///
+/// A planner that declares itself deterministic runs at the first seed only; the manifest's
+/// `run_once` records the seeds skipped. Before its first block is written, that block is also
+/// simulated at the second seed, and a difference is [`RunError::NotDeterministic`]; the
+/// manifest records the check (`checked_seed`), so a resumed run does it only where it was not
+/// done.
 pub fn run(
     spec: &RunSpec<'_>,
     make: PlannerFactory<'_>,
@@ -384,11 +442,22 @@ pub fn run(
     // Build every planner first, so an unknown or unavailable one fails before anything is
     // written or simulated.
     let mut planners: Vec<Box<dyn Planner>> = spec.planners.iter().map(|n| make(n)).collect::<Result<_, _>>()?;
+    let once = declared_deterministic(&planners);
     let _lock = RunLock::acquire(spec.dir)?;
     let manifest_path = spec.dir.join("manifest.json");
-    let mut manifest = manifest_json(spec);
-    // The checksums of the files already in the directory carry over to the new manifest.
-    let mut sums = check_manifest(&manifest_path, &manifest)?.map(|old| Checksums::of(&old)).unwrap_or_default();
+    let mut manifest = manifest_json(spec, &once);
+    // The checksums of the files already in the directory, and the determinism checks done,
+    // carry over to the new manifest.
+    let old = check_manifest(&manifest_path, &manifest)?;
+    let mut sums = old.as_ref().map(Checksums::of).unwrap_or_default();
+    if let Some(old) = &old {
+        for name in &once {
+            let checked = &old["run_once"][name.as_str()]["checked_seed"];
+            if !checked.is_null() && manifest["run_once"][name.as_str()].is_object() {
+                manifest["run_once"][name.as_str()]["checked_seed"] = checked.clone();
+            }
+        }
+    }
     let write_manifest = |manifest: &mut Value, sums: &Checksums| {
         manifest["checksums"] = sums.clone().into_value();
         write_json(&manifest_path, manifest)
@@ -397,14 +466,35 @@ pub fn run(
     let mut done = 0usize;
     // Units known complete in the directory: this process's, checked or written just now.
     let mut present = std::collections::HashSet::new();
-    for (name, seed, block) in planned_units(spec) {
+    for (name, seed, block) in planned_units(spec, &once) {
         let k = spec.planners.iter().position(|p| *p == name).expect("planned from the list");
-        if load_block(spec.dir, &sums, spec.scenes, &name, seed, block).is_some() {
+        let indexed: Vec<(usize, &Scene)> = (block.first..block.end).map(|i| (i, &spec.scenes[i])).collect();
+        // The determinism check of a run-once planner, on its first block, where not yet done.
+        let check = manifest["run_once"][name.as_str()]
+            .as_object()
+            .filter(|o| block.first == 0 && o.get("checked_seed").is_none_or(Value::is_null))
+            .and_then(|o| o["skipped_seeds"].get(0)?.as_u64());
+        let checked = |planner: &mut dyn Planner, rows: Vec<SceneRow>, manifest: &mut Value| {
+            let Some(other) = check else { return Ok(()) };
+            let again = results::rows_of(&simulate(planner, &indexed, other, &spec.config, |_| {}));
+            if let Some((r, _)) = rows.iter().zip(&again).find(|(a, b)| !crate::summary::same_results(a, b)) {
+                return Err(RunError::NotDeterministic {
+                    planner: name.clone(),
+                    first: seed,
+                    seed: other,
+                    scene: r.scene_id.clone(),
+                });
+            }
+            manifest["run_once"][name.as_str()]["checked_seed"] = json!(other);
+            Ok(())
+        };
+        if let Some(rows) = load_block(spec.dir, &sums, spec.scenes, &name, seed, block) {
             on_unit(&name, seed, &UnitStatus::Resumed);
+            checked(planners[k].as_mut(), rows, &mut manifest)?;
         } else {
             on_unit(&name, seed, &UnitStatus::Ran);
-            let indexed: Vec<(usize, &Scene)> = (block.first..block.end).map(|i| (i, &spec.scenes[i])).collect();
             let runs = simulate(planners[k].as_mut(), &indexed, seed, &spec.config, |n| progress(done + n));
+            checked(planners[k].as_mut(), results::rows_of(&runs), &mut manifest)?;
             results::write_block(spec.dir, &name, seed, block, &runs)?;
             sums.record_files(spec.dir, &results::block_files(spec.dir, &name, seed, block))?;
             write_manifest(&mut manifest, &sums)?;
@@ -416,7 +506,8 @@ pub fn run(
     let blocks = shard::blocks(spec.scenes.len(), spec.scene_block);
     let mut complete = true;
     for name in spec.planners {
-        for &seed in spec.seeds {
+        let seeds = if once.contains(name) { &spec.seeds[..spec.seeds.len().min(1)] } else { spec.seeds };
+        for &seed in seeds {
             // Blocks of other shards are validated here; this process's are known already.
             let have = |b: &Block| {
                 present.contains(&(name.clone(), seed, *b))
@@ -450,8 +541,10 @@ pub fn merge(inputs: &[PathBuf], out: &Path, command: Vec<String>) -> Result<Val
     let base = read_manifest(first)?;
     let _lock = RunLock::acquire(out)?;
     let (mut planners, mut seeds) = (Vec::<String>::new(), Vec::<u64>::new());
+    let mut run_once = serde_json::Map::new();
     for dir in inputs {
         let m = read_manifest(dir)?;
+        merge_run_once(&mut run_once, &m["run_once"]);
         for key in SAME_RUN_KEYS {
             if m[key] != base[key] {
                 return Err(RunError::Mismatch {
@@ -505,6 +598,7 @@ pub fn merge(inputs: &[PathBuf], out: &Path, command: Vec<String>) -> Result<Val
     manifest["planners"] = json!(planners);
     manifest["planner_files"] = planner_files(&planners);
     manifest["seeds"] = json!(seeds);
+    manifest["run_once"] = Value::Object(run_once);
     manifest["shard"] = Value::Null;
     manifest["command"] = json!(command);
     manifest["merged_from"] = json!(inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>());
@@ -513,7 +607,7 @@ pub fn merge(inputs: &[PathBuf], out: &Path, command: Vec<String>) -> Result<Val
     let blocks = shard::blocks(count, size);
     let mut missing = Vec::new();
     for name in &planners {
-        for &seed in &seeds {
+        for seed in seeds.iter().copied().filter(|&s| results_seed(&manifest, name, s) == s) {
             let lacking: Vec<Block> =
                 blocks.iter().copied().filter(|b| !results::block_files(out, name, seed, *b).0.exists()).collect();
             if lacking.is_empty() {
@@ -537,6 +631,24 @@ pub fn merge(inputs: &[PathBuf], out: &Path, command: Vec<String>) -> Result<Val
         });
     }
     summarise_dir(out)
+}
+
+/// Adds the `run_once` entries of one input's manifest to those of a merge: the first input's
+/// simulated seed, the union of the skipped seeds, and a determinism check done in any input.
+fn merge_run_once(into: &mut serde_json::Map<String, Value>, from: &Value) {
+    for (planner, entry) in from.as_object().into_iter().flatten() {
+        let merged = into.entry(planner.clone()).or_insert_with(|| entry.clone());
+        let mut skipped: Vec<u64> = [&merged["skipped_seeds"], &entry["skipped_seeds"]]
+            .iter()
+            .flat_map(|v| v.as_array().into_iter().flatten().filter_map(Value::as_u64))
+            .collect();
+        skipped.sort_unstable();
+        skipped.dedup();
+        merged["skipped_seeds"] = json!(skipped);
+        if merged["checked_seed"].is_null() && !entry["checked_seed"].is_null() {
+            merged["checked_seed"] = entry["checked_seed"].clone();
+        }
+    }
 }
 
 fn summary_json(run: &FinishedRun, failures: Vec<String>) -> Value {
@@ -584,12 +696,13 @@ pub fn read_units(dir: &Path) -> Result<FinishedRun, RunError> {
     let mut units = Vec::new();
     for name in &planners {
         for &seed in &seeds {
-            let (scenes_file, _) = results::unit_files(dir, name, seed);
+            let ran = results_seed(&manifest, name, seed);
+            let (scenes_file, _) = results::unit_files(dir, name, ran);
             if !scenes_file.exists() {
                 return Err(RunError::Mismatch {
                     path: scenes_file,
                     what: format!(
-                        "unit {name} seed {seed} is not finished; run the same `bench run` again to resume it"
+                        "unit {name} seed {ran} is not finished; run the same `bench run` again to resume it"
                     ),
                 });
             }

@@ -98,6 +98,13 @@ pub trait Planner: Send {
     fn reset(&mut self, scenes: &[SceneInfo], seed: u64) -> Result<(), PlannerError>;
     /// One plan per view, all at the same frame index (lockstep batch), in the order of `views`.
     fn plan(&mut self, views: &[EgoView<'_>]) -> Result<Vec<Plan>, PlannerError>;
+    /// Whether the planner's plans do not depend on the seed (the rule baselines): a run then
+    /// simulates it at its first seed only and records the other seeds as skipped, since their
+    /// results would be copies of one measurement. The run checks the claim on one block of
+    /// scenes at a second seed, and stops with an error where the two differ.
+    fn deterministic(&self) -> bool {
+        false
+    }
 }
 
 /// What a planner may see of one scene at the current frame.

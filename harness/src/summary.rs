@@ -199,13 +199,17 @@ pub fn over_seeds(xs: Vec<f64>) -> OverSeeds {
 /// (metrics and errors compared exactly, NaN equal to NaN): a deterministic planner, whose
 /// copies are one measurement, not several. Needs two seeds or more.
 pub fn identical_seeds(seeds: &[&[SceneRow]]) -> bool {
-    let key = |rows: &[SceneRow]| -> Vec<String> {
-        rows.iter().map(|r| format!("{}|{:?}|{:?}", r.scene_index, r.error, r.metrics)).collect()
-    };
-    seeds.len() > 1 && {
-        let first = key(seeds[0]);
-        seeds[1..].iter().all(|s| key(s) == first)
-    }
+    seeds.len() > 1
+        && seeds[1..]
+            .iter()
+            .all(|s| s.len() == seeds[0].len() && s.iter().zip(seeds[0]).all(|(a, b)| same_results(a, b)))
+}
+
+/// Whether two rows of one scene hold the same results: the same scene, error and metrics,
+/// compared exactly (NaN equal to NaN, through their printed form).
+pub fn same_results(a: &SceneRow, b: &SceneRow) -> bool {
+    let key = |r: &SceneRow| format!("{}|{:?}|{:?}", r.scene_index, r.error, r.metrics);
+    key(a) == key(b)
 }
 
 /// The planners of `order` whose seeds are identical ([`identical_seeds`]).

@@ -284,3 +284,88 @@ fn a_run_directory_in_use_is_refused_and_a_dead_holder_is_taken_over() {
     drop(outer);
     assert!(probe.try_lock().is_ok(), "released with the last holder");
 }
+
+/// Drives at a speed set by `accel(seed)`, and says whether it is deterministic.
+struct SeededCruise {
+    name: String,
+    declares: bool,
+    accel: fn(u64) -> f64,
+    seed: u64,
+}
+
+impl Planner for SeededCruise {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn reset(&mut self, _: &[SceneInfo], seed: u64) -> Result<(), PlannerError> {
+        self.seed = seed;
+        Ok(())
+    }
+    fn plan(&mut self, views: &[EgoView<'_>]) -> Result<Vec<Plan>, PlannerError> {
+        let accel_mps2 = (self.accel)(self.seed);
+        Ok(views.iter().map(|_| Plan::Action(Action { yaw_rate_radps: 0.0, accel_mps2 })).collect())
+    }
+    fn deterministic(&self) -> bool {
+        self.declares
+    }
+}
+
+#[test]
+fn a_deterministic_planner_runs_at_its_first_seed_only_and_reports_as_every_seed() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = scenes(4);
+    // The same planner twice: once declared deterministic, once not (so run at every seed).
+    let names = vec!["once".to_string(), "every".to_string()];
+    let make = |n: &str| -> Result<Box<dyn Planner>, PlannerError> {
+        Ok(Box::new(SeededCruise { name: n.into(), declares: n == "once", accel: |_| 0.3, seed: 0 }))
+    };
+    let full = RunSpec { seeds: &[0, 1, 2], scene_block: 2, ..spec(dir.path(), &s, &names) };
+    assert_eq!(harness::experiment::planned_units(&full, &["once".to_string()]).len(), 2 + 6);
+    let mut units = Vec::new();
+    let summary = run(&full, &make, |p, seed, _| units.push((p.to_string(), seed)), |_| {}).unwrap().unwrap();
+    assert!(units.iter().filter(|u| u.0 == "once").all(|u| u.1 == 0), "{units:?}");
+    let once = &summary["manifest"]["run_once"];
+    assert_eq!(once["once"], serde_json::json!({ "ran_seed": 0, "skipped_seeds": [1, 2], "checked_seed": 1 }));
+    assert!(once["every"].is_null());
+    for seed in [1, 2] {
+        assert!(!unit_files(dir.path(), "once", seed).0.exists(), "seed {seed} was skipped");
+        assert!(unit_files(dir.path(), "every", seed).0.exists());
+    }
+    // Its skipped seeds read as the seed it ran: the same numbers as the planner run at every seed.
+    assert_eq!(summary["planners"]["once"], summary["planners"]["every"]);
+    assert_eq!(summary["deterministic_planners"], serde_json::json!(["once", "every"]));
+    let finished = harness::experiment::read_units(dir.path()).unwrap();
+    assert_eq!(finished.rows("once", 2), finished.rows("every", 2));
+    // Resumed, nothing runs again and the check is kept.
+    let again = run(&full, &make, |_, _, st| assert_eq!(*st, UnitStatus::Resumed), |_| {}).unwrap().unwrap();
+    assert_eq!(again["manifest"]["run_once"], summary["manifest"]["run_once"]);
+    // Shards of the same run merge into the same results.
+    let (a, b, merged) = (dir.path().join("a"), dir.path().join("b"), dir.path().join("m"));
+    for (i, d) in [&a, &b].iter().enumerate() {
+        let shard = Some(harness::shard::Shard { index: i, count: 2 });
+        run(&RunSpec { shard, seeds: &[0, 1, 2], scene_block: 2, ..spec(d, &s, &names) }, &make, |_, _, _| {}, |_| {})
+            .unwrap();
+    }
+    let m = harness::experiment::merge(&[a, b], &merged, vec![]).unwrap();
+    assert_eq!(m["planners"], summary["planners"]);
+    assert_eq!(m["manifest"]["run_once"]["once"]["skipped_seeds"], serde_json::json!([1, 2]));
+}
+
+#[test]
+fn a_planner_that_says_it_is_deterministic_and_is_not_is_an_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = scenes(3);
+    let names = vec!["liar".to_string()];
+    let make = |n: &str| -> Result<Box<dyn Planner>, PlannerError> {
+        Ok(Box::new(SeededCruise { name: n.into(), declares: true, accel: |seed| 0.2 * seed as f64, seed: 0 }))
+    };
+    let two = RunSpec { seeds: &[0, 1], ..spec(dir.path(), &s, &names) };
+    let err = run(&two, &make, |_, _, _| {}, |_| {}).unwrap_err();
+    assert!(matches!(err, harness::experiment::RunError::NotDeterministic { first: 0, seed: 1, .. }), "{err}");
+    let text = err.to_string();
+    assert!(text.contains("`liar`") && text.contains(&s[0].id), "{text}");
+    assert!(!block_files(dir.path(), "liar", 0, Block { first: 0, end: 3 }).0.exists(), "nothing written");
+    // With one seed there is nothing to check, and nothing is skipped.
+    let one = run(&RunSpec { seeds: &[0], ..two }, &make, |_, _, _| {}, |_| {}).unwrap().unwrap();
+    assert_eq!(one["manifest"]["run_once"], serde_json::json!({}));
+}

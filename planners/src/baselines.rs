@@ -11,6 +11,9 @@ impl Planner for LogReplay {
     fn name(&self) -> &str {
         "log-replay"
     }
+    fn deterministic(&self) -> bool {
+        true
+    }
     fn reset(&mut self, _: &[SceneInfo], _: u64) -> Result<(), PlannerError> {
         Ok(())
     }
@@ -26,6 +29,9 @@ pub struct ConstantVelocity;
 impl Planner for ConstantVelocity {
     fn name(&self) -> &str {
         "constant-velocity"
+    }
+    fn deterministic(&self) -> bool {
+        true
     }
     fn reset(&mut self, _: &[SceneInfo], _: u64) -> Result<(), PlannerError> {
         Ok(())

@@ -328,6 +328,9 @@ impl Planner for IdmPlanner {
     fn name(&self) -> &str {
         "idm"
     }
+    fn deterministic(&self) -> bool {
+        true
+    }
     fn reset(&mut self, _: &[SceneInfo], _: u64) -> Result<(), PlannerError> {
         Ok(())
     }

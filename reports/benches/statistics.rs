@@ -1,7 +1,8 @@
 //! The statistics step of a report on a paper-sized run: 9 planners × 3 seeds × 100 scenes of
 //! per-scene results (drawn at random, learned-planner-like), through `summary.json`'s intervals
 //! (`harness::summary::planners_summary`), the paired comparisons of `compare.md` and the claims
-//! of `claims.md`, each at 10,000 resamples and sign flips.
+//! of `claims.md`, each at 10,000 resamples and sign flips, and the performance profiles (57
+//! thresholds sharing 2,000 resamples).
 //!
 //! `cargo bench --workspace --locked --bench statistics`
 
@@ -68,6 +69,9 @@ fn statistics(c: &mut Criterion) {
             let c = reports::compare::compare(&run, "bc-perturb").unwrap();
             (c, reports::claims::check(&run, &claims))
         })
+    });
+    g.bench_function("profiles_9x3x100", |b| {
+        b.iter(|| reports::profiles::profiles(&run, &reports::profiles::metrics()))
     });
     g.finish();
 }

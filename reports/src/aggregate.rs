@@ -117,14 +117,16 @@ fn polars_err(path: &Path) -> impl Fn(PolarsError) -> ReportError + '_ {
 /// The per-scene frame of every unit, with `planner` and `seed` columns.
 fn units_frame(
     dir: &Path,
-    sums: &harness::experiment::Checksums,
+    manifest: &serde_json::Value,
     planners: &[String],
     seeds: &[u64],
 ) -> Result<LazyFrame, ReportError> {
+    let sums = harness::experiment::Checksums::of(manifest);
     let mut frames = Vec::new();
     for name in planners {
         for &seed in seeds {
-            let (path, _) = harness::results::unit_files(dir, name, seed);
+            // A seed skipped for a deterministic planner has the results of the seed it ran.
+            let (path, _) = harness::experiment::results_files(dir, manifest, name, seed);
             sums.verify(dir, &path).map_err(|e| ReportError::Run(e.to_string()))?;
             let df = harness::results::read_parquet(&path).map_err(|e| ReportError::Run(e.to_string()))?;
             frames.push(df.lazy().with_columns([lit(name.as_str()).alias("planner"), lit(seed).alias("seed")]));
@@ -194,9 +196,8 @@ pub fn aggregate(dir: &Path) -> Result<Aggregate, ReportError> {
     let manifest = harness::experiment::read_manifest(dir).map_err(|e| ReportError::Run(e.to_string()))?;
     let (planners, seeds) =
         harness::experiment::manifest_units(&manifest, dir).map_err(|e| ReportError::Run(e.to_string()))?;
-    let per_seed = units_frame(dir, &harness::experiment::Checksums::of(&manifest), &planners, &seeds)?
-        .group_by([col("planner"), col("seed")])
-        .agg(seed_exprs());
+    let per_seed =
+        units_frame(dir, &manifest, &planners, &seeds)?.group_by([col("planner"), col("seed")]).agg(seed_exprs());
     let mut over: Vec<Expr> = Vec::new();
     for k in METRICS {
         over.push(col(k).mean().alias(format!("{k}:mean")));

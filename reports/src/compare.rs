@@ -113,7 +113,7 @@ pub fn default_reference(planners: &[String]) -> Option<String> {
 
 /// The rows of `planner` per seed; one set where its seeds are identical (a deterministic
 /// planner is one measurement).
-fn seed_rows<'a>(run: &'a FinishedRun, planner: &str) -> Option<Vec<&'a [SceneRow]>> {
+pub(crate) fn seed_rows<'a>(run: &'a FinishedRun, planner: &str) -> Option<Vec<&'a [SceneRow]>> {
     let own: Vec<&[SceneRow]> = run.seeds.iter().filter_map(|s| run.rows(planner, *s)).collect();
     match own.len() {
         0 => None,

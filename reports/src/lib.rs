@@ -7,8 +7,11 @@
 //!   intervals, permutation p-values (Holm-corrected) and verdicts: `compare.md/.tex/.csv`;
 //!   [`claims`]: a paper's claims decided by such comparisons: `claims.md`. The intervals of
 //!   `summary.json` (`harness::summary`, computed with the `stats` crate) also go into the tables.
+//! - [`profiles`]: performance profiles (the share of runs at or under each threshold of
+//!   failures, ADE and D2R, with bootstrap bands): `profiles.csv`.
 //! - [`plots`]: failures with error bars, action distributions against the logs, the worst units'
-//!   speed and acceleration, as SVG and PNG under `DIR/plots/`.
+//!   speed and acceleration, the paired differences and the profiles, as SVG and PNG under
+//!   `DIR/plots/`.
 //! - [`replay()`]: `bench replay DIR --worst K` — the worst units as Rerun recordings in one
 //!   `.rrd` ([`replay`] module) and, with `--mcap`, as MCAP for Foxglove ([`foxglove`]).
 //! - [`sweep`]: `bench sweep` directories: the table and plot of a coefficient sweep.
@@ -19,6 +22,7 @@ pub mod claims;
 pub mod compare;
 pub mod foxglove;
 pub mod plots;
+pub mod profiles;
 pub mod replay;
 mod scene_svg;
 pub mod sweep;
@@ -74,7 +78,7 @@ pub fn report(dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
 
 /// Writes the report of the finished run in `dir`: `summary.json`, `tables.md`, `tables.tex`
 /// (with `tables-standalone.tex`), `tables.csv`, `compare.md/.tex/.csv` (where a planner other
-/// than the reference ran), `claims.md`, and the plots. Returns the files written, in order.
+/// than the reference ran), `profiles.csv`, `claims.md`, and the plots. Returns the files written, in order.
 pub fn report_with(dir: &Path, options: &ReportOptions) -> Result<Vec<PathBuf>, ReportError> {
     if dir.join("sweep.json").exists() {
         return sweep::report(dir);
@@ -109,10 +113,12 @@ pub fn report_with(dir: &Path, options: &ReportOptions) -> Result<Vec<PathBuf>, 
         write(dir.join("compare.tex"), &compare::latex(c), &mut wrote)?;
         write(dir.join("compare.csv"), &compare::csv(c), &mut wrote)?;
     }
+    let profiles = profiles::profiles(&run, &profiles::metrics());
+    write(dir.join("profiles.csv"), &profiles::csv(&profiles), &mut wrote)?;
     let checked = claims::check(&run, &claim_set);
     let scenes = run.units.first().map_or(0, |u| u.2.len());
     write(dir.join("claims.md"), &claims::markdown(&claim_set, &checked, scenes, run.seeds.len()), &mut wrote)?;
-    match plots::write_plots(dir, &agg, comparison.as_ref())? {
+    match plots::write_plots(dir, &agg, comparison.as_ref(), &profiles)? {
         Ok(files) => wrote.extend(files),
         Err(why) => tracing::warn!("plots skipped: {why}"),
     }

@@ -9,7 +9,10 @@
 //!   [`crate::replay`]), each against its logged speed where the run has log replay;
 //! - `training`: the validation loss of the imitation checkpoints the run used, against steps;
 //! - `rl-training`: the RL checkpoints' closed-loop validation (failures, colliding frames, mean
-//!   return) against environment steps, like the SoftCTRL paper's Fig. 4–5.
+//!   return) against environment steps, like the SoftCTRL paper's Fig. 4–5;
+//! - `compare`: the paired differences in failures against the reference (a forest plot);
+//! - `profiles`: each planner's performance profiles ([`crate::profiles`]) with their bootstrap
+//!   bands.
 //!
 //! Text needs a TrueType font: the first of [`FONT_DIRS`] that holds a `.ttf` (DejaVu Sans
 //! preferred) is used. Where none is installed the plots are skipped with that reason.
@@ -228,11 +231,12 @@ fn error_bar(s: &crate::aggregate::Stat) -> (f64, f64) {
 }
 
 /// Values of the columns `names` of every frames file of `planner` (all seeds), one list per
-/// column, each file read once.
+/// column, each file read once (a seed skipped for a deterministic planner is the seed it ran).
 fn frame_columns(dir: &Path, planner: &str, seeds: &[u64], names: &[&str]) -> Result<Vec<Vec<f64>>, ReportError> {
+    let manifest = harness::experiment::read_manifest(dir).map_err(|e| ReportError::Run(e.to_string()))?;
     let mut out = vec![Vec::new(); names.len()];
     for &seed in seeds {
-        let (_, path) = harness::results::unit_files(dir, planner, seed);
+        let (_, path) = harness::experiment::results_files(dir, &manifest, planner, seed);
         harness::experiment::verify_result_file(dir, &path).map_err(|e| ReportError::Run(e.to_string()))?;
         let bad = |e: PolarsError| ReportError::Invalid { path: path.clone(), what: e.to_string() };
         let df =
@@ -561,12 +565,81 @@ where
     Ok(())
 }
 
+/// The performance profiles ([`crate::profiles`]), one panel per metric, one line per planner
+/// with its 95 % bootstrap band.
+fn draw_profiles<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    profiles: &[crate::profiles::Profile],
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(e2s)?;
+    let metrics = crate::profiles::metrics();
+    let mut planners: Vec<&str> = Vec::new();
+    for p in profiles {
+        if !planners.contains(&p.planner.as_str()) {
+            planners.push(&p.planner);
+        }
+    }
+    let panels = root.split_evenly((1, metrics.len()));
+    for (panel, m) in panels.iter().zip(&metrics) {
+        // Counts hold their share up to the next count.
+        let hi = m.thresholds.last().copied().unwrap_or(1.0) + if m.counts { 1.0 } else { 0.0 };
+        let steps = |pts: Vec<(f64, f64)>| -> Vec<(f64, f64)> {
+            if !m.counts {
+                return pts;
+            }
+            pts.iter().flat_map(|&(x, y)| [(x, y), (x + 1.0, y)]).collect()
+        };
+        let mut chart = ChartBuilder::on(panel)
+            .caption(format!("share of runs with {}", m.label), (FONT, 17))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(48)
+            .build_cartesian_2d(0f64..hi, 0f64..1.0)
+            .map_err(e2s)?;
+        chart.configure_mesh().label_style((FONT, 14)).draw().map_err(e2s)?;
+        for p in profiles.iter().filter(|p| p.key == m.key) {
+            let k = planners.iter().position(|q| *q == p.planner).unwrap_or(0);
+            let colour = PALETTE[k % PALETTE.len()];
+            let mut band = steps(p.points.iter().filter_map(|pt| pt.band.map(|b| (pt.threshold, b.hi))).collect());
+            let mut lower = steps(p.points.iter().filter_map(|pt| pt.band.map(|b| (pt.threshold, b.lo))).collect());
+            lower.reverse();
+            band.extend(lower);
+            if band.len() > 2 {
+                chart.draw_series(std::iter::once(Polygon::new(band, colour.mix(0.15).filled()))).map_err(e2s)?;
+            }
+            let line = steps(p.points.iter().map(|pt| (pt.threshold, pt.share)).collect());
+            let series = chart.draw_series(LineSeries::new(line, colour.stroke_width(2))).map_err(e2s)?;
+            if m.key == metrics[0].key {
+                series
+                    .label(p.planner.clone())
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(2)));
+            }
+        }
+        if m.key == metrics[0].key {
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::LowerRight)
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .label_font((FONT, 13))
+                .draw()
+                .map_err(e2s)?;
+        }
+    }
+    Ok(())
+}
+
 /// Writes every plot of the run in `dir` under `DIR/plots/` (with `compare.md`'s forest plot
-/// where `compare` is given); returns the files written, or the reason plots were skipped.
+/// where `compare` is given, and the performance profiles); returns the files written, or the
+/// reason plots were skipped.
 pub fn write_plots(
     dir: &Path,
     agg: &Aggregate,
     compare: Option<&crate::compare::Comparison>,
+    profiles: &[crate::profiles::Profile],
 ) -> Result<Result<Vec<PathBuf>, String>, ReportError> {
     if let Err(why) = ensure_font() {
         return Ok(Err(why));
@@ -576,6 +649,11 @@ pub fn write_plots(
     let mut wrote = both(&out, "failures", &|r| draw_failures(r, agg), &|r| draw_failures(r, agg))?;
     if let Some(c) = compare.filter(|c| !c.rows.is_empty()) {
         wrote.extend(both(&out, "compare", &|r| draw_compare(r, c), &|r| draw_compare(r, c))?);
+    }
+    if !profiles.is_empty() {
+        wrote.extend(both_sized(&out, "profiles", (1500, 480), &|r| draw_profiles(r, profiles), &|r| {
+            draw_profiles(r, profiles)
+        })?);
     }
 
     let mut actions = Vec::new();

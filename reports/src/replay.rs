@@ -87,7 +87,7 @@ pub fn worst_units(dir: &Path, k: usize) -> Result<Vec<WorstUnit>, ReportError> 
     let mut all = Vec::new();
     for (p_order, planner) in planners.iter().enumerate() {
         for &seed in &seeds {
-            let (path, _) = harness::results::unit_files(dir, planner, seed);
+            let (path, _) = harness::experiment::results_files(dir, &manifest, planner, seed);
             sums.verify(dir, &path).map_err(|e| ReportError::Run(e.to_string()))?;
             let rows = harness::results::read_scenes(&path).map_err(|e| ReportError::Run(e.to_string()))?;
             for r in rows {
@@ -134,7 +134,8 @@ pub fn worst_units(dir: &Path, k: usize) -> Result<Vec<WorstUnit>, ReportError> 
 
 /// Reads the simulated frames of `scene_index` from the unit's frames file.
 pub fn sim_frames(dir: &Path, planner: &str, seed: u64, scene_index: usize) -> Result<SimFrames, ReportError> {
-    let (_, path) = harness::results::unit_files(dir, planner, seed);
+    let manifest = harness::experiment::read_manifest(dir).map_err(|e| ReportError::Run(e.to_string()))?;
+    let (_, path) = harness::experiment::results_files(dir, &manifest, planner, seed);
     harness::experiment::verify_result_file(dir, &path).map_err(|e| ReportError::Run(e.to_string()))?;
     let df = harness::results::read_parquet(&path)
         .map_err(|e| ReportError::Run(e.to_string()))?

@@ -99,8 +99,9 @@ against the log for more than 2.3 s); uncomfortable: scenes leaving nuPlan's com
 
 /// The note under a table with a deterministic planner (‡).
 const DETERMINISTIC_NOTE: &str =
-    "‡ deterministic: the same results at every seed, so one measurement, shown without a \
-spread (its intervals are over the scenes of one seed).";
+    "‡ deterministic: the same results at every seed (a planner that declares it is simulated at \
+the first seed only), so one measurement, shown without a spread (its intervals are over the \
+scenes of one seed).";
 
 /// The mean and the deviation as shown; `None` where the metric is missing.
 fn cell(s: Option<&Stat>) -> Option<(String, String)> {

@@ -75,7 +75,7 @@ fn tables_agree_with_summary_json_and_each_other() {
     match reports::plots::ensure_font() {
         Err(why) => eprintln!("skipping the plot checks: {why}"),
         Ok(()) => {
-            for stem in ["failures", "actions", "worst-speed", "compare"] {
+            for stem in ["failures", "actions", "worst-speed", "compare", "profiles"] {
                 let svg = dir.join("plots").join(format!("{stem}.svg"));
                 let png = dir.join("plots").join(format!("{stem}.png"));
                 assert!(wrote.contains(&svg) && wrote.contains(&png), "{stem} not listed");
@@ -85,10 +85,12 @@ fn tables_agree_with_summary_json_and_each_other() {
             }
         }
     }
+    // The baselines are deterministic: simulated at seed 0 only, the other seeds read its files.
+    assert!(!harness::results::unit_files(dir, "idm", 2).0.exists());
     // A report of a run missing a unit says which one.
-    std::fs::remove_file(harness::results::unit_files(dir, "idm", 2).0).unwrap();
+    std::fs::remove_file(harness::results::unit_files(dir, "idm", 0).0).unwrap();
     let err = reports::report(dir).unwrap_err().to_string();
-    assert!(err.contains("idm seed 2"), "{err}");
+    assert!(err.contains("idm seed 0"), "{err}");
 }
 
 #[test]

@@ -276,6 +276,62 @@ pub fn iqms_with_intervals(
         .collect()
 }
 
+/// Performance profiles (rliable's): the share of runs at or under each of several thresholds,
+/// with hierarchical bootstrap intervals. `bins[s]` holds, scene by scene, one bin per profile
+/// (`bins[s][i * widths.len() + k]`): the index of the first of profile `k`'s `widths[k]`
+/// thresholds that scene `i` of seed `s` is at or under (`widths[k]` where it is above all).
+/// The share at threshold `j` is the mean over seeds of the share of a seed's scenes with bin
+/// ≤ `j`. Returns, profile after profile, (share, interval) per threshold. A resample bins its
+/// drawn scenes into one histogram per seed and sums it once, so every threshold costs a step,
+/// not a pass over the scenes.
+pub fn profile_shares(
+    bins: &[Vec<u32>],
+    widths: &[usize],
+    resamples: usize,
+    rng_seed: u64,
+    level: f64,
+) -> Vec<(f64, Option<Interval>)> {
+    let k = widths.len();
+    let outputs: usize = widths.iter().sum();
+    // Slot of profile p's bin b in a histogram: each profile has widths[p] + 1 slots.
+    let starts: Vec<usize> = widths.iter().scan(0, |acc, w| Some(std::mem::replace(acc, *acc + w + 1))).collect();
+    let mut hist = vec![0u32; outputs + k];
+    let mut shares = |seed: &[u32], pick: &mut dyn Iterator<Item = usize>, acc: &mut [f64]| {
+        hist.iter_mut().for_each(|h| *h = 0);
+        let mut n = 0u32;
+        for i in pick {
+            n += 1;
+            for (p, &b) in seed[i * k..(i + 1) * k].iter().enumerate() {
+                hist[starts[p] + b as usize] += 1;
+            }
+        }
+        let mut out = 0;
+        for (p, &w) in widths.iter().enumerate() {
+            let mut under = 0u32;
+            for j in 0..w {
+                under += hist[starts[p] + j];
+                acc[out] += under as f64 / n.max(1) as f64;
+                out += 1;
+            }
+        }
+    };
+    let seeds = bins.len().max(1) as f64;
+    let mut point = vec![0.0; outputs];
+    for seed in bins {
+        shares(seed, &mut (0..seed.len() / k.max(1)), &mut point);
+    }
+    point.iter_mut().for_each(|x| *x /= seeds);
+    let scenes: Vec<usize> = bins.iter().map(|b| b.len() / k.max(1)).collect();
+    let draws = hierarchical_bootstrap(&scenes, resamples, rng_seed, outputs, |r, row| {
+        row.iter_mut().for_each(|x| *x = 0.0);
+        for (s, pick) in r.draws {
+            shares(&bins[*s], &mut pick.iter().copied(), row);
+        }
+        row.iter_mut().for_each(|x| *x /= r.draws.len() as f64);
+    });
+    point.into_iter().zip(draws).map(|(x, mut d)| (x, percentile_interval(&mut d, level))).collect()
+}
+
 /// The IQM of the multiset holding `counts[j]` copies of each value `(j, x)` of `sorted`
 /// (ascending): the mean of ranks ⌊n/4⌋ to n − ⌊n/4⌋ − 1, as [`iqm`] of the expanded values.
 fn counted_iqm(sorted: &[(usize, f64)], counts: &[u32]) -> f64 {
@@ -344,6 +400,24 @@ mod tests {
         let i = t_interval(&[1.0, 2.0, 3.0], 0.95).unwrap();
         assert!((i.hi - 2.0 - 4.302_653 / 3f64.sqrt()).abs() < 1e-5, "{i:?}");
         assert!(t_interval(&[1.0], 0.95).is_none());
+    }
+
+    #[test]
+    fn profile_shares_count_scenes_under_each_threshold() {
+        // Two profiles (2 and 3 thresholds), two seeds of four scenes.
+        let bins = vec![vec![0, 0, 1, 3, 2, 1, 0, 2], vec![1, 0, 1, 1, 2, 3, 2, 3]];
+        let got = profile_shares(&bins, &[2, 3], 500, 3, 0.95);
+        let share = |p: usize, j: u32| {
+            let per_seed = |b: &Vec<u32>| (0..4).filter(|i| b[i * 2 + p] <= j).count() as f64 / 4.0;
+            (per_seed(&bins[0]) + per_seed(&bins[1])) / 2.0
+        };
+        let want = [share(0, 0), share(0, 1), share(1, 0), share(1, 1), share(1, 2)];
+        for ((x, band), w) in got.iter().zip(want) {
+            assert!((x - w).abs() < 1e-12, "{x} vs {w}");
+            let band = band.unwrap();
+            assert!(band.lo <= *x && *x <= band.hi);
+        }
+        assert_eq!(got, profile_shares(&bins, &[2, 3], 500, 3, 0.95));
     }
 
     #[test]
