@@ -447,6 +447,19 @@ fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
     let mut checkpoints = serde_json::Map::new();
     if !learned.is_empty() {
         let profile = learned::Profile::named(&a.model.profile)?;
+        if profile.route != (a.route == "on") {
+            eprintln!(
+                "warning: the {} profile trains {} the route, and this run {} it; for checkpoints trained as they run, use {}",
+                profile.name,
+                if profile.route { "with" } else { "without" },
+                if a.route == "on" { "shows" } else { "hides" },
+                if profile.route {
+                    format!("--profile {}+{}", profile.name, learned::profile::ROUTE_OFF)
+                } else {
+                    "--route off".to_string()
+                }
+            );
+        }
         let mut jobs = Vec::new();
         for &m in &learned {
             for &seed in &seeds {

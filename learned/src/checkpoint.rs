@@ -74,8 +74,8 @@ pub fn stem(planner: &str, profile: &str, seed: u64) -> String {
 /// base profile's name (`cpu` for `cpu+w_kl=0.3`): overrides change only the RL planners.
 pub fn paths(dir: &Path, planner: &str, profile: &str, seed: u64) -> (PathBuf, PathBuf) {
     let imitation = Method::from_name(planner).is_some_and(|m| !m.is_rl());
-    let profile = if imitation { crate::profile::base_name(profile) } else { profile };
-    let s = stem(planner, profile, seed);
+    let profile = if imitation { crate::profile::imitation_name(profile) } else { profile.to_string() };
+    let s = stem(planner, &profile, seed);
     (dir.join(format!("{s}.safetensors")), dir.join(format!("{s}.json")))
 }
 
@@ -218,7 +218,7 @@ pub fn train_and_save(
     };
     let mut manifest = Manifest {
         planner: method.name().into(),
-        profile: if method.is_rl() { profile.name.clone() } else { profile.base_name().to_string() },
+        profile: if method.is_rl() { profile.name.clone() } else { profile.imitation_name() },
         seed,
         steps: profile.settings(method).steps,
         data: data.description.clone(),

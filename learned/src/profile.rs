@@ -222,6 +222,25 @@ pub fn base_name(name: &str) -> &str {
     name.split('+').next().unwrap_or(name)
 }
 
+/// The override that trains without the route ([`Profile::route`]).
+pub const ROUTE_OFF: &str = "route=off";
+
+/// The name the imitation checkpoints of profile `name` are kept under: its base, with
+/// `+route=off` where it hides the route (the RL coefficients do not touch imitation weights;
+/// the route does). `cpu+w_kl=0.3` → `cpu`; `cpu+route=off+kl=0.1` → `cpu+route=off`.
+pub fn imitation_name(name: &str) -> String {
+    let base = base_name(name);
+    if name.split('+').skip(1).any(|kv| kv == ROUTE_OFF) {
+        format!("{base}+{ROUTE_OFF}")
+    } else {
+        base.to_string()
+    }
+}
+
+fn route_shown() -> bool {
+    true
+}
+
 /// Training scenes resident at once unless a profile says otherwise.
 pub const RESIDENT_SCENES: usize = 1_000;
 
@@ -269,6 +288,11 @@ pub struct Profile {
     /// last weights are kept.
     #[serde(default)]
     pub closed_loop_points: usize,
+    /// Whether training shows the route and goal (samples, closed-loop validation, RL episodes),
+    /// as `bench run` does by default; `false` in a `+route=off` profile, whose checkpoints are
+    /// the ones for `bench run --route off` (the paper's input, without a route).
+    #[serde(default = "route_shown")]
+    pub route: bool,
     /// BC-perturb training.
     pub bc: MethodSettings,
     /// BPTT training.
@@ -283,18 +307,25 @@ pub struct Profile {
 }
 
 impl Profile {
-    /// The profile called `name`: `smoke`, `cpu` or `paper`, optionally followed by overrides of
-    /// the RL coefficients, each `+key=value` (the points of `bench sweep`):
-    /// `w_entropy` and `w_kl` (SAC-ImKL's w_H and w_KL; the other keeps the base's), `kl`
-    /// (SAC-ExKL's α). E.g. `cpu+w_entropy=0.7+w_kl=0.3`. Imitation checkpoints are shared with
-    /// the base profile (the overrides do not touch them).
+    /// The profile called `name`: `smoke`, `cpu` or `paper`, optionally followed by overrides,
+    /// each `+key=value`: the RL coefficients (the points of `bench sweep`): `w_entropy` and
+    /// `w_kl` (SAC-ImKL's w_H and w_KL; the other keeps the base's), `kl` (SAC-ExKL's α), e.g.
+    /// `cpu+w_entropy=0.7+w_kl=0.3`; and `route=off`, training without the route and goal (for
+    /// `bench run --route off`). Imitation checkpoints are shared with the base profile, or its
+    /// `+route=off` variant ([`imitation_name`]): the RL coefficients do not touch them.
     pub fn named(name: &str) -> Result<Self, TrainError> {
         let Some((base, overrides)) = name.split_once('+') else { return Self::base_named(name) };
         let mut p = Self::base_named(base)?;
         let (mut w_entropy, mut w_kl) = ((1.0 - p.rl.imkl_alpha) * p.rl.imkl_tau, p.rl.imkl_alpha * p.rl.imkl_tau);
         for kv in overrides.split('+') {
+            if kv == ROUTE_OFF {
+                p.route = false;
+                continue;
+            }
             let bad = || {
-                TrainError::Profile(format!("profile `{name}`: `{kv}` is not KEY=NUMBER (keys: w_entropy, w_kl, kl)"))
+                TrainError::Profile(format!(
+                    "profile `{name}`: `{kv}` is not KEY=NUMBER (keys: w_entropy, w_kl, kl) or {ROUTE_OFF}"
+                ))
             };
             let (key, value) = kv.split_once('=').ok_or_else(bad)?;
             let value: f64 = value.parse().map_err(|_| bad())?;
@@ -319,6 +350,11 @@ impl Profile {
         base_name(&self.name)
     }
 
+    /// The name its imitation checkpoints are kept under ([`imitation_name`]).
+    pub fn imitation_name(&self) -> String {
+        imitation_name(&self.name)
+    }
+
     fn base_named(name: &str) -> Result<Self, TrainError> {
         let base = |name: &str, backbone, train_scenes, bc, bptt| Profile {
             name: name.into(),
@@ -334,6 +370,7 @@ impl Profile {
             weight_ema: 0.0,
             eval_every: 100,
             closed_loop_points: 0,
+            route: true,
             bc,
             bptt,
             bptt_from_bc: false,
@@ -451,6 +488,9 @@ impl Profile {
         if self.weight_ema > 0.0 && !method.is_rl() {
             v["weight_ema"] = self.weight_ema.into();
         }
+        if !self.route {
+            v["route"] = false.into();
+        }
         if self.train_scenes > self.resident_scenes {
             // Streamed in windows: the window decides which scenes each step draws from.
             v["resident_scenes"] = self.resident_scenes.into();
@@ -465,8 +505,13 @@ impl Profile {
 
     /// How this profile differs from the paper's setup, in words (printed into manifests).
     pub fn differences(&self) -> Vec<String> {
+        let input = if self.route {
+            "the input also carries stop and yield control (lane types 11, 12), lane speed limits and the route's lanes (types + 8, chosen first); the paper's carries none of them"
+        } else {
+            "the input also carries stop and yield control (lane types 11, 12) and lane speed limits, but not the route (route=off); the paper's carries none of them"
+        };
         let common = [
-            "the input also carries stop and yield control (lane types 11, 12), lane speed limits and the route's lanes (types + 8, chosen first); the paper's carries none of them".to_string(),
+            input.to_string(),
             "BC-perturb's recovery targets close the along-track gap to the log (at most 3 m/s² more than the log's acceleration) and steer toward the logged path at least 4 m ahead (l5kit: a least-squares Ackermann fit)".to_string(),
         ];
         if self.base_name() == "paper" {
@@ -567,6 +612,27 @@ mod tests {
         for bad in ["cpu+w_kl", "cpu+w_kl=x", "cpu+tau=1", "cpu+kl=-1", "gpu+kl=1"] {
             assert!(Profile::named(bad).is_err(), "{bad}");
         }
+    }
+
+    #[test]
+    fn a_route_off_profile_trains_its_own_imitation_checkpoints() {
+        let base = Profile::named("cpu").unwrap();
+        let off = Profile::named("cpu+route=off").unwrap();
+        assert!(base.route && !off.route);
+        assert_eq!((off.imitation_name(), base.imitation_name()), ("cpu+route=off".into(), "cpu".into()));
+        assert_eq!(imitation_name("cpu+w_kl=0.3+route=off"), "cpu+route=off");
+        assert_eq!(imitation_name("cpu+w_kl=0.3"), "cpu");
+        for m in crate::METHODS {
+            assert_ne!(off.config_hash(m), base.config_hash(m), "{}", m.name());
+        }
+        // The RL coefficients still leave the imitation weights alone.
+        let both = Profile::named("cpu+route=off+kl=0.1").unwrap();
+        assert_eq!(both.config_hash(Method::BcPerturb), off.config_hash(Method::BcPerturb));
+        assert!(off.differences().iter().any(|d| d.contains("not the route")));
+        let (a, _) = crate::checkpoint::paths(std::path::Path::new("m"), "bc-perturb", "cpu+route=off+kl=0.1", 0);
+        let (b, _) = crate::checkpoint::paths(std::path::Path::new("m"), "bc-perturb", "cpu", 0);
+        assert_ne!(a, b);
+        assert!(Profile::named("cpu+route=maybe").is_err());
     }
 
     #[test]

@@ -266,7 +266,15 @@ pub fn perturbed_ego(
 /// targets are the [`recovery`] from there back to the log. l5kit fits an Ackermann trajectory by
 /// bounded least squares instead and perturbs only the current frame, which leaves the speed
 /// the history shows wrong by up to metres per step.
-pub fn open_loop_batch(scenes: &[Scene], refs: &[SampleRef], future: usize, offsets: &[Offset]) -> OpenLoopBatch {
+///
+/// `route`: whether the inputs show the route ([`crate::Profile::route`]).
+pub fn open_loop_batch(
+    scenes: &[Scene],
+    refs: &[SampleRef],
+    future: usize,
+    offsets: &[Offset],
+    route: bool,
+) -> OpenLoopBatch {
     assert_eq!(refs.len(), offsets.len());
     let inputs: Vec<ObsInput<'_>> = refs
         .iter()
@@ -274,6 +282,9 @@ pub fn open_loop_batch(scenes: &[Scene], refs: &[SampleRef], future: usize, offs
         .map(|(r, off)| {
             let scene = &scenes[r.scene];
             let mut input = ObsInput::from_log(scene, r.frame);
+            if !route {
+                input.route = &[];
+            }
             if *off != Offset::NONE {
                 let moved = offset_pose(input.ego, off);
                 let step_mps = (log_speed(scene, r.frame) + off.speed_mps).max(0.0);
@@ -321,9 +332,19 @@ pub struct UnrollBatch {
     pub future: usize,
 }
 
-/// Builds the unroll batch of `refs` (no perturbation: the unroll itself leaves the log).
-pub fn unroll_batch(scenes: &[Scene], refs: &[SampleRef], future: usize) -> UnrollBatch {
-    let inputs: Vec<ObsInput<'_>> = refs.iter().map(|r| ObsInput::from_log(&scenes[r.scene], r.frame)).collect();
+/// Builds the unroll batch of `refs` (no perturbation: the unroll itself leaves the log), its
+/// inputs with the route or without it (`route`).
+pub fn unroll_batch(scenes: &[Scene], refs: &[SampleRef], future: usize, route: bool) -> UnrollBatch {
+    let inputs: Vec<ObsInput<'_>> = refs
+        .iter()
+        .map(|r| {
+            let mut input = ObsInput::from_log(&scenes[r.scene], r.frame);
+            if !route {
+                input.route = &[];
+            }
+            input
+        })
+        .collect();
     let obs = ObservationBatch::build(&inputs);
     let frames = AGENT_FRAMES - 1 + future;
     let mut agents = vec![0f32; refs.len() * AGENTS * frames * 3];
@@ -377,6 +398,22 @@ mod tests {
     use super::*;
     use crate::observation::FIRST_AGENT;
 
+    #[test]
+    fn samples_without_the_route_mark_no_lane_of_it() {
+        let scenes = scenarios::set::generate_range(scenarios::generated::Split::Train, 0, 2).unwrap();
+        let refs: Vec<SampleRef> = (0..2).map(|scene| SampleRef { scene, frame: 20 }).collect();
+        let offsets = vec![Offset::NONE; refs.len()];
+        let on_route = |types: &[u8]| {
+            types.iter().filter(|&&t| t as i64 >= 5 + crate::observation::ROUTE_TYPE_OFFSET).count()
+        };
+        let with = open_loop_batch(&scenes, &refs, 12, &offsets, true);
+        let without = open_loop_batch(&scenes, &refs, 12, &offsets, false);
+        assert!(on_route(&with.obs.types) > 0, "the route is shown by default");
+        assert_eq!(on_route(&without.obs.types), 0);
+        assert_eq!(with.targets, without.targets, "the route changes the input, not the targets");
+        assert_eq!(on_route(&unroll_batch(&scenes, &refs, 12, false).obs.types), 0);
+    }
+
     fn moving_frame(scene: &Scene) -> usize {
         (1..scene.frames.len() - 30).find(|&t| scene.frames[t].ego.speed_mps > 5.0).expect("a moving frame")
     }
@@ -410,7 +447,7 @@ mod tests {
             Offset::pose(1.5, -0.5, 0.4),
             Offset { speed_mps: -2.0, ..Offset::pose(0.0, 0.0, 0.0) },
         ];
-        let b = open_loop_batch(&scenes, &refs, 12, &offsets);
+        let b = open_loop_batch(&scenes, &refs, 12, &offsets, true);
         // Unperturbed: the logged future in the logged ego frame.
         let now = WorldPose::of_log(s, t).ego_pose();
         for k in 1..=12 {
@@ -481,7 +518,7 @@ mod tests {
         let s = &scenes[0];
         let t = moving_frame(s);
         let offsets = [Offset::pose(-1.5, 0.0, 0.0), Offset::pose(1.5, 0.0, 0.0)];
-        let b = open_loop_batch(&scenes, &[SampleRef { scene: 0, frame: t }; 2], 12, &offsets);
+        let b = open_loop_batch(&scenes, &[SampleRef { scene: 0, frame: t }; 2], 12, &offsets, true);
         for (i, off) in offsets.iter().enumerate() {
             let g = gaps(s, t, &b, i, offset_pose(WorldPose::of_log(s, t), off));
             assert!(g[11].abs() < 0.25, "offset {off:?}: gap {:?}", g);
@@ -508,7 +545,7 @@ mod tests {
         assert!(stopped >= 3, "some are at rest ({stopped})");
         for off in [Offset::pose(1.5, 0.0, 0.0), Offset::pose(-1.5, 0.0, 0.0), Offset::pose(0.8, 0.0, 0.0)] {
             let refs: Vec<SampleRef> = slow.iter().map(|&(scene, frame)| SampleRef { scene, frame }).collect();
-            let b = open_loop_batch(&scenes, &refs, 12, &vec![off; refs.len()]);
+            let b = open_loop_batch(&scenes, &refs, 12, &vec![off; refs.len()], true);
             for (i, r) in refs.iter().enumerate() {
                 let start = offset_pose(WorldPose::of_log(&scenes[r.scene], r.frame), &off);
                 let turned: f64 = world_targets(&b, i, start)
@@ -544,7 +581,7 @@ mod tests {
         let future = 12;
         let last = s.frames.len() - 1 - future;
         let refs = [moving_frame(s), 2, last].map(|frame| SampleRef { scene: 0, frame });
-        let b = unroll_batch(&scenes, &refs, future);
+        let b = unroll_batch(&scenes, &refs, future, true);
         let frames = AGENT_FRAMES - 1 + future;
         let mut rows = 0;
         for (i, r) in refs.iter().enumerate() {

@@ -242,7 +242,7 @@ fn batch_loss(
                     .unzip(),
                 None => (vec![Offset::NONE; refs.len()], vec![false; refs.len()]),
             };
-            let mut b = open_loop_batch(scenes, refs, profile.horizon, &offsets);
+            let mut b = open_loop_batch(scenes, refs, profile.horizon, &offsets, profile.route);
             for (i, _) in dropped.iter().enumerate().filter(|(_, d)| **d) {
                 b.obs.drop_ego_history(i);
             }
@@ -251,7 +251,7 @@ fn batch_loss(
             open_loop_loss(&net.forward(&p, &a, &t), &targets)
         }
         Method::Bptt => {
-            let b = unroll_batch(scenes, refs, profile.horizon);
+            let b = unroll_batch(scenes, refs, profile.horizon, profile.route);
             unroll_loss(net, &b, profile.discount, device)
         }
         rl => unreachable!("{} trains in crate::rl", rl.name()),
@@ -335,7 +335,7 @@ pub fn train(
     let mut best: Option<(crate::rl::policy::ClosedLoopPoint, usize, nn::VarStore)> = None;
     let mut consider = |step: usize, vs: &nn::VarStore| -> Result<_, TrainError> {
         let mut planner = crate::planner::TrainingPlanner::copy_of(method, config, vs)?;
-        let point = crate::rl::policy::closed_loop_point(&mut planner, val);
+        let point = crate::rl::policy::closed_loop_point(&mut planner, val, profile.route);
         if best.as_ref().is_none_or(|(b, _, _)| better_closed_loop(&point, b)) {
             best = Some((point.clone(), step, planner.into_weights()));
         }

@@ -126,7 +126,7 @@ fn closed_loop_validation_keeps_the_weights_of_the_best_point() {
     let loaded = checkpoint::load(dir.path(), "bc-perturb", "smoke", 0, Device::Cpu).unwrap();
     let mut planner =
         learned::planner::TrainingPlanner::copy_of(Method::BcPerturb, loaded.net.config, &loaded.vs).unwrap();
-    assert_eq!(&learned::rl::policy::closed_loop_point(&mut planner, &data.val), best);
+    assert_eq!(&learned::rl::policy::closed_loop_point(&mut planner, &data.val, true), best);
     // Without closed-loop points the last weights are kept and none is recorded.
     let plain = Profile::named("smoke").unwrap();
     assert_eq!(plain.closed_loop_points, 0);
@@ -149,7 +149,7 @@ fn the_moving_average_of_the_weights_is_what_is_validated_and_kept() {
     let loaded = checkpoint::load(dir.path(), "bc-perturb", "smoke", 0, Device::Cpu).unwrap();
     let mut planner =
         learned::planner::TrainingPlanner::copy_of(Method::BcPerturb, loaded.net.config, &loaded.vs).unwrap();
-    assert_eq!(learned::rl::policy::closed_loop_point(&mut planner, &data.val), best);
+    assert_eq!(learned::rl::policy::closed_loop_point(&mut planner, &data.val, true), best);
     // Without closed-loop selection the average itself is kept, not the last weights: the same
     // seed trained without it ends elsewhere.
     let last = |ema: f64| {

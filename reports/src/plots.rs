@@ -32,7 +32,7 @@ pub const FONT_DIRS: [&str; 3] = ["/usr/share/fonts", "/usr/local/share/fonts", 
 
 const FONT: &str = "sans-serif";
 const SIZE: (u32, u32) = (1000, 520);
-const PALETTE: [RGBColor; 8] = [
+const PALETTE: [RGBColor; 10] = [
     RGBColor(33, 33, 33),
     RGBColor(230, 81, 0),
     RGBColor(30, 136, 229),
@@ -41,6 +41,8 @@ const PALETTE: [RGBColor; 8] = [
     RGBColor(0, 172, 193),
     RGBColor(216, 27, 96),
     RGBColor(121, 85, 72),
+    RGBColor(251, 160, 0),
+    RGBColor(96, 125, 139),
 ];
 
 fn find_ttf(dir: &Path, depth: usize) -> Vec<PathBuf> {

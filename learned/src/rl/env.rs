@@ -95,6 +95,8 @@ pub struct TrainingEnv<'a> {
     rng: Rng,
     /// Share of episodes started off the log, and the perturbation they start with.
     off_log: (f64, crate::samples::Perturbation),
+    /// Whether the observations show the route ([`crate::Profile::route`]).
+    route: bool,
 }
 
 impl<'a> TrainingEnv<'a> {
@@ -119,6 +121,7 @@ impl<'a> TrainingEnv<'a> {
             limits,
             rng: Rng::new(seed),
             off_log,
+            route: true,
         };
         for _ in 0..envs {
             let e = env.start();
@@ -143,6 +146,7 @@ impl<'a> TrainingEnv<'a> {
         };
         let mut env = Self::new(scenes, rl.envs, rl.episode_steps, KinematicLimits::DEFAULT, seed)
             .map_err(crate::TrainError::Data)?;
+        env.route = profile.route;
         if rl.off_log_starts > 0.0 {
             env.off_log = (rl.off_log_starts, profile.perturbation);
             env.restart_all();
@@ -188,13 +192,17 @@ impl<'a> TrainingEnv<'a> {
         self.episodes
             .iter()
             .map(|e| {
-                ObsInput::at_frame(
+                let mut input = ObsInput::at_frame(
                     &scenes[e.scene],
                     e.frame,
                     WorldPose::of(&e.ego),
                     e.prev.as_ref().map(WorldPose::of),
                     e.ego.speed_mps,
-                )
+                );
+                if !self.route {
+                    input.route = &[];
+                }
+                input
             })
             .collect()
     }
@@ -293,7 +301,10 @@ mod tests {
         let again = TrainingEnv::for_training(Cow::Borrowed(&scenes[..]), &profile, 3, 0).unwrap();
         let mut moved = 0;
         for (e, f) in env.episodes.iter().zip(&again.episodes) {
-            assert_eq!((e.scene, e.frame, e.ego.position, e.ego.speed_mps), (f.scene, f.frame, f.ego.position, f.ego.speed_mps));
+            assert_eq!(
+                (e.scene, e.frame, e.ego.position, e.ego.speed_mps),
+                (f.scene, f.frame, f.ego.position, f.ego.speed_mps)
+            );
             let log = &scenes[e.scene].frames[e.frame].ego;
             assert!(e.ego.speed_mps >= 0.0);
             if e.ego.position.distance(log.position) > 1e-3 && (e.ego.speed_mps - log.speed_mps).abs() > 1e-3 {

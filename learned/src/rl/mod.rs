@@ -81,7 +81,7 @@ pub fn train(
         tensors.extend(heads.iter().map(|(k, v)| (k.clone(), v.shallow_clone())));
         let mut policy = RlPolicy::from_tensors(method.name(), &tensors, profile, device)
             .expect("the policy of the training run has the profile's shapes");
-        let point = policy::closed_loop_point(&mut policy, val);
+        let point = policy::closed_loop_point(&mut policy, val, profile.route);
         if best.as_ref().is_none_or(|(b, _)| crate::train::better_closed_loop(&point, b)) {
             best = Some((point.clone(), heads));
         }

@@ -134,14 +134,15 @@ pub struct FailureKinds {
     pub side: usize,
 }
 
-/// Drives `scenes` whole with the deterministic policy `planner` and scores it.
+/// Drives `scenes` whole with the deterministic policy `planner` and scores it, showing it the
+/// route and goal or not (`route`, as `bench run --route`).
 ///
 /// No step budget: the budget guards a benchmark against a planner that hangs, but here the
 /// planner is the training run's own policy, and a wall-clock limit would make the curve depend
 /// on the machine's load (a busy machine failed every validation scene of a frame).
-pub fn closed_loop_point(planner: &mut dyn Planner, scenes: &[Scene]) -> ClosedLoopPoint {
+pub fn closed_loop_point(planner: &mut dyn Planner, scenes: &[Scene], route: bool) -> ClosedLoopPoint {
     let indexed: Vec<(usize, &Scene)> = scenes.iter().enumerate().collect();
-    let config = SimConfig { step_budget: std::time::Duration::MAX, ..SimConfig::default() };
+    let config = SimConfig { step_budget: std::time::Duration::MAX, route, ..SimConfig::default() };
     let runs = simulate(planner, &indexed, 0, &config, |_| {});
     let n = runs.len().max(1) as f64;
     let mut point = ClosedLoopPoint {
