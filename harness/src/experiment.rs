@@ -359,12 +359,6 @@ impl Checksums {
     }
 }
 
-/// Checks a result file of the run in `dir` against the checksum its manifest recorded, before a
-/// report or a replay reads it.
-pub fn verify_result_file(dir: &Path, path: &Path) -> Result<(), RunError> {
-    Ok(Checksums::of(&read_manifest(dir)?).verify(dir, path)?)
-}
-
 /// Loads a finished work unit if its files exist, match their recorded checksums and hold the
 /// block's scenes.
 fn load_block(
@@ -403,14 +397,23 @@ fn load_block(
     }
 }
 
+/// The seeds `planner` is simulated at: the first only for a planner of `once` (the
+/// deterministic ones, [`declared_deterministic`]), else all of `spec`'s.
+fn simulated_seeds<'a>(spec: &RunSpec<'a>, once: &[String], planner: &str) -> &'a [u64] {
+    if once.iter().any(|p| p == planner) {
+        &spec.seeds[..spec.seeds.len().min(1)]
+    } else {
+        spec.seeds
+    }
+}
+
 /// The work units of `spec` this process runs (its shard's), in run order. A planner of `once`
 /// (the deterministic ones, [`declared_deterministic`]) runs at the first seed only.
 pub fn planned_units(spec: &RunSpec<'_>, once: &[String]) -> Vec<(String, u64, Block)> {
     let blocks = shard::blocks(spec.scenes.len(), spec.scene_block);
     let mut out = Vec::new();
     for name in spec.planners {
-        let seeds = if once.contains(name) { &spec.seeds[..spec.seeds.len().min(1)] } else { spec.seeds };
-        for &seed in seeds {
+        for &seed in simulated_seeds(spec, once, name) {
             for &block in &blocks {
                 let unit = WorkUnit { planner: name, seed, block };
                 if spec.shard.is_none_or(|s| s.contains(&unit.key())) {
@@ -506,8 +509,7 @@ pub fn run(
     let blocks = shard::blocks(spec.scenes.len(), spec.scene_block);
     let mut complete = true;
     for name in spec.planners {
-        let seeds = if once.contains(name) { &spec.seeds[..spec.seeds.len().min(1)] } else { spec.seeds };
-        for &seed in seeds {
+        for &seed in simulated_seeds(spec, &once, name) {
             // Blocks of other shards are validated here; this process's are known already.
             let have = |b: &Block| {
                 present.contains(&(name.clone(), seed, *b))

@@ -130,6 +130,15 @@ impl<'a> ObsInput<'a> {
         }
     }
 
+    /// The same input with the route shown or hidden ([`crate::Profile::route`], as
+    /// `bench run --route`).
+    pub fn with_route(mut self, shown: bool) -> Self {
+        if !shown {
+            self.route = &[];
+        }
+        self
+    }
+
     /// The logged scene at frame `t`, the logged ego included (training samples).
     pub fn from_log(scene: &'a Scene, t: usize) -> Self {
         let prev = t.checked_sub(1).map(|k| WorldPose::of_log(scene, k));

@@ -281,10 +281,7 @@ pub fn open_loop_batch(
         .zip(offsets)
         .map(|(r, off)| {
             let scene = &scenes[r.scene];
-            let mut input = ObsInput::from_log(scene, r.frame);
-            if !route {
-                input.route = &[];
-            }
+            let mut input = ObsInput::from_log(scene, r.frame).with_route(route);
             if *off != Offset::NONE {
                 let moved = offset_pose(input.ego, off);
                 let step_mps = (log_speed(scene, r.frame) + off.speed_mps).max(0.0);
@@ -335,16 +332,8 @@ pub struct UnrollBatch {
 /// Builds the unroll batch of `refs` (no perturbation: the unroll itself leaves the log), its
 /// inputs with the route or without it (`route`).
 pub fn unroll_batch(scenes: &[Scene], refs: &[SampleRef], future: usize, route: bool) -> UnrollBatch {
-    let inputs: Vec<ObsInput<'_>> = refs
-        .iter()
-        .map(|r| {
-            let mut input = ObsInput::from_log(&scenes[r.scene], r.frame);
-            if !route {
-                input.route = &[];
-            }
-            input
-        })
-        .collect();
+    let inputs: Vec<ObsInput<'_>> =
+        refs.iter().map(|r| ObsInput::from_log(&scenes[r.scene], r.frame).with_route(route)).collect();
     let obs = ObservationBatch::build(&inputs);
     let frames = AGENT_FRAMES - 1 + future;
     let mut agents = vec![0f32; refs.len() * AGENTS * frames * 3];

@@ -236,10 +236,11 @@ fn error_bar(s: &crate::aggregate::Stat) -> (f64, f64) {
 /// column, each file read once (a seed skipped for a deterministic planner is the seed it ran).
 fn frame_columns(dir: &Path, planner: &str, seeds: &[u64], names: &[&str]) -> Result<Vec<Vec<f64>>, ReportError> {
     let manifest = harness::experiment::read_manifest(dir).map_err(|e| ReportError::Run(e.to_string()))?;
+    let sums = harness::experiment::Checksums::of(&manifest);
     let mut out = vec![Vec::new(); names.len()];
     for &seed in seeds {
         let (_, path) = harness::experiment::results_files(dir, &manifest, planner, seed);
-        harness::experiment::verify_result_file(dir, &path).map_err(|e| ReportError::Run(e.to_string()))?;
+        sums.verify(dir, &path).map_err(|e| ReportError::Run(e.to_string()))?;
         let bad = |e: PolarsError| ReportError::Invalid { path: path.clone(), what: e.to_string() };
         let df =
             harness::results::read_parquet_columns(&path, Some(names)).map_err(|e| ReportError::Run(e.to_string()))?;

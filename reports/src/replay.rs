@@ -136,7 +136,7 @@ pub fn worst_units(dir: &Path, k: usize) -> Result<Vec<WorstUnit>, ReportError> 
 pub fn sim_frames(dir: &Path, planner: &str, seed: u64, scene_index: usize) -> Result<SimFrames, ReportError> {
     let manifest = harness::experiment::read_manifest(dir).map_err(|e| ReportError::Run(e.to_string()))?;
     let (_, path) = harness::experiment::results_files(dir, &manifest, planner, seed);
-    harness::experiment::verify_result_file(dir, &path).map_err(|e| ReportError::Run(e.to_string()))?;
+    harness::experiment::Checksums::of(&manifest).verify(dir, &path).map_err(|e| ReportError::Run(e.to_string()))?;
     let df = harness::results::read_parquet(&path)
         .map_err(|e| ReportError::Run(e.to_string()))?
         .lazy()

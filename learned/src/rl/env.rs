@@ -192,17 +192,14 @@ impl<'a> TrainingEnv<'a> {
         self.episodes
             .iter()
             .map(|e| {
-                let mut input = ObsInput::at_frame(
+                ObsInput::at_frame(
                     &scenes[e.scene],
                     e.frame,
                     WorldPose::of(&e.ego),
                     e.prev.as_ref().map(WorldPose::of),
                     e.ego.speed_mps,
-                );
-                if !self.route {
-                    input.route = &[];
-                }
-                input
+                )
+                .with_route(self.route)
             })
             .collect()
     }
@@ -301,10 +298,7 @@ mod tests {
         let again = TrainingEnv::for_training(Cow::Borrowed(&scenes[..]), &profile, 3, 0).unwrap();
         let mut moved = 0;
         for (e, f) in env.episodes.iter().zip(&again.episodes) {
-            assert_eq!(
-                (e.scene, e.frame, e.ego.position, e.ego.speed_mps),
-                (f.scene, f.frame, f.ego.position, f.ego.speed_mps)
-            );
+            assert_eq!((e.scene, e.frame, e.ego.position, e.ego.speed_mps), (f.scene, f.frame, f.ego.position, f.ego.speed_mps));
             let log = &scenes[e.scene].frames[e.frame].ego;
             assert!(e.ego.speed_mps >= 0.0);
             if e.ego.position.distance(log.position) > 1e-3 && (e.ego.speed_mps - log.speed_mps).abs() > 1e-3 {
