@@ -61,8 +61,9 @@ struct PerfArgs {
     /// Use only the first N scenes of the set.
     #[arg(long)]
     count: Option<usize>,
-    /// Layers to measure, separated by commas: `sim`, `obs`, `inference` (all by default).
-    #[arg(long, value_delimiter = ',', default_value = "sim,obs,inference")]
+    /// Layers to measure, separated by commas: `sim`, `reactive`, `obs`, `inference` (all by
+    /// default).
+    #[arg(long, value_delimiter = ',', default_value = "sim,reactive,obs,inference")]
     layers: Vec<String>,
     /// Fewest passes per layer (a long steady load for a profiler such as `perf record`).
     #[arg(long, default_value_t = 3)]
@@ -143,6 +144,10 @@ struct TrainArgs {
     /// Train only shard I of N of the (planner, seed) jobs, by the same stable hash as `bench run`.
     #[arg(long)]
     shard: Option<String>,
+    /// The RL planners' training episodes: other agents replayed (`log`) or reactive
+    /// (`reactive`: the profile `PROFILE+agents=reactive`, whose RL checkpoints are its own).
+    #[arg(long, default_value = "log", value_parser = ["log", "reactive"])]
+    agents: String,
     #[command(flatten)]
     model: ModelArgs,
 }
@@ -207,6 +212,11 @@ struct RunArgs {
     /// paper's input, for an ablation row; a run directory holds one or the other).
     #[arg(long, default_value = "on", value_parser = ["on", "off"])]
     route: String,
+    /// The other agents: `log` (replayed, the paper's setting) or `reactive` (moving vehicles
+    /// follow their logged path with an IDM that slows them for the ego and each other, as
+    /// nuPlan's reactive agents; a run directory holds one or the other).
+    #[arg(long, default_value = "log", value_parser = ["log", "reactive"])]
+    agents: String,
     /// Scenes per work unit (a unit is a planner, a seed and a block of this many scenes).
     #[arg(long, default_value_t = harness::shard::DEFAULT_SCENE_BLOCK)]
     scene_block: usize,
@@ -244,6 +254,10 @@ struct ScoreArgs {
     /// Print JSON (the only output format for now).
     #[arg(long)]
     json: bool,
+    /// The other agents the trajectory is scored against: `log` or `reactive` (rebuilt from the
+    /// scene and the trajectory, as `bench run --agents reactive` simulates them).
+    #[arg(long, default_value = "log", value_parser = ["log", "reactive"])]
+    agents: String,
 }
 
 #[derive(Subcommand, Debug)]
@@ -520,7 +534,12 @@ fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
         scenes: &scenes,
         planners: &names,
         seeds: &seeds,
-        config: harness::runner::SimConfig { limits, step_budget, route: a.route == "on" },
+        config: harness::runner::SimConfig {
+            limits,
+            step_budget,
+            route: a.route == "on",
+            agents: harness::agents::AgentMode::parse(&a.agents).expect("clap checked the value"),
+        },
         command: std::env::args().collect(),
         scene_block: a.scene_block,
         shard: match (&a.shard, a.shards) {
@@ -622,7 +641,10 @@ fn export_model(a: ExportModelArgs) -> Result<()> {
     Ok(())
 }
 
-fn train(a: TrainArgs, cache: PathBuf) -> Result<()> {
+fn train(mut a: TrainArgs, cache: PathBuf) -> Result<()> {
+    if a.agents == "reactive" && !a.model.profile.split('+').any(|kv| kv == learned::profile::AGENTS_REACTIVE) {
+        a.model.profile = format!("{}+{}", a.model.profile, learned::profile::AGENTS_REACTIVE);
+    }
     let profile = learned::Profile::named(&a.model.profile)?;
     let methods: Vec<learned::Method> = if a.planner == "all" {
         learned::METHODS.to_vec()
@@ -825,6 +847,7 @@ fn sweep(a: SweepArgs, cache: PathBuf) -> Result<()> {
                 kinematics: DEFAULT_KINEMATICS.into(),
                 step_budget_s: DEFAULT_STEP_BUDGET_S,
                 route: "on".into(),
+                agents: "log".into(),
                 scene_block: harness::shard::DEFAULT_SCENE_BLOCK,
                 shard: None,
                 shards: None,
@@ -844,7 +867,7 @@ fn sweep(a: SweepArgs, cache: PathBuf) -> Result<()> {
     report(&a.out)
 }
 
-/// `bench perf`: the three throughput layers of [`learned::perf`] at the current thread count.
+/// `bench perf`: the four throughput layers of [`learned::perf`] at the current thread count.
 fn perf(a: PerfArgs, cache: PathBuf) -> Result<()> {
     let set = named_set(&a.scenes, a.count, Some(cache))?;
     let scenes = set.load_all()?;
@@ -856,7 +879,7 @@ fn perf(a: PerfArgs, cache: PathBuf) -> Result<()> {
         .iter()
         .map(|n| {
             learned::perf::PerfLayer::from_name(n)
-                .with_context(|| format!("unknown perf layer {n:?} (the layers are sim, obs, inference)"))
+                .with_context(|| format!("unknown perf layer {n:?} (the layers are sim, reactive, obs, inference)"))
         })
         .collect::<Result<Vec<_>>>()?;
     let r = learned::perf::measure(&scenes, &learned::perf::PerfOptions { layers, min_passes: a.passes });
@@ -869,6 +892,7 @@ fn perf(a: PerfArgs, cache: PathBuf) -> Result<()> {
             None => println!("  {what:<16} {:>12} (not measured)", "-"),
         };
         line("simulation", r.sim_steps_per_s);
+        line("reactive agents", r.reactive_steps_per_s);
         line("+ observations", r.obs_steps_per_s);
         line("+ cpu backbone", r.inference_steps_per_s);
     }
@@ -1001,13 +1025,17 @@ fn score(a: ScoreArgs, cache: PathBuf) -> Result<()> {
             speed_mps: 0.0,
         })
         .collect();
-    let (frames, m) = harness::metrics::score(&scene, &poses);
+    let mode = harness::agents::AgentMode::parse(&a.agents).expect("clap checked the value");
+    let (frames, m) = harness::metrics::score_in(&scene, mode, &poses);
     let frames: Vec<serde_json::Value> = frames
         .iter()
         .map(|f| {
             serde_json::json!({
                 "collision": f.collision.map(|c| c.name()).unwrap_or("none"),
                 "collision_track_id": f.collision_track_id,
+                "collision_class": f.collision_class.map(|c| c.name()),
+                "at_fault": f.at_fault,
+                "ttc_s": f.ttc_s,
                 "displacement_m": f.displacement_m,
                 "d2r_m": f.d2r_m,
                 "speed_mps": f.speed_mps,

@@ -1,11 +1,13 @@
 //! The simulator's own cost, without a planner: one step (the unicycle, the collision test of the
-//! ego against the frame's agents) and the scoring of a whole scene (every metric of every frame).
+//! ego against the frame's agents), the scoring of a whole scene (every metric of every frame), and
+//! the reactive agents of a whole scene with the scoring against them.
 //! `cargo bench -p harness --bench simulator`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use harness::agents::{ReactiveIdm, SimulatedAgents};
 use harness::collision::first_collision;
 use harness::kinematics::{unicycle_step, Action, KinematicLimits};
-use harness::metrics::{logged_poses, score};
+use harness::metrics::{logged_poses, score, score_with};
 use scenarios::generated::Split;
 use scenarios::OrientedBox;
 
@@ -34,6 +36,22 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             k = (k + 1) % 4;
             std::hint::black_box(score(&scenes[k], &poses[k]))
+        })
+    });
+    g.bench_function("reactive agents of a whole scene (the IDM of every moving vehicle)", |b| {
+        let mut k = 0usize;
+        b.iter(|| {
+            k = (k + 1) % 4;
+            std::hint::black_box(SimulatedAgents::replay(&scenes[k], &poses[k], ReactiveIdm::DEFAULT).now())
+        })
+    });
+    g.bench_function("score a whole scene against reactive agents", |b| {
+        let agents: Vec<_> =
+            scenes.iter().zip(&poses).map(|(s, p)| SimulatedAgents::replay(s, p, ReactiveIdm::DEFAULT)).collect();
+        let mut k = 0usize;
+        b.iter(|| {
+            k = (k + 1) % 4;
+            std::hint::black_box(score_with(&scenes[k], Some(&agents[k]), &poses[k]))
         })
     });
     g.finish();

@@ -38,6 +38,100 @@ impl CollisionType {
     }
 }
 
+/// nuPlan's class of a collision (`no_ego_at_fault_collisions`), beside l5kit's type: who was
+/// moving, and which part of the ego met the other.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CollisionClass {
+    /// The ego was stopped (at most [`STOPPED_MPS`]): never the ego's fault.
+    StoppedEgo,
+    /// The ego moved into an agent that was stopped: the ego's fault.
+    StoppedAgent,
+    /// Both moved, and the ego's front edge met the agent: the ego's fault.
+    ActiveFront,
+    /// Both moved, and the agent came from behind (its centre within 30° of straight back):
+    /// not the ego's fault.
+    ActiveRear,
+    /// Both moved, any other contact: the ego's fault where it was not within one lane (changing
+    /// lanes, or off its lane), as nuPlan rules.
+    ActiveLateral,
+}
+
+/// At or below this speed a road user counts as stopped (nuPlan's `stopped_speed_threshold`), m/s.
+pub const STOPPED_MPS: f64 = 0.05;
+
+/// The agent is behind the ego when the angle between the ego's heading and the direction to the
+/// agent's centre is more than this (nuPlan's `is_agent_behind`, 150°), rad.
+pub const BEHIND_RAD: f64 = 150.0 * std::f64::consts::PI / 180.0;
+
+impl CollisionClass {
+    /// Every class, in the order of [`crate::metrics::SceneMetrics::class_frames`].
+    pub const ALL: [CollisionClass; 5] = [
+        CollisionClass::StoppedEgo,
+        CollisionClass::StoppedAgent,
+        CollisionClass::ActiveFront,
+        CollisionClass::ActiveRear,
+        CollisionClass::ActiveLateral,
+    ];
+
+    /// Lower-case name, as in result files.
+    pub fn name(self) -> &'static str {
+        match self {
+            CollisionClass::StoppedEgo => "stopped_ego",
+            CollisionClass::StoppedAgent => "stopped_agent",
+            CollisionClass::ActiveFront => "active_front",
+            CollisionClass::ActiveRear => "active_rear",
+            CollisionClass::ActiveLateral => "active_lateral",
+        }
+    }
+
+    /// nuPlan's class of a contact between the ego box (moving at `ego_speed_mps`) and an agent
+    /// box (at `agent_speed_mps`), in its order: stopped ego, stopped agent, rear, front, lateral.
+    pub fn of(ego: &OrientedBox, ego_speed_mps: f64, agent: &OrientedBox, agent_speed_mps: f64) -> Self {
+        if ego_speed_mps.abs() <= STOPPED_MPS {
+            CollisionClass::StoppedEgo
+        } else if agent_speed_mps.abs() <= STOPPED_MPS {
+            CollisionClass::StoppedAgent
+        } else if is_behind(ego, agent.center) {
+            CollisionClass::ActiveRear
+        } else if front_edge_meets(ego, agent) {
+            CollisionClass::ActiveFront
+        } else {
+            CollisionClass::ActiveLateral
+        }
+    }
+
+    /// Whether nuPlan holds the ego at fault for this class; `within_one_lane` is whether the
+    /// ego's box lay inside one lane (only a lateral contact asks).
+    pub fn at_fault(self, within_one_lane: bool) -> bool {
+        match self {
+            CollisionClass::StoppedAgent | CollisionClass::ActiveFront => true,
+            CollisionClass::ActiveLateral => !within_one_lane,
+            CollisionClass::StoppedEgo | CollisionClass::ActiveRear => false,
+        }
+    }
+}
+
+/// Whether `point` lies behind the ego ([`BEHIND_RAD`]): the cosine of the angle between the
+/// ego's heading and the direction to it below cos 150°.
+pub fn is_behind(ego: &OrientedBox, point: Point) -> bool {
+    let to = point - ego.center;
+    let len2 = to.norm2();
+    if len2 == 0.0 {
+        return false;
+    }
+    let along = to.dot(Point::from_heading(ego.yaw));
+    // cos(angle) < cos(150°) < 0, squared without a square root.
+    along < 0.0 && along * along > BEHIND_RAD.cos().powi(2) * len2
+}
+
+/// Whether the ego's front edge meets the agent's box (touching counts).
+pub fn front_edge_meets(ego: &OrientedBox, agent: &OrientedBox) -> bool {
+    let frame = BoxFrame::of(agent);
+    let [fl, _, _, fr] = ego.corners().map(|c| frame.frame.point(c));
+    frame.clipped_length(fl, fr).is_some()
+}
+
 /// A box's own frame ([`LocalFrame`] at its centre and heading) and its half-sides.
 struct BoxFrame {
     frame: LocalFrame,
@@ -246,6 +340,37 @@ mod tests {
             hits += got.is_some() as usize;
         }
         assert!(hits > 200, "the crowds collide often enough to test the typing ({hits})");
+    }
+
+    #[test]
+    fn nuplan_classes_and_fault_of_hand_built_contacts() {
+        use CollisionClass::*;
+        let e = ego();
+        let behind = car(100.0 - 2.435 - 2.25 + 0.2, 50.0, 0.0);
+        let ahead = car(100.0 + 2.435 + 2.25 - 0.2, 50.0, 0.0);
+        // Beside the ego's left edge, its front short of the ego's front edge.
+        let alongside = car(99.0, 50.0 + 0.925 + 0.9 - 0.1, 0.0);
+        // A stopped ego is never at fault, whatever hits it and however.
+        for other in [&behind, &ahead, &alongside] {
+            assert_eq!(CollisionClass::of(&e, 0.0, other, 8.0), StoppedEgo);
+            assert!(!StoppedEgo.at_fault(false));
+        }
+        // Driving into a stopped car, from any side, is the ego's fault.
+        assert_eq!(CollisionClass::of(&e, 5.0, &ahead, 0.0), StoppedAgent);
+        assert_eq!(CollisionClass::of(&e, 5.0, &alongside, 0.01), StoppedAgent);
+        assert!(StoppedAgent.at_fault(true));
+        // Both moving: rear-ended is not, running into the one ahead is.
+        assert_eq!(CollisionClass::of(&e, 5.0, &behind, 8.0), ActiveRear);
+        assert!(!ActiveRear.at_fault(false));
+        assert_eq!(CollisionClass::of(&e, 8.0, &ahead, 5.0), ActiveFront);
+        assert!(ActiveFront.at_fault(true));
+        // A side swipe: the ego's fault only where it was not within one lane.
+        assert_eq!(CollisionClass::of(&e, 8.0, &alongside, 8.0), ActiveLateral);
+        assert!(ActiveLateral.at_fault(false) && !ActiveLateral.at_fault(true));
+        // A car behind and to the side (centre 40° off straight back) is lateral, not rear.
+        let off = OrientedBox { center: Point::new(100.0 - 3.0, 50.0 + 3.0 * 40f64.to_radians().tan()), ..behind };
+        assert!(!is_behind(&e, off.center));
+        assert!(is_behind(&e, behind.center));
     }
 
     #[test]

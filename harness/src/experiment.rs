@@ -236,6 +236,7 @@ fn manifest_json(spec: &RunSpec<'_>, once: &[String]) -> Value {
             "allow_reverse": spec.config.limits.allow_reverse,
             "step_budget_s": spec.config.step_budget.as_secs_f64(),
             "route": spec.config.route,
+            "agents": spec.config.agents.name(),
         },
         "scene_block": spec.scene_block,
         "planners": spec.planners,

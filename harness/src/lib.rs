@@ -1,7 +1,7 @@
 //! # harness — the closed-loop simulator of bench
 //!
 //! One simulator, identical for every planner: the ego moves by a clipped unicycle
-//! ([`kinematics`]), other agents replay their logs, collisions are typed as l5kit types them
+//! ([`kinematics`]), other agents replay their logs or react ([`agents`]), collisions are typed as l5kit types them
 //! ([`collision`]), and [`metrics`] scores each frame and scene. Planners stay behind the
 //! [`Planner`] trait and see scenes only through [`EgoView`]. The [`runner`] steps a batch of
 //! scenes in lockstep; [`results`] writes each (planner, seed) unit as parquet and [`summary`]
@@ -15,6 +15,7 @@
 //! assert_eq!(m.failure(), 0);
 //! ```
 
+pub mod agents;
 pub mod collision;
 pub mod experiment;
 pub mod kinematics;

@@ -1,7 +1,8 @@
 //! The boundary between planners and the simulator.
 //!
 //! A planner sees each scene only through an [`EgoView`]: the simulated ego and its own
-//! simulated history, the other agents as logged up to now, the current traffic lights, the map,
+//! simulated history, the other agents up to now (as logged, or as simulated where they react,
+//! [`crate::agents`]), the current traffic lights, the map,
 //! and (unless the run hides them, `--route off`) the route and the goal as nuPlan and Waymax
 //! give them: the lanes the logged ego drives through and its last logged pose. Never any other
 //! future of the log, and never the logged ego. It answers with a [`Plan`] per
@@ -13,6 +14,7 @@ use std::sync::Arc;
 use scenarios::columns::FrameColumns;
 use scenarios::{AgentState, Extent, LaneId, LaneLight, Map, Scene};
 
+use crate::agents::SimulatedAgents;
 use crate::kinematics::{Action, EgoPose, LocalPose};
 
 /// What a planner is told about a scene before the batch starts.
@@ -114,6 +116,7 @@ pub struct EgoView<'a> {
     frame: usize,
     history: &'a [EgoPose],
     route_shown: bool,
+    agents: Option<&'a SimulatedAgents>,
 }
 
 impl<'a> EgoView<'a> {
@@ -121,7 +124,14 @@ impl<'a> EgoView<'a> {
     /// `history` (frames 0…`frame`).
     pub fn new(scene: &'a Scene, slot: usize, frame: usize, history: &'a [EgoPose]) -> Self {
         debug_assert_eq!(history.len(), frame + 1);
-        EgoView { scene, slot, frame, history, route_shown: true }
+        EgoView { scene, slot, frame, history, route_shown: true, agents: None }
+    }
+    /// The same view with the agents of a closed loop whose agents react (`--agents reactive`):
+    /// its agent methods then show them as simulated, not as logged.
+    pub fn with_agents(mut self, agents: Option<&'a SimulatedAgents>) -> Self {
+        debug_assert!(agents.is_none_or(|a| a.now() == self.frame));
+        self.agents = agents;
+        self
     }
     /// The same view with the route and goal shown or hidden (`--route off`: the paper's input).
     pub fn with_route(mut self, shown: bool) -> Self {
@@ -170,18 +180,27 @@ impl<'a> EgoView<'a> {
     pub fn ego_extent(&self) -> Extent {
         self.scene.ego_extent
     }
-    /// Other agents now, as logged.
+    /// Other agents now: as logged, or as simulated where they react ([`EgoView::with_agents`]).
     pub fn agents(&self) -> &[AgentState] {
-        &self.scene.frames[self.frame].agents
+        match self.agents {
+            Some(a) => a.frame(self.frame),
+            None => &self.scene.frames[self.frame].agents,
+        }
     }
     /// Other agents at an earlier frame `k` (`None` for the future).
     pub fn agents_at(&self, k: usize) -> Option<&[AgentState]> {
-        (k <= self.frame).then(|| self.scene.frames[k].agents.as_slice())
+        (k <= self.frame).then(|| match self.agents {
+            Some(a) => a.frame(k),
+            None => self.scene.frames[k].agents.as_slice(),
+        })
     }
     /// The agents of an earlier frame `k` in columns ([`scenarios::columns`]; `None` for the
     /// future): the rows of [`EgoView::agents_at`], for queries that visit every row.
     pub fn agent_columns_at(&self, k: usize) -> Option<FrameColumns<'_>> {
-        (k <= self.frame).then(|| self.scene.frame_columns(k))
+        (k <= self.frame).then(|| match self.agents {
+            Some(a) => a.frame_columns(k),
+            None => self.scene.frame_columns(k),
+        })
     }
     /// Traffic lights now.
     pub fn traffic_lights(&self) -> &[LaneLight] {

@@ -9,7 +9,9 @@
 //! files for one work unit (a block of consecutive scenes), written as each unit finishes; the
 //! unit files below are assembled from them once every block of a (planner, seed) is there.
 //! `DIR/units/{planner}-seed{seed}.scenes.parquet` — one row per scene, every scene metric
-//! (columns named as the fields of [`SceneMetrics`], plus `scene_index`, `scene_id`, `error`).
+//! (columns named as the fields of [`SceneMetrics`], `class_frames` as `stopped_ego_frames`,
+//! `stopped_agent_frames`, `active_front_frames`, `active_rear_frames`, `active_lateral_frames`;
+//! plus `scene_index`, `scene_id`, `error`).
 //! `DIR/units/{planner}-seed{seed}.frames.parquet` — one row per simulated frame: `scene_index`,
 //! `frame`, the simulated pose (`x_m`, `y_m`, `yaw_rad`) and every frame metric.
 //! The frames file is written first and the scenes file last, each to a `.tmp` name then renamed,
@@ -194,6 +196,10 @@ fn write_runs(scenes_path: &Path, frames_path: &Path, runs: &[SceneRun]) -> Resu
             col!("d2r_m", rows, |r| r.1.d2r_m),
             col!("collision", rows, |r| r.1.collision.map(|c| c.name())),
             col!("collision_track_id", rows, |r| r.1.collision_track_id),
+            col!("collision_class", rows, |r| r.1.collision_class.map(|c| c.name())),
+            col!("at_fault", rows, |r| r.1.at_fault),
+            col!("ttc_s", rows, |r| r.1.ttc_s),
+            col!("off_road", rows, |r| r.1.off_road),
             col!("speed_mps", rows, |r| r.1.speed_mps),
             col!("accel_mps2", rows, |r| r.1.accel_mps2),
             col!("jerk_mps3", rows, |r| r.1.jerk_mps3),
@@ -219,6 +225,16 @@ fn write_runs(scenes_path: &Path, frames_path: &Path, runs: &[SceneRun]) -> Resu
             col!("cf_frames", runs, |r| r.metrics.cf_frames as u64),
             col!("cr_frames", runs, |r| r.metrics.cr_frames as u64),
             col!("cs_frames", runs, |r| r.metrics.cs_frames as u64),
+            col!("at_fault_frames", runs, |r| r.metrics.at_fault_frames as u64),
+            col!("stopped_ego_frames", runs, |r| r.metrics.class_frames[0] as u64),
+            col!("stopped_agent_frames", runs, |r| r.metrics.class_frames[1] as u64),
+            col!("active_front_frames", runs, |r| r.metrics.class_frames[2] as u64),
+            col!("active_rear_frames", runs, |r| r.metrics.class_frames[3] as u64),
+            col!("active_lateral_frames", runs, |r| r.metrics.class_frames[4] as u64),
+            col!("ttc_frames", runs, |r| r.metrics.ttc_frames as u64),
+            col!("ttc_min_s", runs, |r| r.metrics.ttc_min_s),
+            col!("off_road_frames", runs, |r| r.metrics.off_road_frames as u64),
+            col!("agents_log_deviation_m", runs, |r| r.metrics.agents_log_deviation_m),
             col!("acc_abs_mean_mps2", runs, |r| r.metrics.acc_abs_mean_mps2),
             col!("acc_over_2_frames", runs, |r| r.metrics.acc_over_2_frames as u64),
             col!("acc_frames", runs, |r| r.metrics.acc_frames as u64),
@@ -271,6 +287,17 @@ pub fn read_scenes(path: &Path) -> Result<Vec<SceneRow>, ResultsError> {
     let (frames, ade, fde, d2r_mean, d2r_max, d2r_fail) =
         (u64s("frames")?, f64s("ade_m")?, f64s("fde_m")?, f64s("d2r_mean_m")?, f64s("d2r_max_m")?, bools("d2r_fail")?);
     let (cf, cr, cs) = (u64s("cf_frames")?, u64s("cr_frames")?, u64s("cs_frames")?);
+    let at_fault = u64s("at_fault_frames")?;
+    let classes = [
+        u64s("stopped_ego_frames")?,
+        u64s("stopped_agent_frames")?,
+        u64s("active_front_frames")?,
+        u64s("active_rear_frames")?,
+        u64s("active_lateral_frames")?,
+    ];
+    let (ttc_frames, ttc_min) = (u64s("ttc_frames")?, f64s("ttc_min_s")?);
+    let deviation = f64s("agents_log_deviation_m")?;
+    let off_road = u64s("off_road_frames")?;
     let (acc_mean, acc_over, acc_frames) =
         (f64s("acc_abs_mean_mps2")?, u64s("acc_over_2_frames")?, u64s("acc_frames")?);
     let (passive, aggressive, comfortable) = (bools("passive")?, bools("aggressive")?, bools("comfortable")?);
@@ -292,6 +319,12 @@ pub fn read_scenes(path: &Path) -> Result<Vec<SceneRow>, ResultsError> {
                 cf_frames: cf[i],
                 cr_frames: cr[i],
                 cs_frames: cs[i],
+                at_fault_frames: at_fault[i],
+                class_frames: std::array::from_fn(|k| classes[k][i]),
+                ttc_frames: ttc_frames[i],
+                ttc_min_s: ttc_min[i],
+                agents_log_deviation_m: deviation[i],
+                off_road_frames: off_road[i],
                 acc_abs_mean_mps2: acc_mean[i],
                 acc_over_2_frames: acc_over[i],
                 acc_frames: acc_frames[i],

@@ -2,7 +2,8 @@
 //!
 //! Frame 0 of every scene is the log. At each frame t the planner gets one view per active scene
 //! and returns one plan each; the plan is executed by the unicycle ([`crate::kinematics`]) to give
-//! the ego at t+1, while the other agents replay their log. A scene runs to its last frame, with
+//! the ego at t+1, while the other agents replay their log or, with [`AgentMode::Reactive`], react
+//! to the ego and each other as they were at frame t ([`crate::agents`]). A scene runs to its last frame, with
 //! no interventions or resets. A planner that returns a non-finite plan, the wrong number of
 //! plans, an error, panics, or takes longer than the step budget fails the scenes concerned with
 //! the reason recorded; the other scenes go on.
@@ -13,8 +14,9 @@ use std::time::{Duration, Instant};
 use rayon::prelude::*;
 use scenarios::Scene;
 
+use crate::agents::{AgentMode, ReactiveIdm, SimulatedAgents};
 use crate::kinematics::{inverse_dynamics, unicycle_step, Action, EgoPose, KinematicLimits};
-use crate::metrics::{score, FrameMetrics, SceneMetrics};
+use crate::metrics::{score_with, FrameMetrics, SceneMetrics};
 use crate::planner::{EgoView, Plan, Planner, SceneInfo};
 
 /// How the simulator runs.
@@ -26,11 +28,18 @@ pub struct SimConfig {
     pub step_budget: Duration,
     /// Whether planners see the route and goal ([`EgoView::route`]); off is the paper's input.
     pub route: bool,
+    /// Whether the other agents replay their log (the paper's setting) or react.
+    pub agents: AgentMode,
 }
 
 impl Default for SimConfig {
     fn default() -> Self {
-        SimConfig { limits: KinematicLimits::DEFAULT, step_budget: Duration::from_secs(10), route: true }
+        SimConfig {
+            limits: KinematicLimits::DEFAULT,
+            step_budget: Duration::from_secs(10),
+            route: true,
+            agents: AgentMode::Log,
+        }
     }
 }
 
@@ -103,6 +112,10 @@ pub fn simulate(
         })
         .collect();
     let mut errors: Vec<Option<String>> = vec![None; scenes.len()];
+    let mut worlds: Vec<Option<SimulatedAgents>> = scenes
+        .iter()
+        .map(|(_, s)| (config.agents == AgentMode::Reactive).then(|| SimulatedAgents::new(s, ReactiveIdm::DEFAULT)))
+        .collect();
     if let Err(e) = catch_unwind(AssertUnwindSafe(|| planner.reset(&infos, seed)))
         .map_err(panic_text)
         .and_then(|r| r.map_err(|e| e.to_string()))
@@ -117,8 +130,12 @@ pub fn simulate(
         if active.is_empty() {
             break;
         }
-        let views: Vec<EgoView<'_>> =
-            active.iter().map(|&k| EgoView::new(scenes[k].1, k, t, &poses[k]).with_route(config.route)).collect();
+        let views: Vec<EgoView<'_>> = active
+            .iter()
+            .map(|&k| {
+                EgoView::new(scenes[k].1, k, t, &poses[k]).with_route(config.route).with_agents(worlds[k].as_ref())
+            })
+            .collect();
         let started = Instant::now();
         let answer = catch_unwind(AssertUnwindSafe(|| planner.plan(&views)));
         let took = started.elapsed();
@@ -143,7 +160,12 @@ pub fn simulate(
                     let s = scenes[k].1;
                     let log_next = EgoPose::from(&s.frames[t + 1].ego);
                     match apply_plan(plan, poses[k][t], log_next, &config.limits, s.dt_s) {
-                        Ok(next) => poses[k].push(next),
+                        Ok(next) => {
+                            if let Some(world) = &mut worlds[k] {
+                                world.step(s, &poses[k][t], t.checked_sub(1).map(|p| &poses[k][p]));
+                            }
+                            poses[k].push(next)
+                        }
                         Err(reason) => errors[k] = Some(format!("frame {t}: {reason}")),
                     }
                 }
@@ -160,8 +182,9 @@ pub fn simulate(
         .par_iter()
         .zip(poses.into_par_iter())
         .zip(errors.into_par_iter())
-        .map(|(((index, scene), poses), error)| {
-            let (frames, metrics) = score(scene, &poses);
+        .zip(worlds.into_par_iter())
+        .map(|((((index, scene), poses), error), world)| {
+            let (frames, metrics) = score_with(scene, world.as_ref(), &poses);
             SceneRun { scene_index: *index, scene_id: scene.id.clone(), poses, error, frames, metrics }
         })
         .collect()

@@ -26,7 +26,7 @@ pub const BOOTSTRAP_SEED: u64 = 0xB007_5EED;
 pub const IQM_KEYS: [&str; 4] = ["ade_m", "d2r_mean_m", "cl_frames", "acc_abs_mean_mps2"];
 
 /// The keys of each planner's entry, with what each means (per seed).
-pub const KEYS: [(&str, &str); 17] = [
+pub const KEYS: [(&str, &str); 21] = [
     ("ade_m", "μ_ADE: mean over scenes of the scene's mean displacement to the log (frames 1…N−1), m"),
     ("d2r_mean_m", "μ_D2R: mean over scenes of the scene's mean distance to the logged path (first 80% of frames), m"),
     ("d2r_fail", "D2R(≥4 m): scenes where some scored frame is more than 4 m from the logged path"),
@@ -38,6 +38,10 @@ pub const KEYS: [(&str, &str); 17] = [
     ("cr_fail", "CR(≥1): scenes with at least one rear collision"),
     ("cs_fail", "CS(≥1): scenes with at least one side collision"),
     ("cl_fail", "CL(≥1): cf_fail + cr_fail + cs_fail (the paper sums the types)"),
+    ("cl_at_fault_frames", "μ_CL_at_fault: colliding frames where the ego was at fault by nuPlan's rule, per scene"),
+    ("cl_at_fault_fail", "CL_at_fault(≥1): scenes with at least one colliding frame where the ego was at fault"),
+    ("off_road_fail", "off-road: scenes with some frame where a corner of the ego box is more than 0.3 m off the drivable area (the lanes)"),
+    ("ttc_fail", "TTC(<0.95 s): scenes with some frame whose time to collision at constant velocities is below 0.95 s"),
     ("acc_abs_mean_mps2", "μ_ACC: mean |acceleration| over all frames of all scenes, m/s²"),
     ("acc_over_2_pct", "ACC(≥2 m/s²): percentage of frames with |acceleration| ≥ 2 m/s²"),
     ("failure", "Failure: d2r_fail + cl_fail (the paper's D2R+CL) + planner_errors (a scene the planner failed on is a failure)"),
@@ -78,6 +82,10 @@ pub fn seed_metrics(rows: &[SceneRow]) -> BTreeMap<String, f64> {
     m.insert("cr_fail".into(), cr);
     m.insert("cs_fail".into(), cs);
     m.insert("cl_fail".into(), cf + cr + cs);
+    m.insert("cl_at_fault_frames".into(), mean(sum(&|r| r.metrics.at_fault_frames as f64)));
+    m.insert("cl_at_fault_fail".into(), count(&|r| r.metrics.at_fault_fail()));
+    m.insert("ttc_fail".into(), count(&|r| r.metrics.ttc_fail()));
+    m.insert("off_road_fail".into(), count(&|r| r.metrics.off_road_fail()));
     m.insert(
         "acc_abs_mean_mps2".into(),
         per_acc_frame(sum(&|r| r.metrics.acc_abs_mean_mps2 * r.metrics.acc_frames as f64)),
@@ -127,6 +135,10 @@ pub fn seed_cells(rows: &[SceneRow]) -> Vec<(&'static str, Estimator, SeedCells)
                         (if scored(r) { n as f64 } else { 0.0 }, 0.0)
                     }),
                 ),
+                "cl_at_fault_frames" => (Ratio, mean_of(|r| r.metrics.at_fault_frames as f64)),
+                "cl_at_fault_fail" => (Sum, count_of(|r| r.metrics.at_fault_fail())),
+                "ttc_fail" => (Sum, count_of(|r| r.metrics.ttc_fail())),
+                "off_road_fail" => (Sum, count_of(|r| r.metrics.off_road_fail())),
                 "acc_abs_mean_mps2" => {
                     (Ratio, per_frame(|r| r.metrics.acc_abs_mean_mps2 * r.metrics.acc_frames as f64))
                 }

@@ -145,6 +145,16 @@ impl<'a> ObsInput<'a> {
         Self::at_frame(scene, t, WorldPose::of_log(scene, t), prev, scene.frames[t].ego.speed_mps)
     }
 
+    /// The same input with the agents of frames t, t−1, … taken from `agents` (a closed loop's
+    /// reactive agents, simulated at least to `t`) where given.
+    pub fn with_agents_of(mut self, agents: Option<&'a harness::agents::SimulatedAgents>, t: usize) -> Self {
+        if let Some(a) = agents {
+            self.agents = std::array::from_fn(|k| t.checked_sub(k).map(|f| a.frame(f)));
+            self.agent_columns = std::array::from_fn(|k| t.checked_sub(k).map(|f| a.frame_columns(f)));
+        }
+        self
+    }
+
     /// Frame `t` of `scene` (its logged agents, lights and map) seen from an ego at `ego` (and
     /// `ego_prev` one frame before) driving at `speed_mps`: the RL training episodes' states.
     pub fn at_frame(scene: &'a Scene, t: usize, ego: WorldPose, ego_prev: Option<WorldPose>, speed_mps: f64) -> Self {

@@ -5,6 +5,8 @@
 //! control (so every pass simulates the same poses); each layer's figure is the median of
 //! repeated passes:
 //! - `sim`: nothing — kinematics, then collisions and all metrics when the scenes are scored;
+//! - `reactive`: the same with reactive agents (`--agents reactive`: every moving vehicle's IDM
+//!   along its logged path, each frame, and the metrics against them);
 //! - `obs`: plus the vectorized observation of every active scene, every frame;
 //! - `inference`: plus the cpu profile's backbone forward pass over the batch.
 
@@ -26,6 +28,8 @@ use crate::profile::{Method, Profile};
 pub enum PerfLayer {
     /// Kinematics, collisions and metrics only.
     Sim,
+    /// The same with reactive agents.
+    Reactive,
     /// Plus observation building.
     Obs,
     /// Plus the cpu-profile backbone.
@@ -34,12 +38,13 @@ pub enum PerfLayer {
 
 impl PerfLayer {
     /// Every layer, cheapest first.
-    pub const ALL: [PerfLayer; 3] = [PerfLayer::Sim, PerfLayer::Obs, PerfLayer::Inference];
+    pub const ALL: [PerfLayer; 4] = [PerfLayer::Sim, PerfLayer::Reactive, PerfLayer::Obs, PerfLayer::Inference];
 
-    /// The layer called `name` (`sim`, `obs` or `inference`).
+    /// The layer called `name` (`sim`, `reactive`, `obs` or `inference`).
     pub fn from_name(name: &str) -> Option<Self> {
         match name {
             "sim" => Some(PerfLayer::Sim),
+            "reactive" => Some(PerfLayer::Reactive),
             "obs" => Some(PerfLayer::Obs),
             "inference" => Some(PerfLayer::Inference),
             _ => None,
@@ -63,7 +68,7 @@ impl Default for PerfOptions {
     }
 }
 
-/// Throughput of the three layers, in simulated scene-steps per second; `None` for a layer that
+/// Throughput of the four layers, in simulated scene-steps per second; `None` for a layer that
 /// was not measured.
 #[derive(Clone, Debug, Serialize)]
 pub struct PerfReport {
@@ -77,12 +82,16 @@ pub struct PerfReport {
     pub cores: usize,
     /// Simulation only: kinematics, collisions, metrics.
     pub sim_steps_per_s: Option<f64>,
+    /// Simulation with reactive agents.
+    pub reactive_steps_per_s: Option<f64>,
     /// Plus observation building.
     pub obs_steps_per_s: Option<f64>,
     /// Plus the cpu-profile backbone.
     pub inference_steps_per_s: Option<f64>,
     /// `sim_steps_per_s` per thread.
     pub sim_steps_per_s_per_thread: Option<f64>,
+    /// `reactive_steps_per_s` per thread.
+    pub reactive_steps_per_s_per_thread: Option<f64>,
     /// `obs_steps_per_s` per thread.
     pub obs_steps_per_s_per_thread: Option<f64>,
 }
@@ -134,13 +143,13 @@ pub fn measure(scenes: &[Scene], options: &PerfOptions) -> PerfReport {
     // Each layer is repeated (at least 3 passes and 2 s) and the median pass is reported, so
     // that one pass's scheduling noise does not decide the figure.
     let most = options.min_passes.max(50);
-    let rate = |layer: Layer| {
+    let rate = |layer: Layer, config: SimConfig| {
         let mut w = Workload { layer, batch: ObservationBatch::default() };
         let mut rates = Vec::new();
         let started = Instant::now();
         while rates.len() < options.min_passes.max(1) || (started.elapsed().as_secs_f64() < 2.0 && rates.len() < most) {
             let pass = Instant::now();
-            let runs = simulate(&mut w, &indexed, 0, &SimConfig::default(), |_| {});
+            let runs = simulate(&mut w, &indexed, 0, &config, |_| {});
             assert!(runs.iter().all(|r| r.error.is_none()), "the perf workload does not fail");
             rates.push(steps as f64 / pass.elapsed().as_secs_f64().max(1e-9));
         }
@@ -149,14 +158,17 @@ pub fn measure(scenes: &[Scene], options: &PerfOptions) -> PerfReport {
     };
     let threads = rayon::current_num_threads();
     let wants = |l: PerfLayer| options.layers.contains(&l);
-    let sim = wants(PerfLayer::Sim).then(|| rate(Layer::Sim));
-    let obs = wants(PerfLayer::Obs).then(|| rate(Layer::Obs));
+    let log = SimConfig::default();
+    let sim = wants(PerfLayer::Sim).then(|| rate(Layer::Sim, log));
+    let reactive = wants(PerfLayer::Reactive)
+        .then(|| rate(Layer::Sim, SimConfig { agents: harness::agents::AgentMode::Reactive, ..log }));
+    let obs = wants(PerfLayer::Obs).then(|| rate(Layer::Obs, log));
     let inference = wants(PerfLayer::Inference).then(|| {
         tch::manual_seed(0);
         let vs = nn::VarStore::new(Device::Cpu);
         let profile = Profile::named("cpu").expect("the cpu profile exists");
         let net = Backbone::new(&vs.root(), profile.backbone_for(Method::BcPerturb));
-        rate(Layer::Inference(Box::new(net)))
+        rate(Layer::Inference(Box::new(net)), log)
     });
     PerfReport {
         scenes: scenes.len(),
@@ -164,9 +176,11 @@ pub fn measure(scenes: &[Scene], options: &PerfOptions) -> PerfReport {
         threads,
         cores: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
         sim_steps_per_s: sim,
+        reactive_steps_per_s: reactive,
         obs_steps_per_s: obs,
         inference_steps_per_s: inference,
         sim_steps_per_s_per_thread: sim.map(|r| r / threads as f64),
+        reactive_steps_per_s_per_thread: reactive.map(|r| r / threads as f64),
         obs_steps_per_s_per_thread: obs.map(|r| r / threads as f64),
     }
 }

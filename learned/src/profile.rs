@@ -149,6 +149,11 @@ pub struct RlConfig {
     /// learns in the drifted states where whole-scene failures happen (0: all start on the log).
     #[serde(default)]
     pub off_log_starts: f64,
+    /// Whether the training episodes' other agents react (`harness::agents`, `bench train
+    /// --agents reactive`, the profile override `+agents=reactive`) instead of replaying their
+    /// log. Recorded in the checkpoint manifest (and config hash) only where set.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub reactive_agents: bool,
     /// PPO's training (steps = environment transitions).
     pub ppo: MethodSettings,
     /// SAC's.
@@ -190,6 +195,7 @@ impl RlConfig {
             eval_every: kl_steps / 8,
             eval_scenes: 10,
             off_log_starts: 0.0,
+            reactive_agents: false,
             ppo: s(kl_steps * 30),
             sac: s(kl_steps * 3 / 2),
             sac_exkl: s(kl_steps),
@@ -224,6 +230,10 @@ pub fn base_name(name: &str) -> &str {
 
 /// The override that trains without the route ([`Profile::route`]).
 pub const ROUTE_OFF: &str = "route=off";
+
+/// The override whose RL episodes have reactive agents ([`RlConfig::reactive_agents`]); the
+/// imitation checkpoints are the base profile's (imitation learns from the log alone).
+pub const AGENTS_REACTIVE: &str = "agents=reactive";
 
 /// The name the imitation checkpoints of profile `name` are kept under: its base, with
 /// `+route=off` where it hides the route (the RL coefficients do not touch imitation weights;
@@ -322,9 +332,13 @@ impl Profile {
                 p.route = false;
                 continue;
             }
+            if kv == AGENTS_REACTIVE {
+                p.rl.reactive_agents = true;
+                continue;
+            }
             let bad = || {
                 TrainError::Profile(format!(
-                    "profile `{name}`: `{kv}` is not KEY=NUMBER (keys: w_entropy, w_kl, kl) or {ROUTE_OFF}"
+                    "profile `{name}`: `{kv}` is not KEY=NUMBER (keys: w_entropy, w_kl, kl), {ROUTE_OFF} or {AGENTS_REACTIVE}"
                 ))
             };
             let (key, value) = kv.split_once('=').ok_or_else(bad)?;
@@ -553,6 +567,9 @@ impl Profile {
         ])
         .chain(self.rl.residual_actor.then(|| {
             "RL planners: the actor's mean is π0's plus a learned correction starting at zero, so training starts from BC-perturb's behaviour (paper: a fresh actor head)".to_string()
+        }))
+        .chain(self.rl.reactive_agents.then(|| {
+            "RL planners: the training episodes' vehicles react to the ego (IDM along their logged paths, agents=reactive) (paper: log replay)".to_string()
         }))
         .chain((self.rl.off_log_starts > 0.0).then(|| {
             format!(

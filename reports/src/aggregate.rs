@@ -14,7 +14,7 @@ use crate::ReportError;
 
 /// Per-seed metrics the report shows: the `summary.json` keys plus the validator counts of the
 /// failures table.
-pub const METRICS: [&str; 21] = [
+pub const METRICS: [&str; 25] = [
     "ade_m",
     "d2r_mean_m",
     "d2r_fail",
@@ -26,6 +26,10 @@ pub const METRICS: [&str; 21] = [
     "cr_fail",
     "cs_fail",
     "cl_fail",
+    "cl_at_fault_frames",
+    "cl_at_fault_fail",
+    "off_road_fail",
+    "ttc_fail",
     "acc_abs_mean_mps2",
     "acc_over_2_pct",
     "failure",
@@ -178,6 +182,10 @@ fn seed_exprs() -> Vec<Expr> {
         count(cr.clone()).alias("cr_fail"),
         count(cs.clone()).alias("cs_fail"),
         (count(cf.clone()) + count(cr.clone()) + count(cs.clone())).alias("cl_fail"),
+        mean(f("at_fault_frames")).alias("cl_at_fault_frames"),
+        count(col("at_fault_frames").gt(lit(0)).and(scored.clone())).alias("cl_at_fault_fail"),
+        count(col("off_road_frames").gt(lit(0)).and(scored.clone())).alias("off_road_fail"),
+        count(col("ttc_frames").gt(lit(0)).and(scored.clone())).alias("ttc_fail"),
         per_acc_frame(sum(f("acc_abs_mean_mps2") * f("acc_frames"))).alias("acc_abs_mean_mps2"),
         per_acc_frame(lit(100.0) * sum(f("acc_over_2_frames"))).alias("acc_over_2_pct"),
         (count(d2r) + count(cf) + count(cr) + count(cs) + count(errored.clone())).alias("failure"),

@@ -156,16 +156,36 @@ pub fn write_mcap(
         let ext = scene.ego_extent;
         for (i, frame) in scene.frames.iter().enumerate() {
             let ns = base + (i as f64 * scene.dt_s * 1e9).round() as u64;
-            let agents: Vec<Value> = frame
-                .agents
+            // Reactive agents where the run simulated them, the logged ones faint beside them.
+            let shown = sim.agents.as_ref().and_then(|a| a.get(i)).unwrap_or(&frame.agents);
+            let agents: Vec<Value> = shown
                 .iter()
                 .map(|a| {
                     cube(rel(a.centroid, origin), a.yaw_rad, a.extent.length_m, a.extent.width_m, kind_colour(a.kind))
                 })
                 .collect();
+            let logged: Vec<Value> = match sim.agents {
+                Some(_) => frame
+                    .agents
+                    .iter()
+                    .map(|a| {
+                        let mut c = cube(
+                            rel(a.centroid, origin),
+                            a.yaw_rad,
+                            a.extent.length_m,
+                            a.extent.width_m,
+                            [200, 200, 200],
+                        );
+                        c["color"] = rgba([200, 200, 200], 0.25);
+                        c
+                    })
+                    .collect(),
+                None => vec![],
+            };
             let e = &frame.ego;
             let mut entities = vec![
                 entity(ns, "agents", agents, vec![]),
+                entity(ns, "log_agents", logged, vec![]),
                 entity(
                     ns,
                     "log_ego",
@@ -201,10 +221,10 @@ pub fn write_mcap(
                     }),
                 )
                 .map_err(err)?;
-                if let Some((kind, track)) = &sim.collision[i] {
+                if let Some(event) = sim.event(i, scene.dt_s) {
                     let msg = json!({
                         "timestamp": stamp(ns), "level": 3, "name": name,
-                        "message": format!("{kind} collision with track {track} at {:.1} s", i as f64 * scene.dt_s),
+                        "message": event,
                         "file": "", "line": 0,
                     });
                     put(&mut w, ch_log, ns, &msg).map_err(err)?;

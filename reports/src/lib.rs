@@ -137,8 +137,12 @@ pub fn replay(
     let scenes = replay::scenes_of(dir, &units)?;
     let frames = units
         .iter()
-        .map(|u| replay::sim_frames(dir, &u.planner, u.seed, u.scene_index))
-        .collect::<Result<Vec<_>, _>>()?;
+        .map(|u| {
+            let mut sim = replay::sim_frames(dir, &u.planner, u.seed, u.scene_index)?;
+            replay::with_simulated_agents(dir, &scenes[&u.scene_index], &mut sim)?;
+            Ok(sim)
+        })
+        .collect::<Result<Vec<_>, ReportError>>()?;
     let rrd = dir.join("worst.rrd");
     replay::write_rrd(&rrd, &units, &scenes, &frames)?;
     let mut wrote = vec![rrd];

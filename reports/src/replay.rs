@@ -14,17 +14,21 @@
 //! - `log/ego_path`: the logged ego path (static); `log/ego`: the logged ego box per frame;
 //! - `sim/ego`: the simulated ego box; `sim/trail`: its path so far;
 //! - `agents`: every agent box of the frame, coloured by kind (car, bus, truck, cyclist,
-//!   pedestrian, other);
+//!   pedestrian, other), where the run simulated them (`--agents reactive`), with the logged
+//!   boxes faint beside them in `log/agents`;
 //! - `lights`: the last 8 m of each controlled lane, coloured by the light's state;
-//! - `events/collision`: a text entry (type and track id) and a marker at each colliding frame;
+//! - `events/collision`: a text entry (type, track id, nuPlan's class and whether the ego was at
+//!   fault) and a marker at each colliding frame;
 //! - `plots/speed_mps`, `plots/accel_mps2`, `plots/d2r_m`: the simulated ego's time series.
 
 use std::collections::HashMap;
 use std::path::Path;
 
+use harness::agents::{AgentMode, ReactiveIdm, SimulatedAgents};
+use harness::kinematics::EgoPose;
 use polars::prelude::*;
 use scenarios::generated::Split;
-use scenarios::{AgentKind, LightState, Point, Scene, SceneSet};
+use scenarios::{AgentKind, AgentState, LightState, Point, Scene, SceneSet};
 
 use crate::ReportError;
 
@@ -72,6 +76,44 @@ pub struct SimFrames {
     pub d2r_m: Vec<f64>,
     /// Collision type (`front`, `rear`, `side`) and the agent's track id, where there is one.
     pub collision: Vec<Option<(String, u64)>>,
+    /// nuPlan's class of the collision (`stopped_ego`, …) and whether the ego was at fault.
+    pub fault: Vec<Option<(String, bool)>>,
+    /// The agents of each simulated frame where the run's agents reacted (`--agents reactive`),
+    /// rebuilt from the scene and the simulated ego ([`with_simulated_agents`]); `None` where
+    /// they replayed the log.
+    pub agents: Option<Vec<Vec<AgentState>>>,
+}
+
+impl SimFrames {
+    /// The simulated ego poses (position and heading; the speed from the positions).
+    pub fn poses(&self) -> Vec<EgoPose> {
+        (0..self.position.len())
+            .map(|i| EgoPose { position: self.position[i], yaw_rad: self.yaw_rad[i], speed_mps: self.speed_mps[i] })
+            .collect()
+    }
+
+    /// The frame's collision as a line of the event log: type, track, nuPlan's class and fault.
+    pub fn event(&self, i: usize, dt_s: f64) -> Option<String> {
+        let (kind, track) = self.collision.get(i)?.as_ref()?;
+        let fault = match self.fault.get(i).and_then(Option::as_ref) {
+            Some((class, true)) => format!(" ({class}, at fault)"),
+            Some((class, false)) => format!(" ({class}, not at fault)"),
+            None => String::new(),
+        };
+        Some(format!("{kind} collision with track {track}{fault} at {:.1} s", i as f64 * dt_s))
+    }
+}
+
+/// Fills `sim.agents` where the run in `dir` had reactive agents: they are a function of the
+/// scene and the simulated ego's positions ([`harness::agents::SimulatedAgents::replay`]), so the
+/// playback shows them where the run simulated them.
+pub fn with_simulated_agents(dir: &Path, scene: &Scene, sim: &mut SimFrames) -> Result<(), ReportError> {
+    let manifest = harness::experiment::read_manifest(dir).map_err(|e| ReportError::Run(e.to_string()))?;
+    if manifest["simulator"]["agents"].as_str() == Some(AgentMode::Reactive.name()) {
+        let agents = SimulatedAgents::replay(scene, &sim.poses(), ReactiveIdm::DEFAULT);
+        sim.agents = Some((0..=agents.now()).map(|t| agents.frame(t).to_vec()).collect());
+    }
+    Ok(())
 }
 
 fn invalid(path: &Path) -> impl Fn(PolarsError) -> ReportError + '_ {
@@ -151,6 +193,8 @@ pub fn sim_frames(dir: &Path, planner: &str, seed: u64, scene_index: usize) -> R
     let (x, y) = (f64s("x_m")?, f64s("y_m")?);
     let kinds = df.column("collision").map_err(invalid(&path))?.str().map_err(invalid(&path))?.clone();
     let tracks = df.column("collision_track_id").map_err(invalid(&path))?.u64().map_err(invalid(&path))?.clone();
+    let classes = df.column("collision_class").map_err(invalid(&path))?.str().map_err(invalid(&path))?.clone();
+    let at_fault = df.column("at_fault").map_err(invalid(&path))?.bool().map_err(invalid(&path))?.clone();
     Ok(SimFrames {
         position: x.iter().zip(&y).map(|(x, y)| Point::new(*x, *y)).collect(),
         yaw_rad: f64s("yaw_rad")?,
@@ -160,6 +204,10 @@ pub fn sim_frames(dir: &Path, planner: &str, seed: u64, scene_index: usize) -> R
         collision: (0..df.height())
             .map(|i| kinds.get(i).map(|k| (k.to_string(), tracks.get(i).unwrap_or_default())))
             .collect(),
+        fault: (0..df.height())
+            .map(|i| classes.get(i).map(|c| (c.to_string(), at_fault.get(i).unwrap_or(false))))
+            .collect(),
+        agents: None,
     })
 }
 
@@ -341,17 +389,29 @@ fn log_unit(
                 .with_colors([rerun::Color::from_rgb(200, 200, 200)])
                 .with_radii([0.05]),
         )?;
+        // Reactive agents where the run simulated them, the logged ones faint beside them.
+        let shown = sim.agents.as_ref().and_then(|a| a.get(i)).unwrap_or(&frame.agents);
         rec.log(
             "agents",
             &rerun::LineStrips2D::new(
-                frame
-                    .agents
-                    .iter()
-                    .map(|a| box_outline(a.centroid, a.yaw_rad, a.extent.length_m, a.extent.width_m, origin)),
+                shown.iter().map(|a| box_outline(a.centroid, a.yaw_rad, a.extent.length_m, a.extent.width_m, origin)),
             )
-            .with_colors(frame.agents.iter().map(|a| colour(kind_colour(a.kind))))
+            .with_colors(shown.iter().map(|a| colour(kind_colour(a.kind))))
             .with_radii([0.08]),
         )?;
+        if sim.agents.is_some() {
+            rec.log(
+                "log/agents",
+                &rerun::LineStrips2D::new(
+                    frame
+                        .agents
+                        .iter()
+                        .map(|a| box_outline(a.centroid, a.yaw_rad, a.extent.length_m, a.extent.width_m, origin)),
+                )
+                .with_colors([rerun::Color::from_unmultiplied_rgba(200, 200, 200, 70)])
+                .with_radii([0.04]),
+            )?;
+        }
         let lights: Vec<(Vec<[f32; 2]>, rerun::Color)> = frame
             .traffic_lights
             .iter()
@@ -388,15 +448,8 @@ fn log_unit(
             rec.log("plots/speed_mps", &rerun::Scalars::new([sim.speed_mps[i]]))?;
             rec.log("plots/accel_mps2", &rerun::Scalars::new([sim.accel_mps2[i]]))?;
             rec.log("plots/d2r_m", &rerun::Scalars::new([sim.d2r_m[i]]))?;
-            if let Some((kind, track)) = &sim.collision[i] {
-                rec.log(
-                    "events/collision",
-                    &rerun::TextLog::new(format!(
-                        "{kind} collision with track {track} at {:.1} s",
-                        i as f64 * scene.dt_s
-                    ))
-                    .with_level(rerun::TextLogLevel::WARN),
-                )?;
+            if let Some(event) = sim.event(i, scene.dt_s) {
+                rec.log("events/collision", &rerun::TextLog::new(event).with_level(rerun::TextLogLevel::WARN))?;
                 rec.log(
                     "events/collision_marker",
                     &rerun::Points2D::new([rel(sim.position[i], origin)])

@@ -81,6 +81,10 @@ pub const TABLES: [TableDef; 3] = [
             c("cf_fail", "CF(≥1)", r"CF($\geq$1)"),
             c("cr_fail", "CR(≥1)", r"CR($\geq$1)"),
             c("cs_fail", "CS(≥1)", r"CS($\geq$1)"),
+            c("cl_at_fault_fail", "CL_at_fault(≥1)", r"CL$_{\mathrm{at\,fault}}$($\geq$1)"),
+            c("cl_at_fault_frames", "μ_CL_at_fault", r"$\mu_{\mathrm{CL,at\,fault}}$"),
+            c("off_road_fail", "off-road", "off-road"),
+            c("ttc_fail", "TTC(<0.95 s)", r"TTC($<$0.95\,s)"),
             c("passive_fail", "passive", "passive"),
             c("aggressive_fail", "aggressive", "aggressive"),
             c("uncomfortable", "uncomfortable", "uncomfortable"),
@@ -95,7 +99,12 @@ scenes leaving the logged path by more than 4 m; μ_CL, μ_CF, μ_CR, μ_CS: col
 rear, side); CL(≥1) etc.: scenes with at least one collision of the type (CL sums the three); μ_ACC: mean \
 |acceleration|; ACC(≥2 m/s²): share of frames at or above 2 m/s²; Failure: D2R(≥4 m) + CL(≥1); failed scenes: \
 scenes with any failure or planner error, each counted once; passive / aggressive: l5kit's validators (±5 m/s \
-against the log for more than 2.3 s); uncomfortable: scenes leaving nuPlan's comfort bounds.";
+against the log for more than 2.3 s); CL_at_fault(≥1), μ_CL_at_fault: scenes and colliding frames per scene where \
+the ego was at fault by nuPlan's rule (it drove into a stopped agent, hit one with its front, or touched one \
+sideways while not inside one lane; never while stopped or when hit from behind); off-road: scenes where a corner of the ego box \
+left the drivable area (the map's lanes) by more than 0.3 m; TTC(<0.95 s): scenes with a \
+time to collision at constant velocities below 0.95 s (nuPlan's bound); uncomfortable: scenes leaving nuPlan's \
+comfort bounds, its signals filtered as nuPlan filters them.";
 
 /// The note under a table with a deterministic planner (‡).
 const DETERMINISTIC_NOTE: &str =

@@ -98,6 +98,20 @@ impl AgentColumns {
         }
     }
 
+    /// Writes `rows` over the rows of frame `t`: the same tracks in the same order, moved (the
+    /// frames of a closed loop whose agents react, `harness::agents`). Panics on another row
+    /// count or another track in a row, which would leave the columns describing other frames.
+    pub fn set_frame(&mut self, t: usize, rows: &[AgentState]) {
+        let r = self.starts[t]..self.starts[t + 1];
+        assert_eq!(r.len(), rows.len(), "frame {t}: {} rows written over {}", rows.len(), r.len());
+        for (i, a) in r.zip(rows) {
+            assert_eq!(self.track_ids[self.track[i] as usize], a.track_id, "frame {t}: row of another track");
+            self.x[i] = a.centroid.x;
+            self.y[i] = a.centroid.y;
+            self.half_sides[i] = half_sides(a);
+        }
+    }
+
     /// Distinct tracks in the scene.
     pub fn tracks(&self) -> usize {
         self.track_ids.len()
@@ -110,6 +124,7 @@ impl AgentColumns {
 }
 
 /// `0.5·(|length| + |width|)` of an agent's box, as [`FrameColumns::half_sides`] holds it.
+#[inline]
 pub fn half_sides(a: &AgentState) -> f64 {
     0.5 * (a.extent.length_m.abs() + a.extent.width_m.abs())
 }

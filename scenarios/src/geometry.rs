@@ -17,38 +17,47 @@ pub struct Point {
 
 impl Point {
     /// A point from its coordinates.
+    #[inline]
     pub const fn new(x: f64, y: f64) -> Self {
         Self { x, y }
     }
     /// The unit vector of heading `yaw_rad`.
+    #[inline]
     pub fn from_heading(yaw_rad: f64) -> Self {
         Self::new(yaw_rad.cos(), yaw_rad.sin())
     }
     /// Euclidean length.
+    #[inline]
     pub fn norm(self) -> f64 {
         (self.x * self.x + self.y * self.y).sqrt()
     }
     /// Squared length (cheaper than [`Point::norm`] for comparisons).
+    #[inline]
     pub fn norm2(self) -> f64 {
         self.x * self.x + self.y * self.y
     }
     /// Distance to another point.
+    #[inline]
     pub fn distance(self, other: Point) -> f64 {
         (self - other).norm()
     }
     /// Dot product.
+    #[inline]
     pub fn dot(self, other: Point) -> f64 {
         self.x * other.x + self.y * other.y
     }
     /// z of the cross product: > 0 when `other` is to the left of `self`.
+    #[inline]
     pub fn cross(self, other: Point) -> f64 {
         self.x * other.y - self.y * other.x
     }
     /// This vector turned 90° to the left.
+    #[inline]
     pub fn perp_left(self) -> Point {
         Point::new(-self.y, self.x)
     }
     /// Heading of this vector, rad.
+    #[inline]
     pub fn heading(self) -> f64 {
         self.y.atan2(self.x)
     }
@@ -56,24 +65,28 @@ impl Point {
 
 impl std::ops::Add for Point {
     type Output = Point;
+    #[inline]
     fn add(self, o: Point) -> Point {
         Point::new(self.x + o.x, self.y + o.y)
     }
 }
 impl std::ops::Sub for Point {
     type Output = Point;
+    #[inline]
     fn sub(self, o: Point) -> Point {
         Point::new(self.x - o.x, self.y - o.y)
     }
 }
 impl std::ops::Mul<f64> for Point {
     type Output = Point;
+    #[inline]
     fn mul(self, k: f64) -> Point {
         Point::new(self.x * k, self.y * k)
     }
 }
 
 /// Wraps an angle to (-π, π].
+#[inline]
 pub fn wrap_angle(a: f64) -> f64 {
     let two_pi = std::f64::consts::TAU;
     // `a % 2π` is `a` itself when |a| < 2π (the remainder is exact), as for the difference of

@@ -109,7 +109,12 @@ pub struct Map {
     lane_run_starts: Vec<usize>,
     /// Every centerline resampled to one point count (the first asked for), made on first use.
     lane_samples: OnceLock<(usize, Vec<Point>)>,
+    /// Every lane's surface polygon ([`Map::lane_surface`]) and its box, made on first use.
+    lane_surfaces: OnceLock<Vec<Option<(Vec<Point>, [f64; 4])>>>,
 }
+
+/// Half the width given to a lane whose source has no boundaries, m.
+pub const LANE_HALF_WIDTH_M: f64 = 1.75;
 
 impl PartialEq for Map {
     fn eq(&self, other: &Self) -> bool {
@@ -151,8 +156,88 @@ impl Map {
             lane_runs,
             lane_run_starts,
             lane_samples: OnceLock::new(),
+            lane_surfaces: OnceLock::new(),
         }
     }
+
+    /// The surface of lane `id`: its left boundary, then its right boundary backwards; `None`
+    /// where the source gives no boundaries (the lane is then [`LANE_HALF_WIDTH_M`] either side
+    /// of its centerline).
+    pub fn lane_surface(&self, id: LaneId) -> Option<&[Point]> {
+        self.surface(id).map(|s| s.0.as_slice())
+    }
+
+    fn surface(&self, id: LaneId) -> Option<&(Vec<Point>, [f64; 4])> {
+        let all = self.lane_surfaces.get_or_init(|| {
+            self.data
+                .lanes
+                .iter()
+                .map(|l| {
+                    (l.left_boundary.len() >= 2 && l.right_boundary.len() >= 2).then(|| {
+                        let poly: Vec<Point> =
+                            l.left_boundary.iter().chain(l.right_boundary.iter().rev()).copied().collect();
+                        let bounds = bounding_box(poly.iter().copied());
+                        (poly, bounds)
+                    })
+                })
+                .collect()
+        });
+        all[id.0 as usize].as_ref()
+    }
+
+    /// Whether `p` is on lane `id` (inside its surface) or within `tolerance_m` of it.
+    pub fn on_lane(&self, id: LaneId, p: Point, tolerance_m: f64) -> bool {
+        self.inside_lane(id, p) || self.lane_gap(id, p) <= tolerance_m
+    }
+
+    fn inside_lane(&self, id: LaneId, p: Point) -> bool {
+        match self.surface(id) {
+            Some((poly, b)) => p.x >= b[0] && p.x <= b[2] && p.y >= b[1] && p.y <= b[3] && point_in_polygon(p, poly),
+            None => crate::geometry::point_polyline_distance(p, &self.lane(id).centerline) <= LANE_HALF_WIDTH_M,
+        }
+    }
+
+    /// How far `p` is from lane `id`'s surface (its outline), m.
+    fn lane_gap(&self, id: LaneId, p: Point) -> f64 {
+        match self.lane_surface(id) {
+            Some(poly) => (0..poly.len())
+                .map(|i| point_segment_distance(p, poly[i], poly[(i + 1) % poly.len()]).0)
+                .fold(f64::INFINITY, f64::min),
+            None => crate::geometry::point_polyline_distance(p, &self.lane(id).centerline) - LANE_HALF_WIDTH_M,
+        }
+    }
+
+    /// Whether every point of `points` (the corners of a box, say) lies on the drivable area
+    /// ([`Map::on_drivable_area`]): the same answer for each point, with the lanes near them
+    /// gathered once and the lane that held the previous point tried first.
+    pub fn all_on_drivable_area(&self, points: &[Point], tolerance_m: f64) -> bool {
+        let Some(first) = points.first() else { return true };
+        let spread = points.iter().map(|p| p.distance(*first)).fold(0.0, f64::max);
+        let mut near: Vec<LaneId> = Vec::new();
+        self.lane_index.for_each_within(*first, 8.0 + tolerance_m + spread, |i, _| near.push(LaneId(i)));
+        let mut last = 0;
+        points.iter().all(|&p| {
+            if near.get(last).is_some_and(|&id| self.inside_lane(id, p)) {
+                return true;
+            }
+            if let Some(k) = near.iter().position(|&id| self.inside_lane(id, p)) {
+                last = k;
+                return true;
+            }
+            near.iter().any(|&id| self.lane_gap(id, p) <= tolerance_m)
+        })
+    }
+
+    /// Whether `p` lies on the drivable area, taken as the union of the lanes' surfaces (junction
+    /// lanes included), or within `tolerance_m` of it: nuPlan's drivable-area test of a corner of
+    /// the ego box, with the lanes standing for the road surface every source has.
+    pub fn on_drivable_area(&self, p: Point, tolerance_m: f64) -> bool {
+        // A lane's surface reaches at most a few metres beyond its centerline's box.
+        let mut near: Vec<LaneId> = Vec::new();
+        self.lane_index.for_each_within(p, 8.0 + tolerance_m, |i, _| near.push(LaneId(i)));
+        near.iter().any(|&id| self.inside_lane(id, p)) || near.iter().any(|&id| self.lane_gap(id, p) <= tolerance_m)
+    }
+
     /// Map identifier.
     pub fn id(&self) -> &str {
         &self.data.id

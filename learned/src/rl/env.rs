@@ -1,9 +1,12 @@
 //! The RL training environment: the harness's own simulator (the same unicycle, limits,
-//! collision typing and log-replayed agents as evaluation), stepped over many training scenes at
-//! once. Episodes are short windows of a scene from random start frames, as DriverGym's.
+//! collision typing and log-replayed agents as evaluation, or its reactive agents where the
+//! profile asks, [`crate::profile::RlConfig::reactive_agents`]), stepped over many training
+//! scenes at once. Episodes are short windows of a scene from random start frames, as
+//! DriverGym's.
 
 use std::borrow::Cow;
 
+use harness::agents::{ReactiveIdm, SimulatedAgents};
 use harness::collision::first_collision_in;
 use harness::kinematics::{unicycle_step, Action, EgoPose, KinematicLimits};
 use scenarios::geometry::wrap_angle;
@@ -37,6 +40,12 @@ pub fn to_normalised(a: Action, limits: &KinematicLimits) -> NormalisedAction {
 /// with d the distance to the logged ego of the same frame and the collision tested against the
 /// agents of that same frame (not the episode's first frame, as the authors' code does).
 pub fn reward(scene: &Scene, frame: usize, ego: &EgoPose) -> Reward {
+    reward_with(scene, None, frame, ego)
+}
+
+/// [`reward`] with the collision tested against reactive agents (`agents`, simulated at least to
+/// `frame`), or the log's where `None`.
+pub fn reward_with(scene: &Scene, agents: Option<&SimulatedAgents>, frame: usize, ego: &EgoPose) -> Reward {
     let log = &scene.frames[frame].ego;
     let distance_m = ego.position.distance(log.position);
     let yaw_error_rad = wrap_angle(ego.yaw_rad - log.yaw_rad).abs();
@@ -46,7 +55,11 @@ pub fn reward(scene: &Scene, frame: usize, ego: &EgoPose) -> Reward {
         length: scene.ego_extent.length_m,
         width: scene.ego_extent.width_m,
     };
-    let collided = first_collision_in(&footprint, &scene.frames[frame].agents, scene.frame_columns(frame)).is_some();
+    let collided = match agents {
+        Some(a) => first_collision_in(&footprint, a.frame(frame), a.frame_columns(frame)),
+        None => first_collision_in(&footprint, &scene.frames[frame].agents, scene.frame_columns(frame)),
+    }
+    .is_some();
     Reward {
         value: -distance_m.min(DISTANCE_CLIP_M) - yaw_error_rad - if collided { COLLISION_WEIGHT } else { 0.0 },
         distance_m,
@@ -75,6 +88,8 @@ struct Episode {
     steps: usize,
     ego: EgoPose,
     prev: Option<EgoPose>,
+    /// The scene's agents from the start frame on, where they react.
+    agents: Option<SimulatedAgents>,
 }
 
 /// What one step of one episode gave.
@@ -97,6 +112,8 @@ pub struct TrainingEnv<'a> {
     off_log: (f64, crate::samples::Perturbation),
     /// Whether the observations show the route ([`crate::Profile::route`]).
     route: bool,
+    /// Whether the other agents react ([`crate::profile::RlConfig::reactive_agents`]).
+    reactive: bool,
 }
 
 impl<'a> TrainingEnv<'a> {
@@ -122,6 +139,7 @@ impl<'a> TrainingEnv<'a> {
             rng: Rng::new(seed),
             off_log,
             route: true,
+            reactive: false,
         };
         for _ in 0..envs {
             let e = env.start();
@@ -147,8 +165,11 @@ impl<'a> TrainingEnv<'a> {
         let mut env = Self::new(scenes, rl.envs, rl.episode_steps, KinematicLimits::DEFAULT, seed)
             .map_err(crate::TrainError::Data)?;
         env.route = profile.route;
+        env.reactive = rl.reactive_agents;
         if rl.off_log_starts > 0.0 {
             env.off_log = (rl.off_log_starts, profile.perturbation);
+        }
+        if rl.off_log_starts > 0.0 || rl.reactive_agents {
             env.restart_all();
         }
         Ok(env)
@@ -161,14 +182,22 @@ impl<'a> TrainingEnv<'a> {
             let Some(room) = s.frames.len().checked_sub(self.episode_steps + 1).filter(|r| *r > 0) else { continue };
             let frame = self.rng.below(room);
             let (share, perturbation) = self.off_log;
+            let agents = self.reactive.then(|| SimulatedAgents::starting_at(s, frame, ReactiveIdm::DEFAULT));
             if share > 0.0 && self.rng.chance(share) {
                 let offset = perturbation.draw_offset(&mut self.rng);
                 let (ego, prev) = crate::samples::perturbed_ego(s, frame, &offset);
-                return Episode { scene, frame, steps: 0, ego, prev };
+                return Episode { scene, frame, steps: 0, ego, prev, agents };
             }
             let pose = |t: usize| EgoPose::from(&s.frames[t].ego);
-            return Episode { scene, frame, steps: 0, ego: pose(frame), prev: frame.checked_sub(1).map(pose) };
+            return Episode { scene, frame, steps: 0, ego: pose(frame), prev: frame.checked_sub(1).map(pose), agents };
         }
+    }
+
+    /// The same episodes with reactive agents, all started afresh.
+    pub fn with_reactive_agents(mut self) -> Self {
+        self.reactive = true;
+        self.restart_all();
+        self
     }
 
     /// Number of episodes.
@@ -186,7 +215,8 @@ impl<'a> TrainingEnv<'a> {
         self.scenes[self.episodes[k].scene].dt_s
     }
 
-    /// What the observation of every episode is built from (the simulated ego, logged agents).
+    /// What the observation of every episode is built from (the simulated ego, the agents as
+    /// logged or, where they react, as simulated).
     pub fn inputs(&self) -> Vec<ObsInput<'_>> {
         let scenes = &self.scenes;
         self.episodes
@@ -199,6 +229,7 @@ impl<'a> TrainingEnv<'a> {
                     e.prev.as_ref().map(WorldPose::of),
                     e.ego.speed_mps,
                 )
+                .with_agents_of(e.agents.as_ref(), e.frame)
                 .with_route(self.route)
             })
             .collect()
@@ -216,13 +247,16 @@ impl<'a> TrainingEnv<'a> {
             .zip(actions)
             .map(|(e, a)| {
                 let s = &scenes[e.scene];
+                if let Some(agents) = &mut e.agents {
+                    agents.step(s, &e.ego, e.prev.as_ref());
+                }
                 let next = unicycle_step(e.ego, to_control(*a, &limits), &limits, s.dt_s);
                 e.prev = Some(e.ego);
                 e.ego = next;
                 e.frame += 1;
                 e.steps += 1;
                 Transition {
-                    reward: reward(s, e.frame, &next),
+                    reward: reward_with(s, e.agents.as_ref(), e.frame, &next),
                     ended: e.steps >= steps || e.frame + 1 >= s.frames.len(),
                 }
             })
@@ -317,6 +351,30 @@ mod tests {
         for e in &on.episodes {
             assert_eq!(e.ego.position, scenes[e.scene].frames[e.frame].ego.position);
         }
+    }
+
+    #[test]
+    fn with_reactive_agents_followers_brake_for_a_braking_ego_and_the_observation_shows_them() {
+        let s = scenes();
+        let limits = KinematicLimits::DEFAULT;
+        let brake = |env: &mut TrainingEnv<'_>| {
+            let mut hits = 0;
+            for _ in 0..60 {
+                let actions = vec![[0.0, -1.0]; env.len()];
+                hits += env.step(&actions).iter().filter(|t| t.reward.collided).count();
+            }
+            hits
+        };
+        let mut logged = TrainingEnv::new(s.as_slice(), 16, 60, limits, 3).unwrap();
+        let mut reactive = TrainingEnv::new(s.as_slice(), 16, 60, limits, 3).unwrap().with_reactive_agents();
+        let inputs = reactive.inputs();
+        let e = &reactive.episodes[0];
+        let agents = e.agents.as_ref().expect("reactive episodes carry their agents");
+        assert_eq!(inputs[0].agents[0].unwrap(), agents.frame(e.frame));
+        drop(inputs);
+        let (log_hits, reactive_hits) = (brake(&mut logged), brake(&mut reactive));
+        assert!(log_hits > 20, "log-replayed followers run into the braking egos ({log_hits})");
+        assert!(reactive_hits * 2 <= log_hits, "reactive {reactive_hits} against log {log_hits}");
     }
 
     #[test]

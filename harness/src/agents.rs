@@ -1,0 +1,826 @@
+//! The other agents in closed loop: replayed from the log, or reactive.
+//!
+//! - [`AgentMode::Log`] (the default, l5kit's and the paper's setting): every agent is where the
+//!   log has it, whatever the ego does.
+//! - [`AgentMode::Reactive`] (nuPlan's reactive-agents challenge, Waymax's IDM agents): vehicles
+//!   that move in the log (cars, buses, trucks, cyclists, and `other` tracks) keep their logged
+//!   path and want their logged speed, and a longitudinal IDM along that path slows them for
+//!   whatever is ahead of them on it within a corridor of their width: the simulated ego (at any
+//!   heading) or another agent going their way. They neither leave their path nor overtake, and
+//!   close a gap to their log at a bounded speed once the way is clear. Pedestrians and vehicles
+//!   that never move are replayed. Every agent appears and leaves when the log says.
+//!
+//! A reactive agent that nothing slows is exactly its log (the logged row, to the bit). The
+//! agents of frame t+1 are a function of frame t and the ego at t only (the same lockstep as
+//! the ego's), so [`SimulatedAgents::replay`] rebuilds them from a scene and the simulated ego
+//! poses alone: the metrics and the playback of a run need nothing stored beyond the ego.
+
+use scenarios::columns::{AgentColumns, FrameColumns};
+use scenarios::geometry::Point;
+use scenarios::{AgentKind, AgentState, Extent, OrientedBox, Scene};
+use serde::{Deserialize, Serialize};
+
+use crate::kinematics::EgoPose;
+
+/// Which agents a closed loop has: replayed or reactive.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AgentMode {
+    /// Every agent replays its log.
+    #[default]
+    Log,
+    /// Moving vehicles follow their logged path with an IDM that reacts to what is ahead.
+    Reactive,
+}
+
+impl AgentMode {
+    /// Lower-case name, as on the command line and in manifests.
+    pub fn name(self) -> &'static str {
+        match self {
+            AgentMode::Log => "log",
+            AgentMode::Reactive => "reactive",
+        }
+    }
+
+    /// The mode called `name` (`log` or `reactive`).
+    pub fn parse(name: &str) -> Option<AgentMode> {
+        match name {
+            "log" => Some(AgentMode::Log),
+            "reactive" => Some(AgentMode::Reactive),
+            _ => None,
+        }
+    }
+}
+
+/// The reactive agents' longitudinal model (IDM, Treiber et al. 2000) and its bounds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReactiveIdm {
+    /// Maximum acceleration a of the IDM, m/s².
+    pub accel_mps2: f64,
+    /// Comfortable deceleration b of the IDM, m/s².
+    pub comfortable_brake_mps2: f64,
+    /// Hardest braking, m/s².
+    pub max_brake_mps2: f64,
+    /// Standstill gap s0, m.
+    pub min_gap_m: f64,
+    /// Time headway T, s.
+    pub headway_s: f64,
+    /// Lag behind the log closed per second once the way is clear, at most this much above the
+    /// logged speed, m/s.
+    pub catch_up_mps: f64,
+    /// Time constant of closing the lag, s.
+    pub catch_up_s: f64,
+    /// Farthest ahead an obstacle is looked for, m.
+    pub lookahead_max_m: f64,
+    /// Another agent counts as ahead when it heads within this angle of the path, rad (the ego
+    /// counts at any heading).
+    pub same_way_rad: f64,
+    /// The ego counts also where it will be this much later at its velocity, s.
+    pub anticipation_s: f64,
+}
+
+impl ReactiveIdm {
+    /// The model of `--agents reactive`: a headway of 0.8 s and 1.5 m at standstill, short
+    /// enough that the log's own following distances rarely make an agent brake, with the IDM's
+    /// approach term for a slower or stopped obstacle.
+    pub const DEFAULT: ReactiveIdm = ReactiveIdm {
+        accel_mps2: 2.0,
+        comfortable_brake_mps2: 3.0,
+        max_brake_mps2: 8.0,
+        min_gap_m: 1.5,
+        headway_s: 0.8,
+        catch_up_mps: 3.0,
+        catch_up_s: 2.0,
+        lookahead_max_m: 60.0,
+        same_way_rad: std::f64::consts::FRAC_PI_3,
+        anticipation_s: 1.0,
+    };
+
+    /// The IDM's acceleration without its free-road term, for a gap `gap_m` to an obstacle
+    /// moving at `lead_mps` along the path (at most `accel_mps2`, at least the hardest braking).
+    pub fn interaction_mps2(&self, v_mps: f64, lead_mps: f64, gap_m: f64) -> f64 {
+        let dynamic = v_mps * self.headway_s
+            + v_mps * (v_mps - lead_mps) / (2.0 * (self.accel_mps2 * self.comfortable_brake_mps2).sqrt());
+        let desired = self.min_gap_m + dynamic.max(0.0);
+        let gap = gap_m.max(0.01);
+        (self.accel_mps2 * (1.0 - (desired / gap).powi(2))).max(-self.max_brake_mps2)
+    }
+
+    /// How far ahead to look at speed `v_mps`: the desired gap at full approach plus a margin.
+    fn lookahead_m(&self, v_mps: f64) -> f64 {
+        let stop = v_mps * v_mps / (2.0 * self.comfortable_brake_mps2);
+        (self.min_gap_m + v_mps * self.headway_s + 2.0 * stop + 10.0).min(self.lookahead_max_m)
+    }
+}
+
+/// A lagging agent drives at least this much faster than its log until it is back on it, m/s.
+const MIN_CATCH_UP_MPS: f64 = 0.5;
+
+/// A track that never moves farther than this from where it was first seen is parked, m.
+pub const PARKED_MAX_MOVE_M: f64 = 2.0;
+
+/// Whether a track of `kind` may be reactive (vehicles and `other`; pedestrians never are).
+fn reactive_kind(kind: AgentKind) -> bool {
+    kind.is_vehicle() || kind == AgentKind::Other
+}
+
+/// One reactive track: its logged path and its simulated state along it.
+#[derive(Clone, Debug)]
+struct Track {
+    track_id: u64,
+    extent: Extent,
+    /// First and last frame of the track in the log.
+    first: usize,
+    /// Row of the track in the logged frame `first + k`, `None` where the log misses it.
+    rows: Vec<Option<u32>>,
+    /// Logged position per frame from `first` (a gap interpolated between its ends).
+    points: Vec<Point>,
+    /// Logged yaw per frame from `first` (a gap holds the last seen).
+    yaws: Vec<f64>,
+    /// Arc length of `points`, m (non-decreasing).
+    arc: Vec<f64>,
+    /// The path in chords of a few metres, for the corridor test.
+    coarse: Vec<Coarse>,
+    /// Simulated arc length and speed along the path.
+    s_m: f64,
+    v_mps: f64,
+    /// Where the agent is on the log to the bit (so it is given the logged row).
+    on_log: bool,
+}
+
+impl Track {
+    fn last(&self) -> usize {
+        self.first + self.points.len() - 1
+    }
+
+    /// Arc length of the log at frame `t` (clamped to the track's frames).
+    fn log_arc(&self, t: usize) -> f64 {
+        self.arc[t.saturating_sub(self.first).min(self.arc.len() - 1)]
+    }
+
+    /// The logged path's speed from frame `t` to `t + 1`, m/s.
+    fn log_speed(&self, t: usize, dt: f64) -> f64 {
+        (self.log_arc(t + 1) - self.log_arc(t)) / dt
+    }
+
+    /// The segment holding arc length `s`: the last `k` with `arc[k] <= s` and a segment of
+    /// positive length after it where there is one.
+    fn segment(&self, s: f64) -> usize {
+        let n = self.arc.len();
+        if n < 2 {
+            return 0;
+        }
+        let k = self.arc.partition_point(|a| *a <= s).saturating_sub(1).min(n - 2);
+        // Skip forward over standstill segments to the one that moves on from here.
+        let mut k = k;
+        while k + 2 < n && self.arc[k + 1] - self.arc[k] <= 0.0 {
+            k += 1;
+        }
+        k
+    }
+
+    /// Position and heading at arc length `s`.
+    fn pose_at(&self, s: f64) -> (Point, f64) {
+        if self.points.len() < 2 {
+            return (self.points[0], self.yaws[0]);
+        }
+        let k = self.segment(s);
+        let (a, b) = (self.points[k], self.points[k + 1]);
+        let len = self.arc[k + 1] - self.arc[k];
+        if len <= 1e-6 {
+            return (a, self.yaws[k]);
+        }
+        let t = ((s - self.arc[k]) / len).clamp(0.0, 1.0);
+        (a + (b - a) * t, (b - a).heading())
+    }
+
+    /// The stretch of path from arc length `from_m` (where the agent is at `origin`) to `to_m`:
+    /// its coarse segments, the path's direction at its start, and the box of its points.
+    fn window(&self, from_m: f64, to_m: f64, origin: Point) -> Window {
+        let first = self.coarse.partition_point(|c| c.arc1 <= from_m).min(self.coarse.len().saturating_sub(1));
+        let mut bounds = [origin.x, origin.y, origin.x, origin.y];
+        let mut end = first;
+        while end < self.coarse.len() && self.coarse[end].arc0 <= to_m {
+            let b = &self.coarse[end].bounds;
+            bounds = [bounds[0].min(b[0]), bounds[1].min(b[1]), bounds[2].max(b[2]), bounds[3].max(b[3])];
+            end += 1;
+        }
+        Window { first, end, from_m, to_m, dir: self.coarse[first].dir, bounds }
+    }
+
+    /// Where each of `points` lies along the window: its distance along the path beyond the
+    /// window's start and its signed lateral offset, for the segment it is nearest to laterally
+    /// among those whose span holds its foot; `None` for a point beside no segment.
+    fn along<const N: usize>(&self, w: &Window, points: &[Point; N]) -> [Option<(f64, f64)>; N] {
+        let mut best: [Option<(f64, f64)>; N] = [None; N];
+        for k in w.first..w.end {
+            let c = &self.coarse[k];
+            let (first_segment, last_segment) = (k == w.first, k + 1 == self.coarse.len());
+            let per_m = (c.arc1 - c.arc0) / c.chord;
+            for (p, best) in points.iter().zip(best.iter_mut()) {
+                let rel = *p - c.start;
+                let along = rel.dot(c.dir);
+                let s = c.arc0 + along * per_m;
+                let inside = (along >= 0.0 || first_segment) && (along <= c.chord || last_segment);
+                if inside && s > w.from_m && s <= w.to_m {
+                    let lateral = c.dir.cross(rel);
+                    if best.is_none_or(|(_, l)| lateral.abs() < l.abs()) {
+                        *best = Some((s - w.from_m, lateral));
+                    }
+                }
+            }
+        }
+        best
+    }
+}
+
+/// Coarse segments of a logged path are at least this long, m: the corridor test scans them,
+/// not every frame's point (a queue's standstill leaves hundreds of points within a metre).
+const COARSE_SEGMENT_M: f64 = 2.0;
+
+/// One chord of a track's coarse path: from `start` along the unit `dir` for `chord` metres,
+/// spanning the logged arc lengths `arc0`…`arc1`.
+#[derive(Clone, Copy, Debug)]
+struct Coarse {
+    start: Point,
+    dir: Point,
+    chord: f64,
+    arc0: f64,
+    arc1: f64,
+    /// Its box, `[min x, min y, max x, max y]`.
+    bounds: [f64; 4],
+}
+
+/// The coarse path through `points` (arc lengths `arc`): a chord whenever the path has gone
+/// [`COARSE_SEGMENT_M`] on, and one to the last point.
+fn coarse_path(points: &[Point], arc: &[f64]) -> Vec<Coarse> {
+    let mut out = Vec::new();
+    let mut from = 0;
+    for k in 1..points.len() {
+        let last = k + 1 == points.len();
+        let chord = points[from].distance(points[k]);
+        if chord >= COARSE_SEGMENT_M || (last && chord > 1e-6) {
+            let dir = (points[k] - points[from]) * (1.0 / chord);
+            let (a, b) = (points[from], points[k]);
+            let bounds = [a.x.min(b.x), a.y.min(b.y), a.x.max(b.x), a.y.max(b.y)];
+            out.push(Coarse { start: a, dir, chord, arc0: arc[from], arc1: arc[k], bounds });
+            from = k;
+        }
+    }
+    out
+}
+
+/// A stretch of a track's path ahead of it ([`Track::window`]).
+struct Window {
+    /// Coarse segments `first..end`.
+    first: usize,
+    end: usize,
+    from_m: f64,
+    to_m: f64,
+    /// The path's unit direction at the start.
+    dir: Point,
+    /// The box of the window's points, `[min x, min y, max x, max y]`.
+    bounds: [f64; 4],
+}
+
+impl Window {
+    /// Whether a disc at `p` of radius `r` can reach the box of the window's points (so the
+    /// corridor, where `r` includes its half-width).
+    fn may_reach(&self, p: Point, r: f64) -> bool {
+        let [x0, y0, x1, y1] = self.bounds;
+        p.x >= x0 - r && p.x <= x1 + r && p.y >= y0 - r && p.y <= y1 + r
+    }
+}
+
+/// The agents of every frame of one scene's closed loop: frames up to the last simulated one are
+/// simulated, the others are still the log's (and never shown).
+#[derive(Clone, Debug)]
+pub struct SimulatedAgents {
+    frames: Vec<Vec<AgentState>>,
+    columns: AgentColumns,
+    tracks: Vec<Track>,
+    /// The last simulated frame.
+    now: usize,
+    dt: f64,
+    idm: ReactiveIdm,
+    /// Scratch: which rows of the current frame are off their log.
+    off_log: Vec<bool>,
+}
+
+impl SimulatedAgents {
+    /// The agents of `scene` at its first frame, as logged, ready to be stepped with `idm`.
+    pub fn new(scene: &Scene, idm: ReactiveIdm) -> Self {
+        let frames: Vec<Vec<AgentState>> = scene.frames.iter().map(|f| f.agents.clone()).collect();
+        let columns = scene.agent_columns().clone();
+        SimulatedAgents {
+            tracks: reactive_tracks(scene),
+            frames,
+            columns,
+            now: 0,
+            dt: scene.dt_s,
+            idm,
+            off_log: Vec::new(),
+        }
+    }
+
+    /// The agents of `scene` for a whole simulated ego trajectory (`ego[t]` at frame t): what the
+    /// closed loop that produced it had, rebuilt (for metrics and playback).
+    pub fn replay(scene: &Scene, ego: &[EgoPose], idm: ReactiveIdm) -> Self {
+        let mut agents = SimulatedAgents::new(scene, idm);
+        let n = ego.len().min(scene.frames.len());
+        for t in 0..n.saturating_sub(1) {
+            agents.step(scene, &ego[t], t.checked_sub(1).map(|k| &ego[k]));
+        }
+        agents
+    }
+
+    /// The agents of `scene` up to frame `frame` as logged, ready to be stepped from there with
+    /// `idm` (an RL episode that starts mid-scene): every reactive agent is on its log.
+    pub fn starting_at(scene: &Scene, frame: usize, idm: ReactiveIdm) -> Self {
+        let mut agents = SimulatedAgents::new(scene, idm);
+        let frame = frame.min(scene.frames.len().saturating_sub(1));
+        for track in &mut agents.tracks {
+            if (track.first..=track.last()).contains(&frame) {
+                track.s_m = track.log_arc(frame);
+                track.v_mps = track.log_speed(frame, agents.dt);
+                track.on_log = true;
+            }
+        }
+        agents.now = frame;
+        agents
+    }
+
+    /// The last simulated frame.
+    pub fn now(&self) -> usize {
+        self.now
+    }
+
+    /// Number of reactive tracks (the others replay their log).
+    pub fn reactive_tracks(&self) -> usize {
+        self.tracks.len()
+    }
+
+    /// The agents at frame `t`, a simulated frame.
+    pub fn frame(&self, t: usize) -> &[AgentState] {
+        assert!(t <= self.now, "frame {t} is not simulated yet (now {})", self.now);
+        &self.frames[t]
+    }
+
+    /// The agents at frame `t` in columns.
+    pub fn frame_columns(&self, t: usize) -> FrameColumns<'_> {
+        assert!(t <= self.now, "frame {t} is not simulated yet (now {})", self.now);
+        self.columns.frame(t)
+    }
+
+    /// Simulates the next frame from the current one and the ego at the current frame (`ego`,
+    /// and `previous` a frame before where there is one). The ego's speed is taken from those
+    /// two positions (without one before, the logged speed of the frame), so the agents are a
+    /// function of the ego's positions and headings alone, as a run's frames file stores them.
+    pub fn step(&mut self, scene: &Scene, ego: &EgoPose, previous: Option<&EgoPose>) {
+        let t = self.now;
+        if t + 1 >= self.frames.len() {
+            return;
+        }
+        let speed_mps = match previous {
+            Some(p) => ego.position.distance(p.position) / self.dt,
+            None => scene.frames[t].ego.speed_mps,
+        };
+        let ego_extent = scene.ego_extent;
+        let ego_box = OrientedBox {
+            center: ego.position,
+            yaw: ego.yaw_rad,
+            length: ego_extent.length_m,
+            width: ego_extent.width_m,
+        };
+        let (current, next) = self.frames.split_at_mut(t + 1);
+        let (current, next) = (&current[t], &mut next[0]);
+        let (dt, idm) = (self.dt, self.idm);
+        // Which rows of frame t are reactive agents off their log (the others are where the log
+        // has them).
+        let mut off_log = std::mem::take(&mut self.off_log);
+        off_log.clear();
+        off_log.resize(current.len(), false);
+        for track in &self.tracks {
+            if (track.first..=track.last()).contains(&t) && !track.on_log {
+                if let Some(r) = track.rows[t - track.first] {
+                    off_log[r as usize] = true;
+                }
+            }
+        }
+        let around = Around {
+            current,
+            columns: self.columns.frame(t),
+            logged: &scene.frames[t].agents,
+            off_log: &off_log,
+            ego: &ego_box,
+            // Its speed measured as the simulated ego's is (from the last two positions).
+            logged_ego: (scene.ego_footprint(t), {
+                let e = &scene.frames[t].ego;
+                let speed = match t {
+                    0 => e.speed_mps,
+                    _ => e.position.distance(scene.frames[t - 1].ego.position) / self.dt,
+                };
+                Point::from_heading(e.yaw_rad) * speed
+            }),
+            ego_speed_mps: speed_mps,
+        };
+        for track in &mut self.tracks {
+            if t + 1 < track.first || t + 1 > track.last() {
+                continue;
+            }
+            if t + 1 == track.first {
+                track.s_m = track.arc[0];
+                track.v_mps = track.log_speed(t + 1, dt);
+                track.on_log = true;
+            } else {
+                advance(track, t, dt, &idm, &around);
+            }
+            if let Some(row) = track.rows[t + 1 - track.first] {
+                let row = &mut next[row as usize];
+                if !track.on_log {
+                    let (position, yaw) = track.pose_at(track.s_m);
+                    row.centroid = position;
+                    row.yaw_rad = yaw;
+                    row.velocity_mps = Point::from_heading(yaw) * track.v_mps;
+                }
+            }
+        }
+        self.off_log = off_log;
+        self.columns.set_frame(t + 1, next);
+        self.now = t + 1;
+    }
+}
+
+/// What a reactive track looks at in frame t.
+struct Around<'a> {
+    /// The simulated rows, and their columns.
+    current: &'a [AgentState],
+    columns: FrameColumns<'a>,
+    /// The logged rows (the same tracks in the same order).
+    logged: &'a [AgentState],
+    /// Rows of reactive agents off their log.
+    off_log: &'a [bool],
+    ego: &'a OrientedBox,
+    /// The logged ego's box at this frame and its velocity.
+    logged_ego: (OrientedBox, Point),
+    ego_speed_mps: f64,
+}
+
+/// One step of a reactive track from frame `t` to `t + 1`.
+fn advance(track: &mut Track, t: usize, dt: f64, idm: &ReactiveIdm, around: &Around<'_>) {
+    let (s, v) = (track.s_m, track.v_mps);
+    let log_next = track.log_arc(t + 1);
+    let lag = (track.log_arc(t) - s).max(0.0);
+    // Closing the lag at least a little faster than the log, so that it ends on the log rather
+    // than approaching it for ever.
+    let catch_up = if lag > 0.0 { (lag / idm.catch_up_s).clamp(MIN_CATCH_UP_MPS, idm.catch_up_mps) } else { 0.0 };
+    let wanted = track.log_speed(t, dt) + catch_up;
+    let mut accel = (wanted - v) / dt;
+    if !track.on_log {
+        accel = accel.clamp(-idm.max_brake_mps2, idm.accel_mps2);
+    }
+    if let Some((gap, lead)) = obstacle_ahead(track, t, idm, around) {
+        accel = accel.min(idm.interaction_mps2(v, lead, gap));
+    }
+    let v_next = (v + accel * dt).max(0.0);
+    let s_next = s + v_next * dt;
+    // Never ahead of the log: a gap closed lands on it again.
+    if s_next >= log_next - 1e-9 {
+        track.s_m = log_next;
+        track.v_mps = track.log_speed(t + 1, dt).max(0.0);
+        track.on_log = true;
+    } else {
+        track.s_m = s_next;
+        track.v_mps = v_next;
+        track.on_log = false;
+    }
+}
+
+/// The nearest obstacle ahead of `track` on its path within its corridor: the gap to it (from
+/// the agent's front, m) and its speed along the path (m/s).
+///
+/// An agent off its log reacts to everything ahead. An agent on its log reacts only to what is
+/// nearer on its path than it was in the log (the log already settled how it passes the rest):
+/// the ego or another agent that is off the log in its way. Two tracks whose logged boxes overlap
+/// now never block each other (one vehicle tracked twice, or tracking noise).
+fn obstacle_ahead(track: &Track, t: usize, idm: &ReactiveIdm, around: &Around<'_>) -> Option<(f64, f64)> {
+    let Around { current, columns, logged, off_log, ego, logged_ego, ego_speed_mps } = *around;
+    let own_logged =
+        track.rows.get(t.wrapping_sub(track.first)).copied().flatten().map(|r| logged[r as usize].footprint());
+    let (position, _) = track.pose_at(track.s_m);
+    let reach = idm.lookahead_m(track.v_mps);
+    let half_length = 0.5 * track.extent.length_m;
+    let half_width = 0.5 * track.extent.width_m;
+    // Far enough for the largest box (a bus's half-diagonal) beyond the reach.
+    let window = track.window(track.s_m, track.s_m + reach + half_length + 10.0, position);
+    let dir = window.dir;
+    let same_way = idm.same_way_rad.cos();
+    // The gap along the path from the agent's front to a box in its corridor.
+    let gap_to = |bx: &OrientedBox| -> Option<f64> {
+        if !window.may_reach(bx.center, bx.bounding_radius() + half_width) {
+            return None;
+        }
+        let [c0, c1, c2, c3] = bx.corners();
+        let mut along_min = f64::INFINITY;
+        let (mut left, mut right, mut in_corridor) = (false, false, false);
+        for (along, lateral) in track.along(&window, &[c0, c1, c2, c3, bx.center]).into_iter().flatten() {
+            along_min = along_min.min(along);
+            in_corridor |= lateral.abs() <= half_width;
+            left |= lateral > 0.0;
+            right |= lateral < 0.0;
+        }
+        // A box across the corridor has corners on both sides of it.
+        (in_corridor || (left && right)).then_some(along_min - half_length)
+    };
+    let mut nearest: Option<(f64, f64)> = None;
+    // `heading` is the unit vector of the obstacle's heading, `velocity` its velocity, `was` its
+    // box in the log at this frame.
+    let mut consider = |bx: &OrientedBox, velocity: Point, heading: Point, any_heading: bool, was: &OrientedBox| {
+        if !any_heading && heading.dot(dir) < same_way {
+            return;
+        }
+        let Some(gap) = gap_to(bx) else { return };
+        if gap > reach || nearest.is_some_and(|(g, _)| g <= gap) {
+            return;
+        }
+        if track.on_log && gap_to(was).is_some_and(|logged_gap| gap >= logged_gap - 0.05) {
+            return;
+        }
+        nearest = Some((gap, velocity.dot(dir)));
+    };
+    let ego_heading = Point::from_heading(ego.yaw);
+    let ego_velocity = ego_heading * ego_speed_mps;
+    consider(ego, ego_velocity, ego_heading, true, &logged_ego.0);
+    // Where the ego will be at its velocity a little later: a cut-in is braked for before the
+    // ego is in the corridor, not once it is.
+    let ahead = |b: &OrientedBox, v: Point| OrientedBox { center: b.center + v * idm.anticipation_s, ..*b };
+    consider(&ahead(ego, ego_velocity), ego_velocity, ego_heading, true, &ahead(&logged_ego.0, logged_ego.1));
+    for r in 0..columns.len() {
+        // The cheap test on the columns' centre and half-sides first: most rows are nowhere near.
+        if !window.may_reach(Point::new(columns.x[r], columns.y[r]), columns.half_sides[r] + half_width) {
+            continue;
+        }
+        let a = &current[r];
+        // On the log, an agent on its log too is where the log has it: nothing to react to.
+        if a.track_id == track.track_id || (track.on_log && !off_log[r]) {
+            continue;
+        }
+        let was = logged[r].footprint();
+        if own_logged.as_ref().is_some_and(|own| own.overlaps(&was)) {
+            continue;
+        }
+        let v = a.velocity_mps;
+        let heading = if v.norm2() > 1e-6 { v * (1.0 / v.norm()) } else { Point::from_heading(a.yaw_rad) };
+        consider(&a.footprint(), v, heading, false, &was);
+    }
+    nearest
+}
+
+/// The tracks of `scene` that react: vehicles (and `other`) that move at least
+/// [`PARKED_MAX_MOVE_M`] from where the log first has them, seen in two frames or more.
+fn reactive_tracks(scene: &Scene) -> Vec<Track> {
+    // Sightings by the columns' dense track index (id order), so no map is needed.
+    let columns = scene.agent_columns();
+    let mut seen: Vec<Vec<(usize, u32)>> = vec![Vec::new(); columns.tracks()];
+    for (t, f) in scene.frames.iter().enumerate() {
+        let dense = scene.frame_columns(t).track;
+        for (r, a) in f.agents.iter().enumerate() {
+            if reactive_kind(a.kind) {
+                seen[dense[r] as usize].push((t, r as u32));
+            }
+        }
+    }
+    let row = |t: usize, r: u32| &scene.frames[t].agents[r as usize];
+    let mut tracks = Vec::new();
+    for (k, sightings) in seen.into_iter().enumerate() {
+        if sightings.is_empty() {
+            continue;
+        }
+        let id = columns.track_id(k as u32);
+        let (first, r0) = sightings[0];
+        let last = sightings.last().expect("a track has a sighting").0;
+        let origin = row(first, r0).centroid;
+        let moved = sightings.iter().any(|&(t, r)| row(t, r).centroid.distance(origin) >= PARKED_MAX_MOVE_M);
+        if last == first || !moved {
+            continue;
+        }
+        let span = last - first + 1;
+        let mut rows = vec![None; span];
+        for &(t, r) in &sightings {
+            rows[t - first] = Some(r);
+        }
+        let mut points = Vec::with_capacity(span);
+        let mut yaws = Vec::with_capacity(span);
+        let mut before = (first, r0);
+        for (k, cell) in rows.iter().enumerate() {
+            let t = first + k;
+            match cell {
+                Some(r) => {
+                    before = (t, *r);
+                    points.push(row(t, *r).centroid);
+                    yaws.push(row(t, *r).yaw_rad);
+                }
+                None => {
+                    let after = sightings.iter().find(|s| s.0 > t).copied().expect("a gap ends in a sighting");
+                    let (a, b) = (row(before.0, before.1).centroid, row(after.0, after.1).centroid);
+                    let w = (t - before.0) as f64 / (after.0 - before.0) as f64;
+                    points.push(a + (b - a) * w);
+                    yaws.push(row(before.0, before.1).yaw_rad);
+                }
+            }
+        }
+        let mut arc = Vec::with_capacity(span);
+        let mut s = 0.0;
+        for (k, p) in points.iter().enumerate() {
+            if k > 0 {
+                s += points[k - 1].distance(*p);
+            }
+            arc.push(s);
+        }
+        let coarse = coarse_path(&points, &arc);
+        if coarse.is_empty() {
+            continue;
+        }
+        tracks.push(Track {
+            coarse,
+            track_id: id,
+            extent: row(first, r0).extent,
+            first,
+            rows,
+            points,
+            yaws,
+            arc,
+            s_m: 0.0,
+            v_mps: 0.0,
+            on_log: true,
+        });
+    }
+    tracks
+}
+
+/// Mean distance of the reactive agents to their logged positions over the first `frames`
+/// frames (at most those simulated), m, and the number of (frame, agent) rows it is taken over;
+/// `None` with no reactive row.
+pub fn mean_log_deviation_m(scene: &Scene, agents: &SimulatedAgents, frames: usize) -> Option<(f64, usize)> {
+    let mut total = 0.0;
+    let mut rows = 0;
+    for track in &agents.tracks {
+        for (k, cell) in track.rows.iter().enumerate() {
+            let t = track.first + k;
+            if t > agents.now || t >= frames {
+                break;
+            }
+            if let Some(r) = cell {
+                let (sim, log) = (&agents.frames[t][*r as usize], &scene.frames[t].agents[*r as usize]);
+                total += sim.centroid.distance(log.centroid);
+                rows += 1;
+            }
+        }
+    }
+    (rows > 0).then(|| (total / rows as f64, rows))
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use scenarios::{EgoState, Frame, Map, MapData, SceneOrigin};
+
+    use super::*;
+
+    const DT: f64 = 0.1;
+    const FRAMES: usize = 150;
+
+    fn car(id: u64, x: f64, speed: f64) -> AgentState {
+        AgentState {
+            track_id: id,
+            kind: AgentKind::Car,
+            centroid: Point::new(x, 0.0),
+            yaw_rad: 0.0,
+            extent: Extent { length_m: 4.5, width_m: 1.8 },
+            velocity_mps: Point::new(speed, 0.0),
+        }
+    }
+
+    /// A straight road along x: the logged ego drives off ahead at 12 m/s from x = 60; car 1
+    /// follows at 10 m/s from x = 0; a pedestrian stands at the kerb and car 2 is parked.
+    fn road() -> Scene {
+        road_of(FRAMES)
+    }
+
+    fn road_of(frames: usize) -> Scene {
+        let frames = (0..frames)
+            .map(|k| {
+                let t = k as f64 * DT;
+                let mut ped = car(3, 30.0, 0.0);
+                ped.kind = AgentKind::Pedestrian;
+                ped.centroid.y = 5.0;
+                let mut parked = car(2, 200.0, 0.0);
+                parked.centroid.y = -3.5;
+                Frame {
+                    timestamp_s: t,
+                    ego: EgoState { position: Point::new(60.0 + 12.0 * t, 0.0), yaw_rad: 0.0, speed_mps: 12.0 },
+                    agents: vec![ped, car(1, 10.0 * t, 10.0), parked],
+                    traffic_lights: vec![],
+                }
+            })
+            .collect();
+        Scene {
+            id: "road".into(),
+            origin: SceneOrigin::Log { dataset: "test".into(), file: String::new() },
+            dt_s: DT,
+            ego_extent: Extent::L5KIT_EGO,
+            ego_track_id: None,
+            map: Arc::new(Map::new(MapData { id: "m".into(), lanes: vec![], crosswalks: vec![], stop_lines: vec![] })),
+            frames,
+            columns: Default::default(),
+            route: Default::default(),
+        }
+    }
+
+    fn logged_ego(scene: &Scene) -> Vec<EgoPose> {
+        scene.frames.iter().map(|f| EgoPose::from(&f.ego)).collect()
+    }
+
+    #[test]
+    fn only_moving_vehicles_react() {
+        let agents = SimulatedAgents::new(&road(), ReactiveIdm::DEFAULT);
+        assert_eq!(agents.reactive_tracks(), 1, "the pedestrian and the parked car replay their log");
+        assert_eq!(agents.tracks[0].track_id, 1);
+    }
+
+    #[test]
+    fn unobstructed_agents_are_their_log_to_the_bit() {
+        let scene = road();
+        let agents = SimulatedAgents::replay(&scene, &logged_ego(&scene), ReactiveIdm::DEFAULT);
+        assert_eq!(agents.now(), FRAMES - 1);
+        for t in 0..FRAMES {
+            assert_eq!(agents.frame(t), scene.frames[t].agents.as_slice(), "frame {t}");
+        }
+        assert_eq!(mean_log_deviation_m(&scene, &agents, FRAMES), Some((0.0, FRAMES)));
+    }
+
+    #[test]
+    fn an_agent_stops_behind_a_stopped_ego_at_its_gap_and_goes_on_when_it_leaves() {
+        let scene = road();
+        let idm = ReactiveIdm::DEFAULT;
+        // The ego stands at x = 60 until frame 100, then drives off at 10 m/s.
+        let ego: Vec<EgoPose> = (0..FRAMES)
+            .map(|k| {
+                let x = 60.0 + 10.0 * DT * k.saturating_sub(100) as f64;
+                EgoPose { position: Point::new(x, 0.0), yaw_rad: 0.0, speed_mps: if k < 100 { 0.0 } else { 10.0 } }
+            })
+            .collect();
+        let agents = SimulatedAgents::replay(&scene, &ego, idm);
+        let gap =
+            |t: usize| ego[t].position.x - 0.5 * Extent::L5KIT_EGO.length_m - agents.frame(t)[1].centroid.x - 2.25;
+        for t in 0..FRAMES {
+            assert!(gap(t) > 0.5, "frame {t}: the agent keeps off the ego (gap {:.2} m)", gap(t));
+        }
+        // Stopped before the ego leaves, at about its standstill gap.
+        let standing = agents.frame(99)[1].speed_mps();
+        assert!(standing < 0.05, "stopped ({standing} m/s)");
+        assert!((gap(99) - idm.min_gap_m).abs() < 1.0, "at its gap ({:.2} m, s0 {})", gap(99), idm.min_gap_m);
+        // It follows once the ego drives off, and other rows are untouched throughout.
+        assert!(agents.frame(FRAMES - 1)[1].centroid.x > agents.frame(100)[1].centroid.x + 3.0);
+        assert_eq!(agents.frame(80)[0], scene.frames[80].agents[0]);
+        assert_eq!(agents.frame(80)[2], scene.frames[80].agents[2]);
+        // Columns hold the simulated rows.
+        let c = agents.frame_columns(99);
+        assert_eq!(c.x[1], agents.frame(99)[1].centroid.x);
+        // The IDM's own braking: never harder than its bound.
+        for t in 1..FRAMES - 1 {
+            let (v0, v1) = (agents.frame(t)[1].speed_mps(), agents.frame(t + 1)[1].speed_mps());
+            assert!((v1 - v0) / DT >= -idm.max_brake_mps2 - 1e-9, "frame {t}");
+        }
+    }
+
+    #[test]
+    fn a_lagging_agent_closes_the_gap_to_its_log_and_lands_on_it() {
+        let frames = 400;
+        let scene = road_of(frames);
+        // The ego blocks the road at x = 40 for 5 s, then vanishes far off the road.
+        let ego: Vec<EgoPose> = (0..frames)
+            .map(|k| {
+                let p = if k < 50 { Point::new(40.0, 0.0) } else { Point::new(-500.0, 500.0) };
+                EgoPose { position: p, yaw_rad: 0.0, speed_mps: 0.0 }
+            })
+            .collect();
+        let agents = SimulatedAgents::replay(&scene, &ego, ReactiveIdm::DEFAULT);
+        let lag = |t: usize| scene.frames[t].agents[1].centroid.x - agents.frame(t)[1].centroid.x;
+        assert!(lag(50) > 10.0, "held up ({:.1} m behind its log)", lag(50));
+        let back = (51..frames).find(|&t| lag(t) == 0.0).expect("back on its log within the scene");
+        assert!(agents.frame(back)[1] == scene.frames[back].agents[1], "the logged row itself");
+        assert!((51..back).all(|t| lag(t) > 0.0), "never ahead of its log");
+    }
+
+    #[test]
+    fn interaction_brakes_only_inside_the_desired_gap() {
+        let idm = ReactiveIdm::DEFAULT;
+        // At 10 m/s behind a leader at 10 m/s, the desired gap is s0 + vT = 9.5 m.
+        assert!(idm.interaction_mps2(10.0, 10.0, 9.5).abs() < 1e-12);
+        assert!(idm.interaction_mps2(10.0, 10.0, 30.0) > 1.5);
+        assert!(idm.interaction_mps2(10.0, 10.0, 5.0) < -1.0);
+        assert_eq!(idm.interaction_mps2(10.0, 0.0, 0.0), -idm.max_brake_mps2);
+    }
+}
