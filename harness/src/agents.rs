@@ -682,9 +682,7 @@ pub fn mean_log_deviation_m(scene: &Scene, agents: &SimulatedAgents, frames: usi
 
 #[cfg(test)]
 mod tests {
-    use std::sync::Arc;
-
-    use scenarios::{EgoState, Frame, Map, MapData, SceneOrigin};
+    use scenarios::{EgoState, Frame};
 
     use super::*;
 
@@ -725,17 +723,7 @@ mod tests {
                 }
             })
             .collect();
-        Scene {
-            id: "road".into(),
-            origin: SceneOrigin::Log { dataset: "test".into(), file: String::new() },
-            dt_s: DT,
-            ego_extent: Extent::L5KIT_EGO,
-            ego_track_id: None,
-            map: Arc::new(Map::new(MapData { id: "m".into(), lanes: vec![], crosswalks: vec![], stop_lines: vec![] })),
-            frames,
-            columns: Default::default(),
-            route: Default::default(),
-        }
+        Scene::hand_built("road", DT, None, frames)
     }
 
     fn logged_ego(scene: &Scene) -> Vec<EgoPose> {

@@ -578,9 +578,7 @@ pub fn logged_poses(scene: &Scene) -> Vec<EgoPose> {
 
 #[cfg(test)]
 mod tests {
-    use std::sync::Arc;
-
-    use scenarios::{EgoState, Extent, Frame, Map, MapData, Point, SceneOrigin};
+    use scenarios::{EgoState, Extent, Frame, Map, MapData, Point};
 
     use crate::kinematics::EgoPose;
 
@@ -624,17 +622,7 @@ mod tests {
                 }
             })
             .collect();
-        Scene {
-            id: "l".into(),
-            origin: SceneOrigin::Log { dataset: "test".into(), file: String::new() },
-            dt_s: 0.1,
-            ego_extent: Extent::L5KIT_EGO,
-            ego_track_id: None,
-            map: Arc::new(Map::new(MapData { id: "m".into(), lanes: vec![], crosswalks: vec![], stop_lines: vec![] })),
-            frames,
-            columns: Default::default(),
-            route: Default::default(),
-        }
+        Scene::hand_built("l", 0.1, None, frames)
     }
 
     #[test]
@@ -753,6 +741,52 @@ mod tests {
         assert!(m.ttc_fail() && m.ttc_min_s <= TTC_BOUND_S);
         let first = frames.iter().position(|f| f.collision.is_some()).unwrap();
         assert!(frames[first - 1].ttc_s.is_some_and(|t| t <= 0.1 + 1e-9), "{:?}", frames[first - 1].ttc_s);
+    }
+
+    /// Two lanes side by side along x from 0 to 100 m, 3.5 m wide, y in [−1.75, 5.25]; the second
+    /// without boundaries (1.75 m either side of its centerline).
+    fn two_lane_map() -> Map {
+        let lane = |id: u32, y: f64, bounds: bool| scenarios::map::Lane {
+            id: scenarios::LaneId(id),
+            source_id: String::new(),
+            centerline: vec![Point::new(0.0, y), Point::new(100.0, y)],
+            left_boundary: if bounds { vec![Point::new(0.0, y + 1.75), Point::new(100.0, y + 1.75)] } else { vec![] },
+            right_boundary: if bounds { vec![Point::new(0.0, y - 1.75), Point::new(100.0, y - 1.75)] } else { vec![] },
+            successors: vec![],
+            predecessors: vec![],
+            left_neighbours: vec![],
+            right_neighbours: vec![],
+            traffic_control: scenarios::map::TrafficControl::None,
+            in_junction: false,
+            speed_limit_mps: None,
+        };
+        Map::new(MapData {
+            id: "two".into(),
+            lanes: vec![lane(0, 0.0, true), lane(1, 3.5, false)],
+            crosswalks: vec![],
+            stop_lines: vec![],
+        })
+    }
+
+    #[test]
+    fn off_road_inside_a_corner_out_and_fully_out() {
+        let map = two_lane_map();
+        let ego = |x: f64, y: f64, yaw: f64| OrientedBox { center: Point::new(x, y), yaw, length: 4.87, width: 1.85 };
+        assert!(!off_road(&map, &ego(50.0, 0.0, 0.0)), "inside the first lane");
+        assert!(!off_road(&map, &ego(50.0, 1.75, 0.0)), "across both lanes: still on the road");
+        assert!(!off_road(&map, &ego(50.0, 3.5, 0.0)), "inside the lane without boundaries");
+        // The right edge 0.2 m past the first lane's right boundary: within nuPlan's 0.3 m.
+        assert!(!off_road(&map, &ego(50.0, -1.75 + 0.925 - 0.2, 0.0)));
+        // 0.5 m past it: off-road; so is one corner past the end of the lanes, and all of it.
+        assert!(off_road(&map, &ego(50.0, -1.75 + 0.925 - 0.5, 0.0)));
+        assert!(off_road(&map, &ego(99.0, 0.0, 0.3)), "a front corner beyond x = 100");
+        assert!(off_road(&map, &ego(50.0, -10.0, 0.0)), "fully out");
+        // Lateral contacts: within one lane is not the ego's fault, across two it is.
+        assert!(within_one_lane(&map, &ego(50.0, 0.0, 0.0)));
+        assert!(!within_one_lane(&map, &ego(50.0, 1.75, 0.0)));
+        // A map without lanes has no drivable area to leave.
+        let empty = Map::new(MapData { id: "e".into(), lanes: vec![], crosswalks: vec![], stop_lines: vec![] });
+        assert!(!off_road(&empty, &ego(50.0, -10.0, 0.0)));
     }
 
     #[test]

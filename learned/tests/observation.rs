@@ -2,12 +2,11 @@
 //! coordinates worked out by hand, with the right masks and types.
 
 use std::f64::consts::FRAC_PI_2;
-use std::sync::Arc;
 
 use learned::observation::*;
 use scenarios::{
     AgentKind, AgentState, Crosswalk, EgoState, Extent, Frame, Lane, LaneId, LaneLight, LightState, Map, MapData,
-    Point, Scene, SceneOrigin, TrafficControl,
+    Point, Scene, TrafficControl,
 };
 
 fn lane(id: u32, from: Point, to: Point, control: TrafficControl) -> Lane {
@@ -78,17 +77,7 @@ fn scene() -> Scene {
             }
         })
         .collect();
-    Scene {
-        id: "hand".into(),
-        origin: SceneOrigin::Log { dataset: "test".into(), file: String::new() },
-        dt_s: 0.1,
-        ego_extent: Extent::L5KIT_EGO,
-        ego_track_id: None,
-        map: Arc::new(map),
-        frames,
-        columns: Default::default(),
-        route: Default::default(),
-    }
+    Scene::hand_built("hand", 0.1, Some(map), frames)
 }
 
 fn close(a: [f32; 3], b: [f64; 3]) -> bool {

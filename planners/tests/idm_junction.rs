@@ -2,12 +2,9 @@
 //! line for a car with priority, and stops for a pedestrian on a crosswalk, and does none of it
 //! where nothing asks for it.
 
-use std::sync::Arc;
-
 use harness::runner::{simulate, SceneRun, SimConfig};
 use scenarios::{
-    AgentKind, AgentState, Crosswalk, EgoState, Extent, Frame, Lane, LaneId, Map, MapData, Point, Scene, SceneOrigin,
-    TrafficControl,
+    AgentKind, AgentState, Crosswalk, EgoState, Extent, Frame, Lane, LaneId, Map, MapData, Point, Scene, TrafficControl,
 };
 
 /// Where the approach lane ends (the stop or yield line), on the y axis.
@@ -67,17 +64,7 @@ fn crossroads(control: TrafficControl, agents: impl Fn(usize) -> Vec<AgentState>
             traffic_lights: vec![],
         })
         .collect();
-    Scene {
-        id: "crossroads".into(),
-        origin: SceneOrigin::Log { dataset: "test".into(), file: String::new() },
-        dt_s: 0.1,
-        ego_extent: Extent::L5KIT_EGO,
-        ego_track_id: None,
-        map: Arc::new(map),
-        frames,
-        columns: Default::default(),
-        route: Default::default(),
-    }
+    Scene::hand_built("crossroads", 0.1, Some(map), frames)
 }
 
 use std::f64::consts::FRAC_PI_2;

@@ -257,6 +257,26 @@ pub struct Scene {
 }
 
 impl Scene {
+    /// A scene of hand-built `frames` (`dt_s` apart) over `map` (an empty one where `None`),
+    /// from a log called `test`, with l5kit's ego footprint: what unit tests of the simulator,
+    /// the observations and the planners build their cases on.
+    pub fn hand_built(id: &str, dt_s: f64, map: Option<Map>, frames: Vec<Frame>) -> Scene {
+        let map = map.unwrap_or_else(|| {
+            Map::new(crate::map::MapData { id: "m".into(), lanes: vec![], crosswalks: vec![], stop_lines: vec![] })
+        });
+        Scene {
+            id: id.into(),
+            origin: SceneOrigin::Log { dataset: "test".into(), file: String::new() },
+            dt_s,
+            ego_extent: Extent::L5KIT_EGO,
+            ego_track_id: None,
+            map: Arc::new(map),
+            frames,
+            columns: Default::default(),
+            route: Default::default(),
+        }
+    }
+
     /// The agents of every frame in columns, built on the first call and kept with the scene
     /// (so every planner and seed run over it shares them).
     pub fn agent_columns(&self) -> &AgentColumns {

@@ -334,11 +334,9 @@ pub fn set_stats(set: &SceneSet, mut progress: impl FnMut(usize)) -> Result<SetS
 
 #[cfg(test)]
 mod tests {
-    use std::sync::Arc;
-
     use super::*;
     use crate::map::{test_lane, Map, MapData};
-    use crate::model::{AgentKind, AgentState, EgoState, Extent, Frame, LaneLight, SceneOrigin};
+    use crate::model::{AgentKind, AgentState, EgoState, Extent, Frame, LaneLight};
 
     /// A straight signalised approach (lane 0) along x; the ego drives it at `speeds`.
     fn scene(speeds: &[f64], light: LightState, follower_gap: Option<f64>) -> Scene {
@@ -378,17 +376,7 @@ mod tests {
                 }
             })
             .collect();
-        Scene {
-            id: "t".into(),
-            origin: SceneOrigin::Log { dataset: "test".into(), file: String::new() },
-            dt_s: 0.1,
-            ego_extent: Extent::L5KIT_EGO,
-            ego_track_id: None,
-            map: Arc::new(map),
-            frames,
-            columns: Default::default(),
-            route: Default::default(),
-        }
+        Scene::hand_built("t", 0.1, Some(map), frames)
     }
 
     #[test]
