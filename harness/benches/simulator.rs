@@ -22,12 +22,7 @@ fn bench(c: &mut Criterion) {
             k = (k + 1) % 200;
             let (s, p) = (&scenes[k % 4], &poses[k % 4]);
             let next = unicycle_step(p[k], Action { yaw_rate_radps: 0.1, accel_mps2: 0.5 }, &limits, s.dt_s);
-            let ego = OrientedBox {
-                center: next.position,
-                yaw: next.yaw_rad,
-                length: s.ego_extent.length_m,
-                width: s.ego_extent.width_m,
-            };
+            let ego = s.ego_extent.at(next.position, next.yaw_rad);
             std::hint::black_box(first_collision(&ego, &s.frames[k + 1].agents))
         })
     });

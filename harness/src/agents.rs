@@ -303,8 +303,10 @@ pub struct SimulatedAgents {
     now: usize,
     dt: f64,
     idm: ReactiveIdm,
-    /// Scratch: which rows of the current frame are off their log.
-    off_log: Vec<bool>,
+    /// Scratch: the rows of the current frame that are off their log.
+    off_log: Vec<u32>,
+    /// Scratch: the rows of the next frame that left their log.
+    moved: Vec<u32>,
 }
 
 impl SimulatedAgents {
@@ -320,6 +322,7 @@ impl SimulatedAgents {
             dt: scene.dt_s,
             idm,
             off_log: Vec::new(),
+            moved: Vec::new(),
         }
     }
 
@@ -386,32 +389,29 @@ impl SimulatedAgents {
             None => scene.frames[t].ego.speed_mps,
         };
         let ego_extent = scene.ego_extent;
-        let ego_box = OrientedBox {
-            center: ego.position,
-            yaw: ego.yaw_rad,
-            length: ego_extent.length_m,
-            width: ego_extent.width_m,
-        };
+        let ego_box = ego_extent.at(ego.position, ego.yaw_rad);
         let (current, next) = self.frames.split_at_mut(t + 1);
         let (current, next) = (&current[t], &mut next[0]);
         let (dt, idm) = (self.dt, self.idm);
         // Which rows of frame t are reactive agents off their log (the others are where the log
         // has them).
+        let mut moved = std::mem::take(&mut self.moved);
+        moved.clear();
         let mut off_log = std::mem::take(&mut self.off_log);
         off_log.clear();
-        off_log.resize(current.len(), false);
         for track in &self.tracks {
             if (track.first..=track.last()).contains(&t) && !track.on_log {
                 if let Some(r) = track.rows[t - track.first] {
-                    off_log[r as usize] = true;
+                    off_log.push(r);
                 }
             }
         }
+        off_log.sort_unstable();
         let around = Around {
             current,
             columns: self.columns.frame(t),
             logged: &scene.frames[t].agents,
-            off_log: &off_log,
+            off_log_rows: &off_log,
             ego: &ego_box,
             // Its speed measured as the simulated ego's is (from the last two positions).
             logged_ego: (scene.ego_footprint(t), {
@@ -435,18 +435,23 @@ impl SimulatedAgents {
             } else {
                 advance(track, t, dt, &idm, &around);
             }
-            if let Some(row) = track.rows[t + 1 - track.first] {
-                let row = &mut next[row as usize];
+            if let Some(row_index) = track.rows[t + 1 - track.first] {
+                let row = &mut next[row_index as usize];
                 if !track.on_log {
                     let (position, yaw) = track.pose_at(track.s_m);
                     row.centroid = position;
                     row.yaw_rad = yaw;
                     row.velocity_mps = Point::from_heading(yaw) * track.v_mps;
+                    moved.push(row_index);
                 }
             }
         }
         self.off_log = off_log;
-        self.columns.set_frame(t + 1, next);
+        // The columns were the log's: only the rows that left it change.
+        for &r in &moved {
+            self.columns.set_row(t + 1, r as usize, &next[r as usize]);
+        }
+        self.moved = moved;
         self.now = t + 1;
     }
 }
@@ -458,8 +463,8 @@ struct Around<'a> {
     columns: FrameColumns<'a>,
     /// The logged rows (the same tracks in the same order).
     logged: &'a [AgentState],
-    /// Rows of reactive agents off their log.
-    off_log: &'a [bool],
+    /// Rows of reactive agents off their log, ascending.
+    off_log_rows: &'a [u32],
     ego: &'a OrientedBox,
     /// The logged ego's box at this frame and its velocity.
     logged_ego: (OrientedBox, Point),
@@ -504,15 +509,33 @@ fn advance(track: &mut Track, t: usize, dt: f64, idm: &ReactiveIdm, around: &Aro
 /// the ego or another agent that is off the log in its way. Two tracks whose logged boxes overlap
 /// now never block each other (one vehicle tracked twice, or tracking noise).
 fn obstacle_ahead(track: &Track, t: usize, idm: &ReactiveIdm, around: &Around<'_>) -> Option<(f64, f64)> {
-    let Around { current, columns, logged, off_log, ego, logged_ego, ego_speed_mps } = *around;
-    let own_logged =
-        track.rows.get(t.wrapping_sub(track.first)).copied().flatten().map(|r| logged[r as usize].footprint());
+    let Around { current, columns, logged, off_log_rows, ego, logged_ego, ego_speed_mps } = *around;
+    let own_row = track.rows.get(t.wrapping_sub(track.first)).copied().flatten();
     let (position, _) = track.pose_at(track.s_m);
     let reach = idm.lookahead_m(track.v_mps);
     let half_length = 0.5 * track.extent.length_m;
     let half_width = 0.5 * track.extent.width_m;
     // Far enough for the largest box (a bus's half-diagonal) beyond the reach.
-    let window = track.window(track.s_m, track.s_m + reach + half_length + 10.0, position);
+    let length = reach + half_length + 10.0;
+    let ego_heading = Point::from_heading(ego.yaw);
+    let ego_velocity = ego_heading * ego_speed_mps;
+    let ahead = |b: &OrientedBox, v: Point| OrientedBox { center: b.center + v * idm.anticipation_s, ..*b };
+    let ego_ahead = ahead(ego, ego_velocity);
+    // An agent on its log looks only at the ego and at the agents off their log; where none of
+    // them is within the path's length of it (every point of the stretch ahead is), nothing can
+    // be in its corridor, and the stretch is not even built.
+    let within = |c: Point, r: f64| (c - position).norm2() <= (length + half_width + r).powi(2);
+    if track.on_log
+        && !within(ego.center, ego.bounding_radius())
+        && !within(ego_ahead.center, ego.bounding_radius())
+        && !off_log_rows.iter().any(|&r| {
+            let r = r as usize;
+            within(Point::new(columns.x[r], columns.y[r]), columns.half_sides[r])
+        })
+    {
+        return None;
+    }
+    let window = track.window(track.s_m, track.s_m + length, position);
     let dir = window.dir;
     let same_way = idm.same_way_rad.cos();
     // The gap along the path from the agent's front to a box in its corridor.
@@ -548,25 +571,24 @@ fn obstacle_ahead(track: &Track, t: usize, idm: &ReactiveIdm, around: &Around<'_
         }
         nearest = Some((gap, velocity.dot(dir)));
     };
-    let ego_heading = Point::from_heading(ego.yaw);
-    let ego_velocity = ego_heading * ego_speed_mps;
     consider(ego, ego_velocity, ego_heading, true, &logged_ego.0);
     // Where the ego will be at its velocity a little later: a cut-in is braked for before the
     // ego is in the corridor, not once it is.
-    let ahead = |b: &OrientedBox, v: Point| OrientedBox { center: b.center + v * idm.anticipation_s, ..*b };
-    consider(&ahead(ego, ego_velocity), ego_velocity, ego_heading, true, &ahead(&logged_ego.0, logged_ego.1));
-    for r in 0..columns.len() {
+    consider(&ego_ahead, ego_velocity, ego_heading, true, &ahead(&logged_ego.0, logged_ego.1));
+    // On the log, an agent on its log too is where the log has it: nothing to react to, so only
+    // the rows off their log are looked at.
+    let (listed, all): (&[u32], usize) = if track.on_log { (off_log_rows, 0) } else { (&[], columns.len()) };
+    for r in listed.iter().map(|&r| r as usize).chain(0..all) {
         // The cheap test on the columns' centre and half-sides first: most rows are nowhere near.
         if !window.may_reach(Point::new(columns.x[r], columns.y[r]), columns.half_sides[r] + half_width) {
             continue;
         }
         let a = &current[r];
-        // On the log, an agent on its log too is where the log has it: nothing to react to.
-        if a.track_id == track.track_id || (track.on_log && !off_log[r]) {
+        if a.track_id == track.track_id {
             continue;
         }
         let was = logged[r].footprint();
-        if own_logged.as_ref().is_some_and(|own| own.overlaps(&was)) {
+        if own_row.is_some_and(|own| logged[own as usize].footprint().overlaps(&was)) {
             continue;
         }
         let v = a.velocity_mps;

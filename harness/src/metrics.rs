@@ -475,12 +475,7 @@ pub fn score_with(log: &Scene, agents: Option<&SimulatedAgents>, sim: &[EgoPose]
     let mut frames = Vec::with_capacity(n);
     for t in 0..n {
         let s = simulated[t];
-        let ego = OrientedBox {
-            center: s,
-            yaw: sim[t].yaw_rad,
-            length: log.ego_extent.length_m,
-            width: log.ego_extent.width_m,
-        };
+        let ego = log.ego_extent.at(s, sim[t].yaw_rad);
         let (rows, columns) = match agents {
             Some(a) => (a.frame(t), a.frame_columns(t)),
             None => (log.frames[t].agents.as_slice(), log.frame_columns(t)),

@@ -72,9 +72,8 @@ pub fn file_key(planner: &str) -> String {
     if !planner.is_empty() && planner.len() <= PLAIN_KEY_MAX && planner.chars().all(plain) {
         return planner.to_string();
     }
-    use sha2::{Digest, Sha256};
-    let digest = Sha256::digest(planner.as_bytes());
-    let hex: String = digest[..8].iter().map(|b| format!("{b:02x}")).collect();
+    let digest = scenarios::digest::sha256_hex(planner.as_bytes());
+    let hex = &digest[..16];
     let readable: String = planner.chars().take(48).map(|c| if plain(c) { c } else { '_' }).collect();
     format!("{readable}.{hex}")
 }
@@ -96,20 +95,7 @@ pub fn block_files(dir: &Path, planner: &str, seed: u64, block: Block) -> (PathB
 /// The SHA-256 of a file, as lowercase hex: what a run's manifest records of each result file
 /// when it is written, and checks before the file is read again.
 pub fn file_sha256(path: &Path) -> Result<String, ResultsError> {
-    use sha2::{Digest, Sha256};
-    use std::io::Read;
-    let io = |source| ResultsError::Io { path: path.to_path_buf(), source };
-    let mut f = File::open(path).map_err(io)?;
-    let mut hasher = Sha256::new();
-    let mut buf = vec![0u8; 1 << 16];
-    loop {
-        let n = f.read(&mut buf).map_err(io)?;
-        if n == 0 {
-            break;
-        }
-        hasher.update(&buf[..n]);
-    }
-    Ok(hasher.finalize().iter().map(|b| format!("{b:02x}")).collect())
+    scenarios::digest::file_sha256_hex(path).map_err(|source| ResultsError::Io { path: path.to_path_buf(), source })
 }
 
 /// Reads a parquet file whole. A damaged file is an error naming it: polars' own panics on some

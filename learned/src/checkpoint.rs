@@ -9,7 +9,6 @@
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 use tch::{nn, Device};
 
 pub use crate::data::{data_description, training_data, TrainScenes, TrainingData};
@@ -80,8 +79,7 @@ pub fn paths(dir: &Path, planner: &str, profile: &str, seed: u64) -> (PathBuf, P
 }
 
 fn sha256_file(path: &Path) -> Result<String, TrainError> {
-    let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, e))?;
-    Ok(Sha256::digest(&bytes).iter().map(|b| format!("{b:02x}")).collect())
+    scenarios::digest::file_sha256_hex(path).map_err(|e| TrainError::io(path, e))
 }
 
 /// Removes a file when dropped (nothing once it has been renamed away).

@@ -7,7 +7,6 @@
 //!   long training on all training scenes, for a GPU.
 
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 
 use crate::model::BackboneConfig;
 use crate::samples::Perturbation;
@@ -513,8 +512,7 @@ impl Profile {
             v["rl"] = serde_json::to_value(&self.rl).expect("RL settings serialise");
             v["rl_code"] = crate::rl::RL_CODE_VERSION.into();
         }
-        let digest = Sha256::digest(v.to_string().as_bytes());
-        digest.iter().take(8).map(|b| format!("{b:02x}")).collect()
+        scenarios::digest::sha256_hex(v.to_string().as_bytes())[..16].to_string()
     }
 
     /// How this profile differs from the paper's setup, in words (printed into manifests).

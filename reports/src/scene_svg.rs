@@ -3,7 +3,7 @@
 
 use std::fmt::Write;
 
-use scenarios::{AgentKind, LightState, OrientedBox, Point, Scene};
+use scenarios::{AgentKind, LightState, Point, Scene};
 
 /// What to draw.
 #[derive(Clone, Debug)]
@@ -127,19 +127,14 @@ pub fn scene_svg(scene: &Scene, opts: &SvgOptions) -> String {
         let trail: Vec<Point> = opts.sim_ego.iter().take(opts.frame + 1).map(|(p, _)| *p).collect();
         let _ =
             writeln!(s, r##"<polyline points="{}" fill="none" stroke="#ff7043" stroke-width="2.5"/>"##, poly(&trail));
-        let sim = OrientedBox { center: p, yaw, length: scene.ego_extent.length_m, width: scene.ego_extent.width_m };
+        let sim = scene.ego_extent.at(p, yaw);
         let _ = writeln!(
             s,
             r##"<polygon class="sim-ego" points="{}" fill="#ff7043" stroke="#000" stroke-width="1.2"/>"##,
             poly(&sim.corners())
         );
     }
-    let ego = OrientedBox {
-        center: frame.ego.position,
-        yaw: frame.ego.yaw_rad,
-        length: scene.ego_extent.length_m,
-        width: scene.ego_extent.width_m,
-    };
+    let ego = scene.ego_extent.at(frame.ego.position, frame.ego.yaw_rad);
     let _ = writeln!(
         s,
         r##"<polygon points="{}" fill="#ffd400" stroke="#000" stroke-width="1.2"/>"##,

@@ -98,18 +98,15 @@ impl AgentColumns {
         }
     }
 
-    /// Writes `rows` over the rows of frame `t`: the same tracks in the same order, moved (the
-    /// frames of a closed loop whose agents react, `harness::agents`). Panics on another row
-    /// count or another track in a row, which would leave the columns describing other frames.
-    pub fn set_frame(&mut self, t: usize, rows: &[AgentState]) {
-        let r = self.starts[t]..self.starts[t + 1];
-        assert_eq!(r.len(), rows.len(), "frame {t}: {} rows written over {}", rows.len(), r.len());
-        for (i, a) in r.zip(rows) {
-            assert_eq!(self.track_ids[self.track[i] as usize], a.track_id, "frame {t}: row of another track");
-            self.x[i] = a.centroid.x;
-            self.y[i] = a.centroid.y;
-            self.half_sides[i] = half_sides(a);
-        }
+    /// Writes `a` over row `r` of frame `t`: the same track, moved (one agent of a closed loop
+    /// that left its log). Panics on a row of another track.
+    pub fn set_row(&mut self, t: usize, r: usize, a: &AgentState) {
+        let i = self.starts[t] + r;
+        assert!(i < self.starts[t + 1], "frame {t} has no row {r}");
+        assert_eq!(self.track_ids[self.track[i] as usize], a.track_id, "frame {t}: row of another track");
+        self.x[i] = a.centroid.x;
+        self.y[i] = a.centroid.y;
+        self.half_sides[i] = half_sides(a);
     }
 
     /// Distinct tracks in the scene.

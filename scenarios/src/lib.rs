@@ -22,6 +22,7 @@
 pub mod atomic;
 pub mod av2;
 pub mod columns;
+pub mod digest;
 pub mod generated;
 pub mod geometry;
 pub mod lyft;

@@ -21,6 +21,11 @@ pub struct Extent {
 }
 
 impl Extent {
+    /// A box of this size centred at `center` heading `yaw_rad`: an ego's or agent's footprint.
+    pub fn at(self, center: Point, yaw_rad: f64) -> OrientedBox {
+        OrientedBox { center, yaw: yaw_rad, length: self.length_m, width: self.width_m }
+    }
+
     /// The ego footprint l5kit uses for its closed-loop metrics (4.87 m × 1.85 m).
     pub const L5KIT_EGO: Extent = Extent { length_m: 4.87, width_m: 1.85 };
 }
@@ -74,12 +79,7 @@ pub struct AgentState {
 impl AgentState {
     /// The agent's footprint.
     pub fn footprint(&self) -> OrientedBox {
-        OrientedBox {
-            center: self.centroid,
-            yaw: self.yaw_rad,
-            length: self.extent.length_m,
-            width: self.extent.width_m,
-        }
+        self.extent.at(self.centroid, self.yaw_rad)
     }
     /// Speed, m/s.
     pub fn speed_mps(&self) -> f64 {
@@ -315,12 +315,7 @@ impl Scene {
     /// The ego's footprint at frame `i`.
     pub fn ego_footprint(&self, i: usize) -> OrientedBox {
         let e = &self.frames[i].ego;
-        OrientedBox {
-            center: e.position,
-            yaw: e.yaw_rad,
-            length: self.ego_extent.length_m,
-            width: self.ego_extent.width_m,
-        }
+        self.ego_extent.at(e.position, e.yaw_rad)
     }
 
     /// The logged ego path (positions of every frame).

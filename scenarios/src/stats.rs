@@ -270,7 +270,7 @@ pub fn fold_hashes(hashes: &[[u8; 32]]) -> String {
     for x in hashes {
         h.update(x);
     }
-    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+    crate::digest::hex(&h.finalize())
 }
 
 /// The set hash of `scenes` (equal to `set_hash` of [`set_stats`] on the same scenes).

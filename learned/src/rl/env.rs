@@ -11,7 +11,7 @@ use harness::collision::first_collision_in;
 use harness::kinematics::{unicycle_step, Action, EgoPose, KinematicLimits};
 use scenarios::geometry::wrap_angle;
 use scenarios::rng::Rng;
-use scenarios::{OrientedBox, Scene};
+use scenarios::Scene;
 
 use crate::observation::{ObsInput, WorldPose};
 
@@ -49,12 +49,7 @@ pub fn reward_with(scene: &Scene, agents: Option<&SimulatedAgents>, frame: usize
     let log = &scene.frames[frame].ego;
     let distance_m = ego.position.distance(log.position);
     let yaw_error_rad = wrap_angle(ego.yaw_rad - log.yaw_rad).abs();
-    let footprint = OrientedBox {
-        center: ego.position,
-        yaw: ego.yaw_rad,
-        length: scene.ego_extent.length_m,
-        width: scene.ego_extent.width_m,
-    };
+    let footprint = scene.ego_extent.at(ego.position, ego.yaw_rad);
     let collided = match agents {
         Some(a) => first_collision_in(&footprint, a.frame(frame), a.frame_columns(frame)),
         None => first_collision_in(&footprint, &scene.frames[frame].agents, scene.frame_columns(frame)),
