@@ -92,6 +92,28 @@ pub struct RunSpec<'a> {
     pub checkpoints: Value,
 }
 
+impl<'a> RunSpec<'a> {
+    /// A run of `planners` at `seeds` over `scenes` (the set called `set_name`, its content hash
+    /// computed here) into `dir`: the default simulator and scene block, the whole work, no
+    /// checkpoints and no command line. What tests and outside crates start from, changing the
+    /// fields they need.
+    pub fn new(dir: &'a Path, set_name: &str, scenes: &'a [Scene], planners: &'a [String], seeds: &'a [u64]) -> Self {
+        RunSpec {
+            dir,
+            set_name: set_name.into(),
+            set_hash: scenarios::stats::set_hash(scenes),
+            scenes,
+            planners,
+            seeds,
+            config: SimConfig::default(),
+            command: Vec::new(),
+            scene_block: crate::shard::DEFAULT_SCENE_BLOCK,
+            shard: None,
+            checkpoints: Value::Null,
+        }
+    }
+}
+
 /// The lock file of a run directory.
 pub const LOCK_FILE: &str = ".bench.lock";
 

@@ -6,7 +6,7 @@ use harness::experiment::{run, RunSpec, UnitStatus};
 use harness::kinematics::{Action, LocalPose};
 use harness::results::{block_files, read_scenes, rows_of, unit_files, write_block, write_unit};
 use harness::runner::{simulate, SimConfig};
-use harness::shard::{Block, DEFAULT_SCENE_BLOCK};
+use harness::shard::Block;
 use harness::{EgoView, Plan, Planner, PlannerError, SceneInfo};
 use scenarios::generated::{generate, Split};
 use scenarios::Scene;
@@ -133,19 +133,7 @@ fn unit_files_round_trip_and_runs_resume() {
             plan: |_| Plan::Action(Action { yaw_rate_radps: 0.02, accel_mps2: 0.0 }),
         }))
     };
-    let spec = RunSpec {
-        dir: dir.path(),
-        set_name: "test".into(),
-        set_hash: "h".into(),
-        scenes: &s,
-        planners: &names,
-        seeds: &[6, 7],
-        config: SimConfig::default(),
-        command: vec![],
-        scene_block: DEFAULT_SCENE_BLOCK,
-        shard: None,
-        checkpoints: serde_json::Value::Null,
-    };
+    let spec = RunSpec::new(dir.path(), "test", &s, &names, &[6, 7]);
     // A finished work unit found in the directory is resumed, not run again.
     let seed7 = RunSpec {
         seeds: &[7],

@@ -17,17 +17,8 @@ fn main() -> Result<()> {
         .collect();
     let scenes = SceneSet::generated(Split::Heldout, Some(count)).load_all()?;
     let spec = harness::experiment::RunSpec {
-        dir: std::path::Path::new(&out),
-        set_name: "heldout".into(),
-        set_hash: scenarios::stats::set_hash(&scenes),
-        scenes: &scenes,
-        planners: &names,
-        seeds: &[0],
-        config: harness::runner::SimConfig::default(),
         command: args.clone(),
-        scene_block: harness::shard::DEFAULT_SCENE_BLOCK,
-        shard: None,
-        checkpoints: serde_json::Value::Null,
+        ..harness::experiment::RunSpec::new(std::path::Path::new(&out), "heldout", &scenes, &names, &[0])
     };
     harness::experiment::run(&spec, &rust_planner_example::registry, |_, _, _| {}, |_| {})?;
     for path in reports::report(spec.dir)? {

@@ -3,7 +3,6 @@
 use std::path::Path;
 
 use harness::experiment::{run, PlannerFactory, RunSpec};
-use harness::runner::SimConfig;
 use scenarios::generated::Split;
 use scenarios::SceneSet;
 use serde_json::Value;
@@ -19,19 +18,7 @@ pub fn run_baselines(dir: &Path, scenes: usize, seeds: &[u64]) -> Value {
 /// returns its `summary.json`.
 pub fn run_heldout(dir: &Path, scenes: usize, seeds: &[u64], names: &[String], make: PlannerFactory<'_>) -> Value {
     let scenes = SceneSet::generated(Split::Heldout, Some(scenes)).load_all().unwrap();
-    let spec = RunSpec {
-        dir,
-        set_name: "heldout".into(),
-        set_hash: scenarios::stats::set_hash(&scenes),
-        scenes: &scenes,
-        planners: names,
-        seeds,
-        config: SimConfig::default(),
-        command: vec!["test".into()],
-        scene_block: harness::shard::DEFAULT_SCENE_BLOCK,
-        shard: None,
-        checkpoints: serde_json::Value::Null,
-    };
+    let spec = RunSpec { command: vec!["test".into()], ..RunSpec::new(dir, "heldout", &scenes, names, seeds) };
     run(&spec, make, |_, _, _| {}, |_| {}).unwrap().expect("every unit ran")
 }
 
