@@ -157,6 +157,7 @@ pub fn replay(
             frame,
             half_view_m: 40.0,
             sim_ego: sim.position.iter().copied().zip(sim.yaw_rad.iter().copied()).collect(),
+            sim_agents: sim.agents.as_ref().and_then(|a| a.get(frame).cloned()),
             ..Default::default()
         };
         let path = stills.join(format!("{}.svg", u.name()));

@@ -3,7 +3,7 @@
 
 use std::fmt::Write;
 
-use scenarios::{AgentKind, LightState, Point, Scene};
+use scenarios::{AgentKind, AgentState, LightState, Point, Scene};
 
 /// What to draw.
 #[derive(Clone, Debug)]
@@ -17,11 +17,14 @@ pub struct SvgOptions {
     /// Simulated ego poses (position, heading) from frame 0, for a replayed unit: its trail up to
     /// `frame` and its box there are drawn in orange, and the view centres on it.
     pub sim_ego: Vec<(Point, f64)>,
+    /// The agents of `frame` as a closed loop with reactive agents simulated them, drawn in
+    /// place of the logged ones (which are then outlined faintly); `None` draws the log's.
+    pub sim_agents: Option<Vec<AgentState>>,
 }
 
 impl Default for SvgOptions {
     fn default() -> Self {
-        SvgOptions { frame: 0, half_view_m: 80.0, size_px: 900, sim_ego: Vec::new() }
+        SvgOptions { frame: 0, half_view_m: 80.0, size_px: 900, sim_ego: Vec::new(), sim_agents: None }
     }
 }
 
@@ -115,7 +118,16 @@ pub fn scene_svg(scene: &Scene, opts: &SvgOptions) -> String {
         r##"<polyline points="{}" fill="none" stroke="#111" stroke-width="2" stroke-opacity="0.6"/>"##,
         poly(&path)
     );
-    for a in &frame.agents {
+    if opts.sim_agents.is_some() {
+        for a in &frame.agents {
+            let _ = writeln!(
+                s,
+                r##"<polygon class="logged-agent" points="{}" fill="none" stroke="#888" stroke-width="0.5" stroke-dasharray="2,2"/>"##,
+                poly(&a.footprint().corners())
+            );
+        }
+    }
+    for a in opts.sim_agents.as_ref().unwrap_or(&frame.agents) {
         let _ = writeln!(
             s,
             r##"<polygon class="agent" points="{}" fill="{}" stroke="#222" stroke-width="0.5"/>"##,
@@ -190,5 +202,18 @@ mod tests {
             scene.frames.iter().map(|f| (f.ego.position + Point::new(3.0, 0.0), 0.0)).collect();
         let svg = scene_svg(&scene, &SvgOptions { frame: 10, sim_ego: sim, ..Default::default() });
         assert_eq!(svg.matches(r#"class="sim-ego""#).count(), 1);
+        // Simulated agents are drawn where the run had them, the logged ones outlined beside them.
+        let mut moved = scene.frames[10].agents.clone();
+        moved[0].centroid = moved[0].centroid + Point::new(-7.0, 0.0);
+        let opts = SvgOptions { frame: 10, sim_agents: Some(moved.clone()), ..Default::default() };
+        let svg = scene_svg(&scene, &opts);
+        assert_eq!(svg.matches(r#"class="agent""#).count(), agents);
+        assert_eq!(svg.matches(r#"class="logged-agent""#).count(), agents);
+        let agent_lines =
+            |svg: &str| svg.lines().filter(|l| l.contains(r#"class="agent""#)).map(str::to_string).collect::<Vec<_>>();
+        let logged = agent_lines(&scene_svg(&scene, &SvgOptions { frame: 10, ..Default::default() }));
+        let simulated = agent_lines(&svg);
+        let differing = logged.iter().zip(&simulated).filter(|(a, b)| a != b).count();
+        assert_eq!(differing, 1, "only the moved agent is drawn elsewhere");
     }
 }
