@@ -250,6 +250,45 @@ fn a_killed_run_resumes_to_the_same_results() {
 }
 
 #[test]
+fn reactive_agents_through_the_cli_run_score_report_and_refuse_a_mixed_directory() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("reactive");
+    let out_s = out.to_str().unwrap();
+    let common = ["run", "--planners", "log-replay,idm", "--seeds", "1", "--count", "3", "--out", out_s];
+    ok(&[&common[..], &["--agents", "reactive"]].concat(), dir.path());
+    let manifest: Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["simulator"]["agents"], "reactive");
+    let summary: Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    for key in ["cl_at_fault_fail", "cl_at_fault_frames", "off_road_fail", "ttc_fail"] {
+        assert!(summary["planners"]["idm"][key]["mean"].is_number(), "{key} in summary.json");
+    }
+    assert_eq!(summary["planners"]["log-replay"]["cl_fail"]["mean"], 0.0, "log replay among reactive agents");
+    let tables = std::fs::read_to_string(out.join("tables.md")).unwrap();
+    assert!(tables.contains("CL_at_fault(≥1)") && tables.contains("off-road") && tables.contains("TTC(<0.95 s)"));
+    // The same directory with log-replayed agents is another run: refused, naming the simulator.
+    let mixed = bench(&[&common[..], &["--agents", "log"]].concat(), dir.path());
+    assert!(!mixed.status.success());
+    assert!(String::from_utf8_lossy(&mixed.stderr).contains("simulator"), "{}", String::from_utf8_lossy(&mixed.stderr));
+    // A trajectory scored against reactive agents: the logged ego's own path collides with nothing.
+    let scene = scenarios::generated::generate(scenarios::generated::Split::Heldout, 1).unwrap();
+    let f = dir.path().join("log.json");
+    let xs: Vec<f64> = scene.frames.iter().map(|fr| fr.ego.position.x).collect();
+    let ys: Vec<f64> = scene.frames.iter().map(|fr| fr.ego.position.y).collect();
+    let yaws: Vec<f64> = scene.frames.iter().map(|fr| fr.ego.yaw_rad).collect();
+    std::fs::write(&f, serde_json::json!({"x": xs, "y": ys, "yaw": yaws}).to_string()).unwrap();
+    let scored: Value = serde_json::from_str(&ok(
+        &["score", "--scene", "1", "--trajectory", f.to_str().unwrap(), "--agents", "reactive", "--json"],
+        dir.path(),
+    ))
+    .unwrap();
+    let frames = scored["frames"].as_array().unwrap();
+    assert!(frames
+        .iter()
+        .all(|fr| fr["collision"] == "none" && fr["collision_class"].is_null() && fr["at_fault"] == false));
+    assert_eq!(scored["summary"]["failure"], 0);
+}
+
+#[test]
 fn score_a_given_trajectory() {
     let dir = tempfile::tempdir().unwrap();
     let scene = scenarios::generated::generate(scenarios::generated::Split::Heldout, 3).unwrap();
