@@ -16,7 +16,7 @@
 //! poses alone: the metrics and the playback of a run need nothing stored beyond the ego.
 
 use scenarios::columns::{AgentColumns, FrameColumns};
-use scenarios::geometry::Point;
+use scenarios::geometry::{bounding_box, Point};
 use scenarios::{AgentKind, AgentState, Extent, OrientedBox, Scene};
 use serde::{Deserialize, Serialize};
 
@@ -153,6 +153,18 @@ impl Track {
         self.first + self.points.len() - 1
     }
 
+    /// Whether the log has the track (or a gap of it) at frame `t`.
+    fn spans(&self, t: usize) -> bool {
+        (self.first..=self.last()).contains(&t)
+    }
+
+    /// Puts the agent on its log at frame `t`, at the log's speed onward.
+    fn start_at(&mut self, t: usize, dt: f64) {
+        self.s_m = self.log_arc(t);
+        self.v_mps = self.log_speed(t, dt);
+        self.on_log = true;
+    }
+
     /// Arc length of the log at frame `t` (clamped to the track's frames).
     fn log_arc(&self, t: usize) -> f64 {
         self.arc[t.saturating_sub(self.first).min(self.arc.len() - 1)]
@@ -170,9 +182,8 @@ impl Track {
         if n < 2 {
             return 0;
         }
-        let k = self.arc.partition_point(|a| *a <= s).saturating_sub(1).min(n - 2);
+        let mut k = self.arc.partition_point(|a| *a <= s).saturating_sub(1).min(n - 2);
         // Skip forward over standstill segments to the one that moves on from here.
-        let mut k = k;
         while k + 2 < n && self.arc[k + 1] - self.arc[k] <= 0.0 {
             k += 1;
         }
@@ -262,7 +273,7 @@ fn coarse_path(points: &[Point], arc: &[f64]) -> Vec<Coarse> {
         if chord >= COARSE_SEGMENT_M || (last && chord > 1e-6) {
             let dir = (points[k] - points[from]) * (1.0 / chord);
             let (a, b) = (points[from], points[k]);
-            let bounds = [a.x.min(b.x), a.y.min(b.y), a.x.max(b.x), a.y.max(b.y)];
+            let bounds = bounding_box([a, b].into_iter());
             out.push(Coarse { start: a, dir, chord, arc0: arc[from], arc1: arc[k], bounds });
             from = k;
         }
@@ -312,18 +323,7 @@ pub struct SimulatedAgents {
 impl SimulatedAgents {
     /// The agents of `scene` at its first frame, as logged, ready to be stepped with `idm`.
     pub fn new(scene: &Scene, idm: ReactiveIdm) -> Self {
-        let frames: Vec<Vec<AgentState>> = scene.frames.iter().map(|f| f.agents.clone()).collect();
-        let columns = scene.agent_columns().clone();
-        SimulatedAgents {
-            tracks: reactive_tracks(scene),
-            frames,
-            columns,
-            now: 0,
-            dt: scene.dt_s,
-            idm,
-            off_log: Vec::new(),
-            moved: Vec::new(),
-        }
+        SimulatedAgents::starting_at(scene, 0, idm)
     }
 
     /// The agents of `scene` for a whole simulated ego trajectory (`ego[t]` at frame t): what the
@@ -340,17 +340,21 @@ impl SimulatedAgents {
     /// The agents of `scene` up to frame `frame` as logged, ready to be stepped from there with
     /// `idm` (an RL episode that starts mid-scene): every reactive agent is on its log.
     pub fn starting_at(scene: &Scene, frame: usize, idm: ReactiveIdm) -> Self {
-        let mut agents = SimulatedAgents::new(scene, idm);
         let frame = frame.min(scene.frames.len().saturating_sub(1));
-        for track in &mut agents.tracks {
-            if (track.first..=track.last()).contains(&frame) {
-                track.s_m = track.log_arc(frame);
-                track.v_mps = track.log_speed(frame, agents.dt);
-                track.on_log = true;
-            }
+        let mut tracks = reactive_tracks(scene);
+        for track in tracks.iter_mut().filter(|t| t.spans(frame)) {
+            track.start_at(frame, scene.dt_s);
         }
-        agents.now = frame;
-        agents
+        SimulatedAgents {
+            tracks,
+            frames: scene.frames.iter().map(|f| f.agents.clone()).collect(),
+            columns: scene.agent_columns().clone(),
+            now: frame,
+            dt: scene.dt_s,
+            idm,
+            off_log: Vec::new(),
+            moved: Vec::new(),
+        }
     }
 
     /// The last simulated frame.
@@ -384,10 +388,7 @@ impl SimulatedAgents {
         if t + 1 >= self.frames.len() {
             return;
         }
-        let speed_mps = match previous {
-            Some(p) => ego.position.distance(p.position) / self.dt,
-            None => scene.frames[t].ego.speed_mps,
-        };
+        let speed_mps = step_speed(ego.position, previous.map(|p| p.position), self.dt, scene.frames[t].ego.speed_mps);
         let ego_extent = scene.ego_extent;
         let ego_box = ego_extent.at(ego.position, ego.yaw_rad);
         let (current, next) = self.frames.split_at_mut(t + 1);
@@ -400,7 +401,7 @@ impl SimulatedAgents {
         let mut off_log = std::mem::take(&mut self.off_log);
         off_log.clear();
         for track in &self.tracks {
-            if (track.first..=track.last()).contains(&t) && !track.on_log {
+            if track.spans(t) && !track.on_log {
                 if let Some(r) = track.rows[t - track.first] {
                     off_log.push(r);
                 }
@@ -413,25 +414,20 @@ impl SimulatedAgents {
             logged: &scene.frames[t].agents,
             off_log_rows: &off_log,
             ego: &ego_box,
-            // Its speed measured as the simulated ego's is (from the last two positions).
+            // Its speed measured as the simulated ego's is.
             logged_ego: (scene.ego_footprint(t), {
                 let e = &scene.frames[t].ego;
-                let speed = match t {
-                    0 => e.speed_mps,
-                    _ => e.position.distance(scene.frames[t - 1].ego.position) / self.dt,
-                };
-                Point::from_heading(e.yaw_rad) * speed
+                let before = t.checked_sub(1).map(|k| scene.frames[k].ego.position);
+                Point::from_heading(e.yaw_rad) * step_speed(e.position, before, self.dt, e.speed_mps)
             }),
             ego_speed_mps: speed_mps,
         };
         for track in &mut self.tracks {
-            if t + 1 < track.first || t + 1 > track.last() {
+            if !track.spans(t + 1) {
                 continue;
             }
             if t + 1 == track.first {
-                track.s_m = track.arc[0];
-                track.v_mps = track.log_speed(t + 1, dt);
-                track.on_log = true;
+                track.start_at(t + 1, dt);
             } else {
                 advance(track, t, dt, &idm, &around);
             }
@@ -454,6 +450,12 @@ impl SimulatedAgents {
         self.moved = moved;
         self.now = t + 1;
     }
+}
+
+/// The ego's speed at a frame as the agents measure it: from its position a frame `before`
+/// (`dt` s earlier) where there is one, else `fallback` (the logged speed of the frame).
+fn step_speed(now: Point, before: Option<Point>, dt: f64, fallback: f64) -> f64 {
+    before.map_or(fallback, |b| now.distance(b) / dt)
 }
 
 /// What a reactive track looks at in frame t.
@@ -672,6 +674,7 @@ fn reactive_tracks(scene: &Scene) -> Vec<Track> {
             points,
             yaws,
             arc,
+            // Set by `start_at` when the track's first frame is reached.
             s_m: 0.0,
             v_mps: 0.0,
             on_log: true,

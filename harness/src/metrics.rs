@@ -266,7 +266,7 @@ pub fn within_one_lane(map: &scenarios::Map, ego: &OrientedBox) -> bool {
 }
 
 /// Whether a corner of `ego` is off the drivable area of `map` by more than nuPlan's tolerance
-/// ([`scenarios::Map::on_drivable_area`]).
+/// ([`scenarios::Map::all_on_drivable_area`]).
 /// A map without lanes (a log without its map) has no drivable area to leave: never off-road.
 pub fn off_road(map: &scenarios::Map, ego: &OrientedBox) -> bool {
     !map.lanes().is_empty() && !map.all_on_drivable_area(&ego.corners(), DRIVABLE_TOLERANCE_M)
@@ -429,15 +429,17 @@ fn solve(a: &mut [f64], b: &mut [f64], m: usize) -> Vec<f64> {
     x
 }
 
-/// nuPlan's `ego_is_comfortable` over a trajectory of `speeds` and unwrapped `headings` (per
-/// frame, `dt` apart): every filtered signal within its bound.
-fn comfortable_filtered(speeds: &[f64], headings: &[f64], dt: f64) -> bool {
+/// nuPlan's `ego_is_comfortable` over a trajectory of `speeds`, the accelerations between them
+/// (`accels`, one per frame as `score` has them) and unwrapped `headings` (per frame, `dt`
+/// apart): every filtered signal within its bound.
+fn comfortable_filtered(speeds: &[f64], accels: &[f64], headings: &[f64], dt: f64) -> bool {
     let n = speeds.len();
     if n < 3 {
         return true;
     }
-    let raw_accel: Vec<f64> = (0..n).map(|t| if t + 1 < n { (speeds[t + 1] - speeds[t]) / dt } else { 0.0 }).collect();
-    let raw_accel = &raw_accel[..n - 1];
+    // The raw accelerations between consecutive speeds (the last is 0: `speeds` repeats its
+    // last value).
+    let raw_accel = &accels[..n - 1];
     let yaw_rate = savitzky_golay(headings, 15, 2, 1, dt);
     let yaw_accel = savitzky_golay(headings, 15, 3, 2, dt);
     let raw_lat: Vec<f64> = (0..n - 1).map(|t| speeds[t] * yaw_rate[t]).collect();
@@ -520,7 +522,7 @@ pub fn score_with(log: &Scene, agents: Option<&SimulatedAgents>, sim: &[EgoPose]
         };
         headings.push(h);
     }
-    let comfortable = comfortable_filtered(&v[..n], &headings, dt);
+    let comfortable = comfortable_filtered(&v[..n], &acc, &headings, dt);
     let delta: Vec<f64> = (0..n.saturating_sub(1)).map(|t| v[t] - v_log[t]).collect();
     let log_progress = path.length();
     let progress =

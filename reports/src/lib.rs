@@ -135,11 +135,12 @@ pub fn replay(
 ) -> Result<(Vec<replay::WorstUnit>, Vec<PathBuf>), ReportError> {
     let units = replay::worst_units(dir, k)?;
     let scenes = replay::scenes_of(dir, &units)?;
+    let mode = replay::run_agent_mode(dir)?;
     let frames = units
         .iter()
         .map(|u| {
             let mut sim = replay::sim_frames(dir, &u.planner, u.seed, u.scene_index)?;
-            replay::with_simulated_agents(dir, &scenes[&u.scene_index], &mut sim)?;
+            replay::with_simulated_agents(mode, &scenes[&u.scene_index], &mut sim);
             Ok(sim)
         })
         .collect::<Result<Vec<_>, ReportError>>()?;

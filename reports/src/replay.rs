@@ -104,16 +104,21 @@ impl SimFrames {
     }
 }
 
-/// Fills `sim.agents` where the run in `dir` had reactive agents: they are a function of the
-/// scene and the simulated ego's positions ([`harness::agents::SimulatedAgents::replay`]), so the
-/// playback shows them where the run simulated them.
-pub fn with_simulated_agents(dir: &Path, scene: &Scene, sim: &mut SimFrames) -> Result<(), ReportError> {
+/// The other agents of the run in `dir` (its manifest's `simulator.agents`; a run written before
+/// it was recorded replayed the log).
+pub fn run_agent_mode(dir: &Path) -> Result<AgentMode, ReportError> {
     let manifest = harness::experiment::read_manifest(dir).map_err(|e| ReportError::Run(e.to_string()))?;
-    if manifest["simulator"]["agents"].as_str() == Some(AgentMode::Reactive.name()) {
+    Ok(manifest["simulator"]["agents"].as_str().and_then(AgentMode::parse).unwrap_or_default())
+}
+
+/// Fills `sim.agents` where the run's agents reacted (`mode`): they are a function of the scene
+/// and the simulated ego's positions ([`harness::agents::SimulatedAgents::replay`]), so the
+/// playback shows them where the run simulated them.
+pub fn with_simulated_agents(mode: AgentMode, scene: &Scene, sim: &mut SimFrames) {
+    if mode == AgentMode::Reactive {
         let agents = SimulatedAgents::replay(scene, &sim.poses(), ReactiveIdm::DEFAULT);
         sim.agents = Some((0..=agents.now()).map(|t| agents.frame(t).to_vec()).collect());
     }
-    Ok(())
 }
 
 fn invalid(path: &Path) -> impl Fn(PolarsError) -> ReportError + '_ {

@@ -207,9 +207,12 @@ impl Map {
         }
     }
 
-    /// Whether every point of `points` (the corners of a box, say) lies on the drivable area
-    /// ([`Map::on_drivable_area`]): the same answer for each point, with the lanes near them
-    /// gathered once and the lane that held the previous point tried first.
+    /// Whether every point of `points` (the corners of a box, say) lies on the drivable area,
+    /// taken as the union of the lanes' surfaces (junction lanes included), or within
+    /// `tolerance_m` of it: nuPlan's drivable-area test of the corners of the ego box, with the
+    /// lanes standing for the road surface every source has. The lanes near the points are
+    /// gathered once (a lane's surface reaches at most a few metres beyond its centerline's box),
+    /// and the lane that held the previous point is tried first.
     pub fn all_on_drivable_area(&self, points: &[Point], tolerance_m: f64) -> bool {
         let Some(first) = points.first() else { return true };
         let spread = points.iter().map(|p| p.distance(*first)).fold(0.0, f64::max);
@@ -226,16 +229,6 @@ impl Map {
             }
             near.iter().any(|&id| self.lane_gap(id, p) <= tolerance_m)
         })
-    }
-
-    /// Whether `p` lies on the drivable area, taken as the union of the lanes' surfaces (junction
-    /// lanes included), or within `tolerance_m` of it: nuPlan's drivable-area test of a corner of
-    /// the ego box, with the lanes standing for the road surface every source has.
-    pub fn on_drivable_area(&self, p: Point, tolerance_m: f64) -> bool {
-        // A lane's surface reaches at most a few metres beyond its centerline's box.
-        let mut near: Vec<LaneId> = Vec::new();
-        self.lane_index.for_each_within(p, 8.0 + tolerance_m, |i, _| near.push(LaneId(i)));
-        near.iter().any(|&id| self.inside_lane(id, p)) || near.iter().any(|&id| self.lane_gap(id, p) <= tolerance_m)
     }
 
     /// Map identifier.
