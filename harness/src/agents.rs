@@ -15,7 +15,7 @@
 //! the ego's), so [`SimulatedAgents::replay`] rebuilds them from a scene and the simulated ego
 //! poses alone: the metrics and the playback of a run need nothing stored beyond the ego.
 
-use scenarios::columns::{AgentColumns, FrameColumns};
+use scenarios::columns::FrameColumns;
 use scenarios::geometry::{bounding_box, Point};
 use scenarios::{AgentKind, AgentState, Extent, OrientedBox, Scene};
 use serde::{Deserialize, Serialize};
@@ -305,10 +305,16 @@ impl Window {
 
 /// The agents of every frame of one scene's closed loop: frames up to the last simulated one are
 /// simulated, the others are still the log's (and never shown).
+///
+/// Only the frames where some row left its log are stored (their rows and centroid columns);
+/// every other frame is the scene's own, borrowed: a closed loop over a whole set holds one
+/// world per scene at once, and most frames of most scenes are the log.
 #[derive(Clone, Debug)]
-pub struct SimulatedAgents {
-    frames: Vec<Vec<AgentState>>,
-    columns: AgentColumns,
+pub struct SimulatedAgents<'s> {
+    scene: &'s Scene,
+    /// Per frame, the simulated rows where they differ from the log; `None` where every row is
+    /// the logged one.
+    changed: Vec<Option<Box<ChangedFrame>>>,
     tracks: Vec<Track>,
     /// The last simulated frame.
     now: usize,
@@ -316,45 +322,58 @@ pub struct SimulatedAgents {
     idm: ReactiveIdm,
     /// Scratch: the rows of the current frame that are off their log.
     off_log: Vec<u32>,
-    /// Scratch: the rows of the next frame that left their log.
-    moved: Vec<u32>,
+    /// Scratch: the rows of the next frame that left their log, with their new state.
+    moved: Vec<(u32, Point, f64, f64)>,
 }
 
-impl SimulatedAgents {
+/// A simulated frame with rows off their log: all its rows, and their centroids as columns.
+#[derive(Clone, Debug)]
+struct ChangedFrame {
+    rows: Vec<AgentState>,
+    x: Vec<f64>,
+    y: Vec<f64>,
+}
+
+impl<'s> SimulatedAgents<'s> {
     /// The agents of `scene` at its first frame, as logged, ready to be stepped with `idm`.
-    pub fn new(scene: &Scene, idm: ReactiveIdm) -> Self {
+    pub fn new(scene: &'s Scene, idm: ReactiveIdm) -> Self {
         SimulatedAgents::starting_at(scene, 0, idm)
     }
 
     /// The agents of `scene` for a whole simulated ego trajectory (`ego[t]` at frame t): what the
     /// closed loop that produced it had, rebuilt (for metrics and playback).
-    pub fn replay(scene: &Scene, ego: &[EgoPose], idm: ReactiveIdm) -> Self {
+    pub fn replay(scene: &'s Scene, ego: &[EgoPose], idm: ReactiveIdm) -> Self {
         let mut agents = SimulatedAgents::new(scene, idm);
         let n = ego.len().min(scene.frames.len());
         for t in 0..n.saturating_sub(1) {
-            agents.step(scene, &ego[t], t.checked_sub(1).map(|k| &ego[k]));
+            agents.step(&ego[t], t.checked_sub(1).map(|k| &ego[k]));
         }
         agents
     }
 
     /// The agents of `scene` up to frame `frame` as logged, ready to be stepped from there with
     /// `idm` (an RL episode that starts mid-scene): every reactive agent is on its log.
-    pub fn starting_at(scene: &Scene, frame: usize, idm: ReactiveIdm) -> Self {
+    pub fn starting_at(scene: &'s Scene, frame: usize, idm: ReactiveIdm) -> Self {
         let frame = frame.min(scene.frames.len().saturating_sub(1));
         let mut tracks = reactive_tracks(scene);
         for track in tracks.iter_mut().filter(|t| t.spans(frame)) {
             track.start_at(frame, scene.dt_s);
         }
         SimulatedAgents {
+            scene,
             tracks,
-            frames: scene.frames.iter().map(|f| f.agents.clone()).collect(),
-            columns: scene.agent_columns().clone(),
+            changed: vec![None; scene.frames.len()],
             now: frame,
             dt: scene.dt_s,
             idm,
             off_log: Vec::new(),
             moved: Vec::new(),
         }
+    }
+
+    /// The scene these agents are simulated in.
+    pub fn scene(&self) -> &'s Scene {
+        self.scene
     }
 
     /// The last simulated frame.
@@ -370,29 +389,29 @@ impl SimulatedAgents {
     /// The agents at frame `t`, a simulated frame.
     pub fn frame(&self, t: usize) -> &[AgentState] {
         assert!(t <= self.now, "frame {t} is not simulated yet (now {})", self.now);
-        &self.frames[t]
+        rows_at(self.scene, &self.changed, t)
     }
 
     /// The agents at frame `t` in columns.
     pub fn frame_columns(&self, t: usize) -> FrameColumns<'_> {
         assert!(t <= self.now, "frame {t} is not simulated yet (now {})", self.now);
-        self.columns.frame(t)
+        columns_at(self.scene, &self.changed, t)
     }
 
     /// Simulates the next frame from the current one and the ego at the current frame (`ego`,
     /// and `previous` a frame before where there is one). The ego's speed is taken from those
     /// two positions (without one before, the logged speed of the frame), so the agents are a
     /// function of the ego's positions and headings alone, as a run's frames file stores them.
-    pub fn step(&mut self, scene: &Scene, ego: &EgoPose, previous: Option<&EgoPose>) {
+    pub fn step(&mut self, ego: &EgoPose, previous: Option<&EgoPose>) {
         let t = self.now;
-        if t + 1 >= self.frames.len() {
+        let scene = self.scene;
+        if t + 1 >= scene.frames.len() {
             return;
         }
         let speed_mps = step_speed(ego.position, previous.map(|p| p.position), self.dt, scene.frames[t].ego.speed_mps);
         let ego_extent = scene.ego_extent;
         let ego_box = ego_extent.at(ego.position, ego.yaw_rad);
-        let (current, next) = self.frames.split_at_mut(t + 1);
-        let (current, next) = (&current[t], &mut next[0]);
+        let current = rows_at(scene, &self.changed, t);
         let (dt, idm) = (self.dt, self.idm);
         // Which rows of frame t are reactive agents off their log (the others are where the log
         // has them).
@@ -410,7 +429,7 @@ impl SimulatedAgents {
         off_log.sort_unstable();
         let around = Around {
             current,
-            columns: self.columns.frame(t),
+            columns: columns_at(scene, &self.changed, t),
             logged: &scene.frames[t].agents,
             off_log_rows: &off_log,
             ego: &ego_box,
@@ -432,23 +451,50 @@ impl SimulatedAgents {
                 advance(track, t, dt, &idm, &around);
             }
             if let Some(row_index) = track.rows[t + 1 - track.first] {
-                let row = &mut next[row_index as usize];
                 if !track.on_log {
                     let (position, yaw) = track.pose_at(track.s_m);
-                    row.centroid = position;
-                    row.yaw_rad = yaw;
-                    row.velocity_mps = Point::from_heading(yaw) * track.v_mps;
-                    moved.push(row_index);
+                    moved.push((row_index, position, yaw, track.v_mps));
                 }
             }
         }
         self.off_log = off_log;
-        // The columns were the log's: only the rows that left it change.
-        for &r in &moved {
-            self.columns.set_row(t + 1, r as usize, &next[r as usize]);
-        }
+        // The frame is the log's unless a row left it: then its rows are copied and those change.
+        self.changed[t + 1] = (!moved.is_empty()).then(|| {
+            let rows = &scene.frames[t + 1].agents;
+            let mut c = ChangedFrame {
+                rows: rows.clone(),
+                x: rows.iter().map(|a| a.centroid.x).collect(),
+                y: rows.iter().map(|a| a.centroid.y).collect(),
+            };
+            for &(r, position, yaw, v_mps) in &moved {
+                let (r, row) = (r as usize, &mut c.rows[r as usize]);
+                row.centroid = position;
+                row.yaw_rad = yaw;
+                row.velocity_mps = Point::from_heading(yaw) * v_mps;
+                (c.x[r], c.y[r]) = (position.x, position.y);
+            }
+            Box::new(c)
+        });
         self.moved = moved;
         self.now = t + 1;
+    }
+}
+
+/// The rows of frame `t`: the simulated ones where they changed, else the log's.
+fn rows_at<'a>(scene: &'a Scene, changed: &'a [Option<Box<ChangedFrame>>], t: usize) -> &'a [AgentState] {
+    match &changed[t] {
+        Some(c) => &c.rows,
+        None => &scene.frames[t].agents,
+    }
+}
+
+/// The columns of frame `t`: extents and tracks never change, so only the centroids are the
+/// simulation's where rows changed.
+fn columns_at<'a>(scene: &'a Scene, changed: &'a [Option<Box<ChangedFrame>>], t: usize) -> FrameColumns<'a> {
+    let logged = scene.frame_columns(t);
+    match &changed[t] {
+        Some(c) => FrameColumns { x: &c.x, y: &c.y, ..logged },
+        None => logged,
     }
 }
 
@@ -686,7 +732,7 @@ fn reactive_tracks(scene: &Scene) -> Vec<Track> {
 /// Mean distance of the reactive agents to their logged positions over the first `frames`
 /// frames (at most those simulated), m, and the number of (frame, agent) rows it is taken over;
 /// `None` with no reactive row.
-pub fn mean_log_deviation_m(scene: &Scene, agents: &SimulatedAgents, frames: usize) -> Option<(f64, usize)> {
+pub fn mean_log_deviation_m(scene: &Scene, agents: &SimulatedAgents<'_>, frames: usize) -> Option<(f64, usize)> {
     let mut total = 0.0;
     let mut rows = 0;
     for track in &agents.tracks {
@@ -696,7 +742,7 @@ pub fn mean_log_deviation_m(scene: &Scene, agents: &SimulatedAgents, frames: usi
                 break;
             }
             if let Some(r) = cell {
-                let (sim, log) = (&agents.frames[t][*r as usize], &scene.frames[t].agents[*r as usize]);
+                let (sim, log) = (&agents.frame(t)[*r as usize], &scene.frames[t].agents[*r as usize]);
                 total += sim.centroid.distance(log.centroid);
                 rows += 1;
             }
@@ -757,7 +803,8 @@ mod tests {
 
     #[test]
     fn only_moving_vehicles_react() {
-        let agents = SimulatedAgents::new(&road(), ReactiveIdm::DEFAULT);
+        let scene = road();
+        let agents = SimulatedAgents::new(&scene, ReactiveIdm::DEFAULT);
         assert_eq!(agents.reactive_tracks(), 1, "the pedestrian and the parked car replay their log");
         assert_eq!(agents.tracks[0].track_id, 1);
     }

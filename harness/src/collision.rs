@@ -115,14 +115,34 @@ impl CollisionClass {
 /// Whether `point` lies behind the ego ([`BEHIND_RAD`]): the cosine of the angle between the
 /// ego's heading and the direction to it below cos 150°.
 pub fn is_behind(ego: &OrientedBox, point: Point) -> bool {
-    let to = point - ego.center;
-    let len2 = to.norm2();
-    if len2 == 0.0 {
-        return false;
+    Behind::of(ego).holds(point)
+}
+
+/// [`is_behind`] for many points behind one ego box: its heading and the angle's bound made once.
+#[derive(Clone, Copy, Debug)]
+pub struct Behind {
+    center: Point,
+    heading: Point,
+    cos2: f64,
+}
+
+impl Behind {
+    /// The test for `ego`.
+    pub fn of(ego: &OrientedBox) -> Self {
+        Behind { center: ego.center, heading: Point::from_heading(ego.yaw), cos2: BEHIND_RAD.cos().powi(2) }
     }
-    let along = to.dot(Point::from_heading(ego.yaw));
-    // cos(angle) < cos(150°) < 0, squared without a square root.
-    along < 0.0 && along * along > BEHIND_RAD.cos().powi(2) * len2
+
+    /// Whether `point` is behind the box ([`is_behind`]).
+    pub fn holds(&self, point: Point) -> bool {
+        let to = point - self.center;
+        let len2 = to.norm2();
+        if len2 == 0.0 {
+            return false;
+        }
+        let along = to.dot(self.heading);
+        // cos(angle) < cos(150°) < 0, squared without a square root.
+        along < 0.0 && along * along > self.cos2 * len2
+    }
 }
 
 /// Whether the ego's front edge meets the agent's box (touching counts).

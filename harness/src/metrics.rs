@@ -33,7 +33,7 @@ use scenarios::{AgentState, OrientedBox, Scene};
 use serde::{Deserialize, Serialize};
 
 use crate::agents::{mean_log_deviation_m, AgentMode, ReactiveIdm, SimulatedAgents};
-use crate::collision::{first_collision_in, is_behind, CollisionClass, CollisionType, STOPPED_MPS};
+use crate::collision::{first_collision_in, CollisionClass, CollisionType, STOPPED_MPS};
 use crate::kinematics::EgoPose;
 
 /// Share of the frames scored by D2R.
@@ -269,7 +269,13 @@ pub fn within_one_lane(map: &scenarios::Map, ego: &OrientedBox) -> bool {
 /// ([`scenarios::Map::all_on_drivable_area`]).
 /// A map without lanes (a log without its map) has no drivable area to leave: never off-road.
 pub fn off_road(map: &scenarios::Map, ego: &OrientedBox) -> bool {
-    !map.lanes().is_empty() && !map.all_on_drivable_area(&ego.corners(), DRIVABLE_TOLERANCE_M)
+    off_road_from(map, ego, &mut None)
+}
+
+/// [`off_road`] along a trajectory: `hint` carries the lane the ego was on from one frame to
+/// the next ([`scenarios::Map::all_on_drivable_area_from`]); the answer is the same.
+pub fn off_road_from(map: &scenarios::Map, ego: &OrientedBox, hint: &mut Option<scenarios::LaneId>) -> bool {
+    !map.lanes().is_empty() && !map.all_on_drivable_area_from(&ego.corners(), DRIVABLE_TOLERANCE_M, hint)
 }
 
 /// Time to collision of the ego box moving at `speed_mps` along its heading with the agents of
@@ -283,8 +289,13 @@ pub fn time_to_collision(ego: &OrientedBox, speed_mps: f64, agents: &[AgentState
     let steps = (TTC_HORIZON_S / TTC_STEP_S).round() as usize;
     let velocity = scenarios::Point::from_heading(ego.yaw) * speed_mps;
     let ego_radius = ego.bounding_radius();
+    let behind = crate::collision::Behind::of(ego);
     let mut best: Option<usize> = None;
     for a in agents {
+        // Only what is not behind the ego counts (checked first: it is the cheapest test).
+        if behind.holds(a.centroid) {
+            continue;
+        }
         let last = best.map_or(steps, |k| k - 1);
         let horizon = last as f64 * TTC_STEP_S;
         // The boxes can only meet while their bounding circles do: |d + w·τ| < R, a quadratic
@@ -310,7 +321,7 @@ pub fn time_to_collision(ego: &OrientedBox, speed_mps: f64, agents: &[AgentState
             let root = disc.sqrt();
             ((-qb - root) / (2.0 * qa), (-qb + root) / (2.0 * qa))
         };
-        if to < TTC_STEP_S * 0.5 || from > horizon || is_behind(ego, a.centroid) {
+        if to < TTC_STEP_S * 0.5 || from > horizon {
             continue;
         }
         let b = a.footprint();
@@ -320,11 +331,10 @@ pub fn time_to_collision(ego: &OrientedBox, speed_mps: f64, agents: &[AgentState
         }
         let first = ((from / TTC_STEP_S).floor().max(1.0)) as usize;
         let end = ((to / TTC_STEP_S).ceil() as usize).min(last);
+        let pair = scenarios::geometry::MovingPair::new(ego, &b);
         for k in first..=end {
             let tau = k as f64 * TTC_STEP_S;
-            let e = OrientedBox { center: ego.center + velocity * tau, ..*ego };
-            let o = OrientedBox { center: b.center + a.velocity_mps * tau, ..b };
-            if e.overlaps(&o) {
+            if pair.overlaps_at(ego.center + velocity * tau, b.center + a.velocity_mps * tau) {
                 best = Some(k);
                 break;
             }
@@ -459,7 +469,11 @@ fn comfortable_filtered(speeds: &[f64], accels: &[f64], headings: &[f64], dt: f6
 
 /// [`score`] against the agents of a closed loop whose agents react (`agents`, simulated at
 /// least as far as `sim`), or the log's where `None`.
-pub fn score_with(log: &Scene, agents: Option<&SimulatedAgents>, sim: &[EgoPose]) -> (Vec<FrameMetrics>, SceneMetrics) {
+pub fn score_with(
+    log: &Scene,
+    agents: Option<&SimulatedAgents<'_>>,
+    sim: &[EgoPose],
+) -> (Vec<FrameMetrics>, SceneMetrics) {
     let n = sim.len().min(log.frames.len());
     let dt = log.dt_s;
     let logged: Vec<scenarios::Point> = log.frames[..n].iter().map(|f| f.ego.position).collect();
@@ -475,6 +489,7 @@ pub fn score_with(log: &Scene, agents: Option<&SimulatedAgents>, sim: &[EgoPose]
     let nearest = NearestPoint::new(&logged);
     let projector = PathProjector::new(&path);
     let mut frames = Vec::with_capacity(n);
+    let mut road_hint = None;
     for t in 0..n {
         let s = simulated[t];
         let ego = log.ego_extent.at(s, sim[t].yaw_rad);
@@ -498,7 +513,7 @@ pub fn score_with(log: &Scene, agents: Option<&SimulatedAgents>, sim: &[EgoPose]
             collision_class: class.map(|c| c.0),
             at_fault: class.is_some_and(|c| c.1),
             ttc_s: time_to_collision(&ego, v[t], rows),
-            off_road: off_road(&log.map, &ego),
+            off_road: off_road_from(&log.map, &ego, &mut road_hint),
             speed_mps: v[t],
             accel_mps2: acc[t],
             jerk_mps3: jerk[t],
@@ -762,6 +777,7 @@ mod tests {
             lanes: vec![lane(0, 0.0, true), lane(1, 3.5, false)],
             crosswalks: vec![],
             stop_lines: vec![],
+            ..Default::default()
         })
     }
 
@@ -782,7 +798,13 @@ mod tests {
         assert!(within_one_lane(&map, &ego(50.0, 0.0, 0.0)));
         assert!(!within_one_lane(&map, &ego(50.0, 1.75, 0.0)));
         // A map without lanes has no drivable area to leave.
-        let empty = Map::new(MapData { id: "e".into(), lanes: vec![], crosswalks: vec![], stop_lines: vec![] });
+        let empty = Map::new(MapData {
+            id: "e".into(),
+            lanes: vec![],
+            crosswalks: vec![],
+            stop_lines: vec![],
+            ..Default::default()
+        });
         assert!(!off_road(&empty, &ego(50.0, -10.0, 0.0)));
     }
 

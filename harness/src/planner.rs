@@ -116,7 +116,7 @@ pub struct EgoView<'a> {
     frame: usize,
     history: &'a [EgoPose],
     route_shown: bool,
-    agents: Option<&'a SimulatedAgents>,
+    agents: Option<&'a SimulatedAgents<'a>>,
 }
 
 impl<'a> EgoView<'a> {
@@ -128,7 +128,7 @@ impl<'a> EgoView<'a> {
     }
     /// The same view with the agents of a closed loop whose agents react (`--agents reactive`):
     /// its agent methods then show them as simulated, not as logged.
-    pub fn with_agents(mut self, agents: Option<&'a SimulatedAgents>) -> Self {
+    pub fn with_agents(mut self, agents: Option<&'a SimulatedAgents<'a>>) -> Self {
         debug_assert!(agents.is_none_or(|a| a.now() == self.frame));
         self.agents = agents;
         self

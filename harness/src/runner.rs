@@ -162,7 +162,7 @@ pub fn simulate(
                     match apply_plan(plan, poses[k][t], log_next, &config.limits, s.dt_s) {
                         Ok(next) => {
                             if let Some(world) = &mut worlds[k] {
-                                world.step(s, &poses[k][t], t.checked_sub(1).map(|p| &poses[k][p]));
+                                world.step(&poses[k][t], t.checked_sub(1).map(|p| &poses[k][p]));
                             }
                             poses[k].push(next)
                         }

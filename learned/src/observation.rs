@@ -147,7 +147,7 @@ impl<'a> ObsInput<'a> {
 
     /// The same input with the agents of frames t, t−1, … taken from `agents` (a closed loop's
     /// reactive agents, simulated at least to `t`) where given.
-    pub fn with_agents_of(mut self, agents: Option<&'a harness::agents::SimulatedAgents>, t: usize) -> Self {
+    pub fn with_agents_of(mut self, agents: Option<&'a harness::agents::SimulatedAgents<'a>>, t: usize) -> Self {
         if let Some(a) = agents {
             self.agents = std::array::from_fn(|k| t.checked_sub(k).map(|f| a.frame(f)));
             self.agent_columns = std::array::from_fn(|k| t.checked_sub(k).map(|f| a.frame_columns(f)));

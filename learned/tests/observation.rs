@@ -56,6 +56,7 @@ fn scene() -> Scene {
             polygon: vec![Point::new(8.0, 15.0), Point::new(12.0, 15.0), Point::new(12.0, 18.0), Point::new(8.0, 18.0)],
         }],
         stop_lines: vec![],
+        ..Default::default()
     });
     let frames = (0..6)
         .map(|t| {

@@ -55,6 +55,7 @@ fn crossroads(control: TrafficControl, agents: impl Fn(usize) -> Vec<AgentState>
             ],
         }],
         stop_lines: vec![],
+        ..Default::default()
     });
     let frames = (0..250)
         .map(|k| Frame {

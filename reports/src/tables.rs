@@ -102,7 +102,7 @@ scenes with any failure or planner error, each counted once; passive / aggressiv
 against the log for more than 2.3 s); CL_at_fault(≥1), μ_CL_at_fault: scenes and colliding frames per scene where \
 the ego was at fault by nuPlan's rule (it drove into a stopped agent, hit one with its front, or touched one \
 sideways while not inside one lane; never while stopped or when hit from behind); off-road: scenes where a corner of the ego box \
-left the drivable area (the map's lanes) by more than 0.3 m; TTC(<0.95 s): scenes with a \
+left the drivable area (the map's lanes, drivable areas and road edges) by more than 0.3 m; TTC(<0.95 s): scenes with a \
 time to collision at constant velocities below 0.95 s (nuPlan's bound); uncomfortable: scenes leaving nuPlan's \
 comfort bounds, its signals filtered as nuPlan filters them.";
 

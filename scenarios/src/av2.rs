@@ -155,6 +155,13 @@ struct MapJson {
     lane_segments: BTreeMap<String, LaneJson>,
     #[serde(default)]
     pedestrian_crossings: BTreeMap<String, CrossingJson>,
+    #[serde(default)]
+    drivable_areas: BTreeMap<String, AreaJson>,
+}
+
+#[derive(Deserialize)]
+struct AreaJson {
+    area_boundary: Vec<Xyz>,
 }
 
 fn points(v: &[Xyz]) -> Vec<Point> {
@@ -177,7 +184,7 @@ fn direction(line: &[Point]) -> Point {
 /// neighbour counts only where it runs the same way (Argoverse 2 also lists the lane across the
 /// centre line); `in_junction` is `is_intersection`; no traffic control or speed limit is
 /// recorded. Crosswalks are the `pedestrian_crossings`, the polygon `edge1` then `edge2` reversed.
-/// Drivable areas have no place in the scene map and are not read.
+/// Drivable areas are the `drivable_areas`' `area_boundary` polygons, in id order.
 pub fn read_map(path: &Path) -> Result<MapData, SceneError> {
     let text = std::fs::read_to_string(path).map_err(io(path))?;
     let json: MapJson =
@@ -239,8 +246,25 @@ pub fn read_map(path: &Path) -> Result<MapData, SceneError> {
             crosswalks.push(Crosswalk { polygon });
         }
     }
+    let mut drivable_areas = Vec::new();
+    for (id, a) in &json.drivable_areas {
+        let polygon = points(&a.area_boundary);
+        if let Some(bad) = polygon.iter().find(|p| !(p.x.is_finite() && p.y.is_finite())) {
+            return Err(corrupt(path, format!("drivable area {id}: non-finite point {bad:?}")));
+        }
+        if polygon.len() >= 3 {
+            drivable_areas.push(polygon);
+        }
+    }
     let stem = path.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_default();
-    Ok(MapData { id: format!("{DATASET}:{stem}"), lanes, crosswalks, stop_lines: vec![] })
+    Ok(MapData {
+        id: format!("{DATASET}:{stem}"),
+        lanes,
+        crosswalks,
+        stop_lines: vec![],
+        drivable_areas,
+        road_edges: vec![],
+    })
 }
 
 /// One typed column of the scenario table, with errors naming the file and the column.

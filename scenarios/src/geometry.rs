@@ -517,16 +517,47 @@ impl OrientedBox {
         if self.center.distance(other.center) > self.bounding_radius() + other.bounding_radius() {
             return false;
         }
-        use parry2d::math::{Pose, Vector};
+        MovingPair::new(self, other).overlaps_at(self.center, other.center)
+    }
+}
+
+/// Overlap tests of two boxes whose centres move while their headings and sizes stay (a
+/// constant-velocity projection): the rotations are made once, and each test is
+/// [`OrientedBox::overlaps`] of the boxes at the given centres, to the bit.
+#[derive(Clone, Copy, Debug)]
+pub struct MovingPair {
+    sin_cos: (f64, f64),
+    rotation: parry2d::math::Rotation,
+    a: parry2d::shape::Cuboid,
+    b: parry2d::shape::Cuboid,
+    reach: f64,
+}
+
+impl MovingPair {
+    /// The pair of `a`'s and `b`'s headings and sizes (their centres are given to each test).
+    pub fn new(a: &OrientedBox, b: &OrientedBox) -> Self {
+        use parry2d::math::{Rotation, Vector};
         use parry2d::shape::Cuboid;
-        let d = other.center - self.center;
-        let (s, c) = self.yaw.sin_cos();
-        // `other`'s centre in the frame of `self`.
-        let local = Vector::new((c * d.x + s * d.y) as f32, (-s * d.x + c * d.y) as f32);
-        let pos12 = Pose::new(local, wrap_angle(other.yaw - self.yaw) as f32);
-        let a = Cuboid::new(Vector::new(0.5 * self.length as f32, 0.5 * self.width as f32));
-        let b = Cuboid::new(Vector::new(0.5 * other.length as f32, 0.5 * other.width as f32));
-        parry2d::query::details::intersection_test_cuboid_cuboid(&pos12, &a, &b)
+        MovingPair {
+            sin_cos: a.yaw.sin_cos(),
+            rotation: Rotation::new(wrap_angle(b.yaw - a.yaw) as f32),
+            a: Cuboid::new(Vector::new(0.5 * a.length as f32, 0.5 * a.width as f32)),
+            b: Cuboid::new(Vector::new(0.5 * b.length as f32, 0.5 * b.width as f32)),
+            reach: a.bounding_radius() + b.bounding_radius(),
+        }
+    }
+
+    /// Whether the boxes overlap with `a` centred at `center_a` and `b` at `center_b`.
+    pub fn overlaps_at(&self, center_a: Point, center_b: Point) -> bool {
+        if center_a.distance(center_b) > self.reach {
+            return false;
+        }
+        let d = center_b - center_a;
+        let (s, c) = self.sin_cos;
+        // `b`'s centre in the frame of `a`.
+        let local = parry2d::math::Vector::new((c * d.x + s * d.y) as f32, (-s * d.x + c * d.y) as f32);
+        let pos12 = parry2d::math::Pose::from_parts(local, self.rotation);
+        parry2d::query::details::intersection_test_cuboid_cuboid(&pos12, &self.a, &self.b)
     }
 }
 

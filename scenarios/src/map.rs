@@ -79,7 +79,7 @@ pub struct StopLine {
 }
 
 /// The serialised content of a [`Map`]: everything but the derived index.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct MapData {
     /// Map identifier: scenes share a map when their map ids are equal.
     pub id: String,
@@ -89,6 +89,15 @@ pub struct MapData {
     pub crosswalks: Vec<Crosswalk>,
     /// Stop lines.
     pub stop_lines: Vec<StopLine>,
+    /// Drivable surface beyond the lanes, as polygons (outline, not closed): generated road
+    /// surfaces and junction boxes, Argoverse 2's `drivable_areas`. The drivable area is their
+    /// union with the lanes' surfaces.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub drivable_areas: Vec<Vec<Point>>,
+    /// Road edges with the road on their left (Waymo's `road_edge` convention): a point to the
+    /// right of the edge nearest to it is off the road.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub road_edges: Vec<Vec<Point>>,
 }
 
 /// A road map with its spatial index. Build it with [`Map::new`]; it (de)serialises as [`MapData`].
@@ -109,9 +118,87 @@ pub struct Map {
     lane_run_starts: Vec<usize>,
     /// Every centerline resampled to one point count (the first asked for), made on first use.
     lane_samples: OnceLock<(usize, Vec<Point>)>,
-    /// Every lane's surface polygon ([`Map::lane_surface`]) and its box, made on first use.
-    lane_surfaces: OnceLock<Vec<Option<(Vec<Point>, [f64; 4])>>>,
+    /// Every lane's surface polygon ([`Map::lane_surface`]), indexed for containment, made on
+    /// first use.
+    lane_surfaces: OnceLock<Vec<Option<BandedPolygon>>>,
+    /// The drivable-area polygons, indexed for containment, and their boxes.
+    areas: Vec<BandedPolygon>,
+    area_index: BoxTree,
+    /// Every road-edge segment `(edge, segment)` and a box tree over them.
+    edge_segments: Vec<(u32, u32)>,
+    edge_index: BoxTree,
 }
+
+/// A polygon whose edges are sorted into bands across its longer side, so that a containment
+/// test crosses only the edges of the point's band (a lane's surface has hundreds of edges, a
+/// band a handful).
+#[derive(Clone, Debug)]
+struct BandedPolygon {
+    points: Vec<Point>,
+    /// `[min x, min y, max x, max y]`.
+    bounds: [f64; 4],
+    /// Bands are slices of x (else of y): the box's longer side.
+    along_x: bool,
+    /// Where band 0 starts and how wide a band is, m.
+    start: f64,
+    width: f64,
+    /// The edges (edge `i` from point `i` to `i + 1`, the last back to 0) touching each band.
+    bands: Vec<Vec<u32>>,
+}
+
+impl BandedPolygon {
+    fn new(points: Vec<Point>) -> Self {
+        let bounds = bounding_box(points.iter().copied());
+        let along_x = bounds[2] - bounds[0] >= bounds[3] - bounds[1];
+        let (start, end) = if along_x { (bounds[0], bounds[2]) } else { (bounds[1], bounds[3]) };
+        let n = points.len();
+        let count = (n / 2).clamp(1, 256);
+        let width = ((end - start) / count as f64).max(1e-9);
+        let mut bands = vec![Vec::new(); count];
+        let u = |p: Point| if along_x { p.x } else { p.y };
+        for i in 0..n {
+            let (a, b) = (u(points[i]), u(points[(i + 1) % n]));
+            let band = |x: f64| (((x - start) / width).floor().max(0.0) as usize).min(count - 1);
+            for k in band(a.min(b))..=band(a.max(b)) {
+                bands[k].push(i as u32);
+            }
+        }
+        BandedPolygon { points, bounds, along_x, start, width, bands }
+    }
+
+    /// How far `p` is from the outline, m.
+    fn gap(&self, p: Point) -> f64 {
+        let n = self.points.len();
+        (0..n)
+            .map(|i| point_segment_distance(p, self.points[i], self.points[(i + 1) % n]).0)
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// Whether `p` is inside (the even-odd rule, with the ray cast across the bands).
+    fn contains(&self, p: Point) -> bool {
+        let b = self.bounds;
+        if self.points.len() < 3 || p.x < b[0] || p.x > b[2] || p.y < b[1] || p.y > b[3] {
+            return false;
+        }
+        // (u, v): u along the bands' axis, v across it.
+        let uv = |q: Point| if self.along_x { (q.x, q.y) } else { (q.y, q.x) };
+        let (pu, pv) = uv(p);
+        let k = (((pu - self.start) / self.width).floor().max(0.0) as usize).min(self.bands.len() - 1);
+        let n = self.points.len();
+        let mut inside = false;
+        for &i in &self.bands[k] {
+            let (a, c) = (uv(self.points[i as usize]), uv(self.points[(i as usize + 1) % n]));
+            if (a.0 > pu) != (c.0 > pu) && pv < (c.1 - a.1) * (pu - a.0) / (c.0 - a.0) + a.1 {
+                inside = !inside;
+            }
+        }
+        inside
+    }
+}
+
+/// How far a road edge has a say on whether a point is on the road, m: farther from every edge
+/// (beyond the map's edges, across a wide junction) only the lanes and areas decide.
+pub const ROAD_EDGE_REACH_M: f64 = 10.0;
 
 /// Half the width given to a lane whose source has no boundaries, m.
 pub const LANE_HALF_WIDTH_M: f64 = 1.75;
@@ -146,9 +233,23 @@ impl Map {
             lane_runs.extend(segment_runs(&l.centerline));
             lane_run_starts.push(lane_runs.len());
         }
+        let areas: Vec<BandedPolygon> = data.drivable_areas.iter().map(|a| BandedPolygon::new(a.clone())).collect();
+        let area_boxes: Vec<[f64; 4]> = areas.iter().map(|a| a.bounds).collect();
+        let mut edge_segments = Vec::new();
+        let mut edge_boxes = Vec::new();
+        for (e, line) in data.road_edges.iter().enumerate() {
+            for k in 0..line.len().saturating_sub(1) {
+                edge_segments.push((e as u32, k as u32));
+                edge_boxes.push(bounding_box([line[k], line[k + 1]].into_iter()));
+            }
+        }
         // Numbers only tell maps apart, so the order threads draw them in changes nothing.
         static NEXT_UID: AtomicU64 = AtomicU64::new(1);
         Map {
+            areas,
+            area_index: BoxTree::new(&area_boxes),
+            edge_segments,
+            edge_index: BoxTree::new(&edge_boxes),
             data,
             uid: NEXT_UID.fetch_add(1, Ordering::Relaxed),
             lane_index: BoxTree::new(&lane_boxes),
@@ -164,20 +265,19 @@ impl Map {
     /// where the source gives no boundaries (the lane is then [`LANE_HALF_WIDTH_M`] either side
     /// of its centerline).
     pub fn lane_surface(&self, id: LaneId) -> Option<&[Point]> {
-        self.surface(id).map(|s| s.0.as_slice())
+        self.surface(id).map(|s| s.points.as_slice())
     }
 
-    fn surface(&self, id: LaneId) -> Option<&(Vec<Point>, [f64; 4])> {
+    fn surface(&self, id: LaneId) -> Option<&BandedPolygon> {
         let all = self.lane_surfaces.get_or_init(|| {
             self.data
                 .lanes
                 .iter()
                 .map(|l| {
                     (l.left_boundary.len() >= 2 && l.right_boundary.len() >= 2).then(|| {
-                        let poly: Vec<Point> =
-                            l.left_boundary.iter().chain(l.right_boundary.iter().rev()).copied().collect();
-                        let bounds = bounding_box(poly.iter().copied());
-                        (poly, bounds)
+                        BandedPolygon::new(
+                            l.left_boundary.iter().chain(l.right_boundary.iter().rev()).copied().collect(),
+                        )
                     })
                 })
                 .collect()
@@ -192,7 +292,7 @@ impl Map {
 
     fn inside_lane(&self, id: LaneId, p: Point) -> bool {
         match self.surface(id) {
-            Some((poly, b)) => p.x >= b[0] && p.x <= b[2] && p.y >= b[1] && p.y <= b[3] && point_in_polygon(p, poly),
+            Some(surface) => surface.contains(p),
             None => crate::geometry::point_polyline_distance(p, &self.lane(id).centerline) <= LANE_HALF_WIDTH_M,
         }
     }
@@ -214,21 +314,101 @@ impl Map {
     /// gathered once (a lane's surface reaches at most a few metres beyond its centerline's box),
     /// and the lane that held the previous point is tried first.
     pub fn all_on_drivable_area(&self, points: &[Point], tolerance_m: f64) -> bool {
+        self.all_on_drivable_area_from(points, tolerance_m, &mut None)
+    }
+
+    /// [`Map::all_on_drivable_area`] that tries the lane in `hint` first and leaves there the
+    /// lane that held the first point (a trajectory's frames pass it on: the ego is mostly on
+    /// the lane it was on a frame before, and all its corners on one lane need no other lane).
+    /// The answer is the same whatever the hint.
+    pub fn all_on_drivable_area_from(&self, points: &[Point], tolerance_m: f64, hint: &mut Option<LaneId>) -> bool {
         let Some(first) = points.first() else { return true };
+        if let Some(id) = *hint {
+            if points.iter().all(|&p| self.inside_lane(id, p)) {
+                return true;
+            }
+        }
         let spread = points.iter().map(|p| p.distance(*first)).fold(0.0, f64::max);
         let mut near: Vec<LaneId> = Vec::new();
         self.lane_index.for_each_within(*first, 8.0 + tolerance_m + spread, |i, _| near.push(LaneId(i)));
+        let mut areas: Vec<u32> = Vec::new();
+        self.area_index.for_each_within(*first, tolerance_m + spread, |i, _| areas.push(i));
         let mut last = 0;
-        points.iter().all(|&p| {
+        let mut first_lane = None;
+        let on = points.iter().all(|&p| {
             if near.get(last).is_some_and(|&id| self.inside_lane(id, p)) {
+                first_lane.get_or_insert(near[last]);
                 return true;
             }
             if let Some(k) = near.iter().position(|&id| self.inside_lane(id, p)) {
                 last = k;
+                first_lane.get_or_insert(near[k]);
                 return true;
             }
-            near.iter().any(|&id| self.lane_gap(id, p) <= tolerance_m)
-        })
+            areas.iter().any(|&i| self.areas[i as usize].contains(p))
+                || self.road_edge_side(p).is_some_and(|d| d <= tolerance_m)
+                || near.iter().any(|&id| self.lane_gap(id, p) <= tolerance_m)
+                || areas.iter().any(|&i| self.areas[i as usize].gap(p) <= tolerance_m)
+        });
+        if first_lane.is_some() {
+            *hint = first_lane;
+        }
+        on
+    }
+
+    /// The signed distance of `p` to the nearest road edge within [`ROAD_EDGE_REACH_M`] (negative
+    /// on the road side, the edge's left; positive off it), `None` with no edge that near. Where
+    /// the nearest point is a vertex, the two segments meeting there decide together: at a
+    /// convex corner of the road the point is off if it is right of either, at a concave one if
+    /// right of both (the pseudo-normal rule of Waymo's sim-agents off-road metric).
+    pub fn road_edge_side(&self, p: Point) -> Option<f64> {
+        let mut best: Option<(f64, u32, u32, f64)> = None;
+        self.edge_index.for_each_within(p, ROAD_EDGE_REACH_M, |i, _| {
+            let (e, k) = self.edge_segments[i as usize];
+            let line = &self.data.road_edges[e as usize];
+            let (d, t) = point_segment_distance(p, line[k as usize], line[k as usize + 1]);
+            if d <= ROAD_EDGE_REACH_M && best.is_none_or(|b| d < b.0 || (d == b.0 && (e, k) < (b.1, b.2))) {
+                best = Some((d, e, k, t));
+            }
+        });
+        let (d, e, k, t) = best?;
+        let line = &self.data.road_edges[e as usize];
+        let (k, n) = (k as usize, line.len());
+        let cyclic = n > 3 && line[0].distance(line[n - 1]) < 1.0;
+        let side = |j: usize| (line[j + 1] - line[j]).cross(p - line[j]) < 0.0;
+        let turn = |a: usize, b: usize| (line[a + 1] - line[a]).cross(line[b + 1] - line[b]) > 0.0;
+        let neighbour = |j: usize, before: bool| -> Option<usize> {
+            if before {
+                if j > 0 {
+                    Some(j - 1)
+                } else {
+                    cyclic.then_some(n - 2)
+                }
+            } else if j + 2 < n {
+                Some(j + 1)
+            } else {
+                cyclic.then_some(0)
+            }
+        };
+        let off = match (t <= 0.0, t >= 1.0) {
+            (true, _) => match neighbour(k, true) {
+                Some(j) if turn(j, k) => side(j) || side(k),
+                Some(j) => side(j) && side(k),
+                None => side(k),
+            },
+            (_, true) => match neighbour(k, false) {
+                Some(j) if turn(k, j) => side(k) || side(j),
+                Some(j) => side(k) && side(j),
+                None => side(k),
+            },
+            _ => side(k),
+        };
+        Some(if off { d } else { -d })
+    }
+
+    /// The drivable-area polygons beyond the lanes ([`MapData::drivable_areas`]).
+    pub fn drivable_areas(&self) -> &[Vec<Point>] {
+        &self.data.drivable_areas
     }
 
     /// Map identifier.
@@ -523,7 +703,7 @@ mod tests {
         // A lane with a segment thousands of cells long (as a damaged coordinate gives) is found
         // too, without marking every cell it crosses.
         lanes.push(lane(40, vec![Point::new(-1e9, 10.0), Point::new(1e9, -230.0)]));
-        let map = Map::new(MapData { id: "t".into(), lanes, crosswalks: vec![], stop_lines: vec![] });
+        let map = Map::new(MapData { id: "t".into(), lanes, crosswalks: vec![], ..Default::default() });
         for (px, py) in [(0.0, 0.0), (-280.0, 40.0), (240.0, -120.0), (100.0, 300.0)] {
             let p = Point::new(px, py);
             let got = map.nearest_lanes(p, 35.0, 30);
@@ -554,7 +734,7 @@ mod tests {
                 lane(i, pts)
             })
             .collect();
-        let map = Map::new(MapData { id: "w".into(), lanes, crosswalks: vec![], stop_lines: vec![] });
+        let map = Map::new(MapData { id: "w".into(), lanes, crosswalks: vec![], ..Default::default() });
         for _ in 0..300 {
             let p = Point::new(rng.uniform(-350.0, 350.0), rng.uniform(-350.0, 350.0));
             let (radius, k) = ([35.0, rng.uniform(0.0, 80.0)][rng.below(2)], 1 + rng.below(40));
@@ -594,7 +774,7 @@ mod tests {
                 Crosswalk { polygon }
             })
             .collect();
-        let map = Map::new(MapData { id: "r".into(), lanes, crosswalks, stop_lines: vec![] });
+        let map = Map::new(MapData { id: "r".into(), lanes, crosswalks, ..Default::default() });
         for n in [20, 7, 20] {
             for l in map.lanes() {
                 assert_eq!(&*map.resampled_centerline(l.id, n), resample(&l.centerline, n).as_slice());
@@ -651,7 +831,7 @@ mod tests {
                         Crosswalk { polygon }
                     })
                     .collect();
-                Map::new(MapData { id: "n".into(), lanes, crosswalks, stop_lines: vec![] })
+                Map::new(MapData { id: "n".into(), lanes, crosswalks, ..Default::default() })
             })
             .collect();
         let mut shared = Neighbourhood::default();
@@ -682,6 +862,69 @@ mod tests {
     }
 
     #[test]
+    fn banded_containment_is_the_plain_even_odd_rule() {
+        let mut rng = crate::rng::Rng::new(11);
+        for case in 0..200 {
+            // A lane-like strip along a wandering centerline, at any heading, and a few blobs.
+            let n = 2 + rng.below(60);
+            let mut c = Point::new(rng.uniform(-50.0, 50.0), rng.uniform(-50.0, 50.0));
+            let mut heading = rng.uniform(-3.2, 3.2);
+            let half = rng.uniform(0.5, 3.0);
+            let (mut left, mut right) = (Vec::new(), Vec::new());
+            for _ in 0..n {
+                let side = Point::from_heading(heading).perp_left() * half;
+                left.push(c + side);
+                right.push(c - side);
+                heading += rng.uniform(-0.2, 0.2);
+                c = c + Point::from_heading(heading) * rng.uniform(0.2, 4.0);
+            }
+            let poly: Vec<Point> = if case % 5 == 0 {
+                (0..3 + rng.below(12)).map(|_| Point::new(rng.uniform(-9.0, 9.0), rng.uniform(-9.0, 9.0))).collect()
+            } else {
+                left.into_iter().chain(right.into_iter().rev()).collect()
+            };
+            let banded = BandedPolygon::new(poly.clone());
+            let b = banded.bounds;
+            for _ in 0..300 {
+                let p = Point::new(rng.uniform(b[0] - 2.0, b[2] + 2.0), rng.uniform(b[1] - 2.0, b[3] + 2.0));
+                assert_eq!(banded.contains(p), point_in_polygon(p, &poly), "case {case} at {p:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn road_edges_and_areas_extend_the_drivable_area() {
+        // A square block of road 0..20 × 0..20 drawn counter-clockwise (road on the left), and
+        // a drivable area beside it; no lanes reach either.
+        let square = vec![
+            Point::new(0.0, 0.0),
+            Point::new(20.0, 0.0),
+            Point::new(20.0, 20.0),
+            Point::new(0.0, 20.0),
+            Point::new(0.0, 0.0),
+        ];
+        let area = vec![Point::new(40.0, 0.0), Point::new(50.0, 0.0), Point::new(50.0, 10.0), Point::new(40.0, 10.0)];
+        let far =
+            vec![test_lane(0, vec![Point::new(0.0, 500.0), Point::new(10.0, 500.0)], TrafficControl::None, false)];
+        let map = Map::new(MapData {
+            id: "e".into(),
+            lanes: far,
+            drivable_areas: vec![area],
+            road_edges: vec![square],
+            ..Default::default()
+        });
+        let side = |x: f64, y: f64| map.road_edge_side(Point::new(x, y));
+        assert!((side(10.0, 1.0).unwrap() + 1.0).abs() < 1e-12, "1 m inside the bottom edge");
+        assert!((side(10.0, -2.0).unwrap() - 2.0).abs() < 1e-12, "2 m below it: off");
+        assert!(side(21.0, 21.0).unwrap() > 0.0, "beyond a convex corner: off");
+        assert!(side(19.0, 19.5).unwrap() < 0.0, "inside the corner");
+        assert!(side(10.0, 35.0).is_none(), "out of every edge's reach");
+        let on = |x: f64, y: f64| map.all_on_drivable_area(&[Point::new(x, y)], 0.3);
+        assert!(on(10.0, 10.0) && on(10.0, -0.2) && !on(10.0, -0.5), "the block, with the tolerance");
+        assert!(on(45.0, 5.0) && on(50.2, 5.0) && !on(51.0, 5.0), "the area, with the tolerance");
+    }
+
+    #[test]
     fn map_round_trips_through_json_with_its_index() {
         let map = Map::new(MapData {
             id: "m".into(),
@@ -695,6 +938,7 @@ mod tests {
                 ],
             }],
             stop_lines: vec![],
+            ..Default::default()
         });
         let back: Map = serde_json::from_str(&serde_json::to_string(&map).unwrap()).unwrap();
         assert_eq!(back, map);

@@ -262,7 +262,13 @@ impl Scene {
     /// the observations and the planners build their cases on.
     pub fn hand_built(id: &str, dt_s: f64, map: Option<Map>, frames: Vec<Frame>) -> Scene {
         let map = map.unwrap_or_else(|| {
-            Map::new(crate::map::MapData { id: "m".into(), lanes: vec![], crosswalks: vec![], stop_lines: vec![] })
+            Map::new(crate::map::MapData {
+                id: "m".into(),
+                lanes: vec![],
+                crosswalks: vec![],
+                stop_lines: vec![],
+                ..Default::default()
+            })
         });
         Scene {
             id: id.into(),

@@ -184,7 +184,7 @@ mod tests {
         lanes[1].successors = vec![LaneId(2), LaneId(3)];
         lanes[2].successors = vec![LaneId(4)];
         lanes[3].successors = vec![LaneId(5)];
-        Map::new(MapData { id: "junction".into(), lanes, crosswalks: vec![], stop_lines: vec![] })
+        Map::new(MapData { id: "junction".into(), lanes, crosswalks: vec![], stop_lines: vec![], ..Default::default() })
     }
 
     /// Positions and headings every metre along `pts`.

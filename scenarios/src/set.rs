@@ -249,9 +249,14 @@ pub fn generate_range(split: Split, start: usize, end: usize) -> Result<Vec<Scen
     (start..end).into_par_iter().map(|i| generated::generate(split, i as u64)).collect()
 }
 
+/// What the cache files of generated scenes hold, beyond the generator's version: bumped when
+/// the scene data gains a field the generator fills (2: the maps' drivable areas), so that a
+/// cache written before is made again rather than read without it.
+pub const CACHE_FORMAT: u32 = 2;
+
 /// Path of the cache file for scenes `start..end` of `split`.
 pub fn cache_file(dir: &Path, split: Split, start: usize, end: usize) -> PathBuf {
-    dir.join("scenes").join(format!("gen{GENERATOR_VERSION}-{}-{start:06}-{end:06}.mcap", split.name()))
+    dir.join("scenes").join(format!("gen{GENERATOR_VERSION}-c{CACHE_FORMAT}-{}-{start:06}-{end:06}.mcap", split.name()))
 }
 
 /// Why `scenes` are not scenes `start..end` of `split` made by this generator version, if they are

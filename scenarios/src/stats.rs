@@ -350,6 +350,7 @@ mod tests {
             )],
             crosswalks: vec![],
             stop_lines: vec![],
+            ..Default::default()
         });
         let mut x = 60.0;
         let frames = speeds

@@ -52,6 +52,12 @@ fn the_sample_scenario_reads_as_documented() {
     assert_eq!(stats.tracks, 58, "57 agent tracks and the AV");
     assert_eq!(s.map.lanes().len(), 71);
     assert_eq!(s.map.crosswalks().len(), 6);
+    // The map's two drivable areas hold the logged ego's centre in every frame.
+    assert_eq!(s.map.drivable_areas().len(), 2);
+    for f in &s.frames {
+        let inside = s.map.drivable_areas().iter().any(|a| scenarios::geometry::point_in_polygon(f.ego.position, a));
+        assert!(inside, "the ego at {:?} is in no drivable area", f.ego.position);
+    }
     assert!(s.ego_track_id.is_some());
     // Per-type box sizes, kinds from object_type, no lights (the dataset records none).
     let agents: Vec<_> = s.frames.iter().flat_map(|f| &f.agents).collect();

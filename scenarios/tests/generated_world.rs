@@ -176,6 +176,22 @@ fn agents_rarely_overlap_each_other() {
 }
 
 #[test]
+fn road_surfaces_and_junction_boxes_hold_every_logged_ego() {
+    for s in sample() {
+        let areas = s.map.drivable_areas();
+        assert!(!areas.is_empty(), "{}: no drivable areas", s.id);
+        for (t, f) in s.frames.iter().enumerate() {
+            let inside = areas.iter().any(|a| scenarios::geometry::point_in_polygon(f.ego.position, a));
+            assert!(
+                inside,
+                "{} frame {t}: the ego at {:?} is on no road surface or junction box",
+                s.id, f.ego.position
+            );
+        }
+    }
+}
+
+#[test]
 fn map_queries_find_the_ego_lane() {
     let s = generate(Split::Heldout, 5).unwrap();
     let on_lane = s.frames.iter().filter(|f| s.map.aligned_lane(f.ego.position, f.ego.yaw_rad, 2.5).is_some()).count();

@@ -74,6 +74,17 @@ fn the_sample_scenario_reads_as_documented() {
     }
     let ego_lane = s.map.nearest_lanes(s.frames[0].ego.position, 5.0, 1);
     assert!(!ego_lane.is_empty(), "the ego starts on a lane");
+    // Road edges are read with the road on their left: the logged ego's centre is on the road
+    // side of its nearest edge all scene long (a flipped convention would put it off).
+    assert!(s.map.data().road_edges.len() > 20, "{} road edges", s.map.data().road_edges.len());
+    let mut judged = 0;
+    for f in &s.frames {
+        if let Some(d) = s.map.road_edge_side(f.ego.position) {
+            assert!(d < 0.0, "the ego's centre {:?} is {d:.2} m off the road", f.ego.position);
+            judged += 1;
+        }
+    }
+    assert!(judged > 0, "some frame is within reach of a road edge");
 }
 
 #[test]

@@ -4,7 +4,6 @@
 //! scenes at once. Episodes are short windows of a scene from random start frames, as
 //! DriverGym's.
 
-use std::borrow::Cow;
 
 use harness::agents::{ReactiveIdm, SimulatedAgents};
 use harness::collision::first_collision_in;
@@ -45,7 +44,7 @@ pub fn reward(scene: &Scene, frame: usize, ego: &EgoPose) -> Reward {
 
 /// [`reward`] with the collision tested against reactive agents (`agents`, simulated at least to
 /// `frame`), or the log's where `None`.
-pub fn reward_with(scene: &Scene, agents: Option<&SimulatedAgents>, frame: usize, ego: &EgoPose) -> Reward {
+pub fn reward_with(scene: &Scene, agents: Option<&SimulatedAgents<'_>>, frame: usize, ego: &EgoPose) -> Reward {
     let log = &scene.frames[frame].ego;
     let distance_m = ego.position.distance(log.position);
     let yaw_error_rad = wrap_angle(ego.yaw_rad - log.yaw_rad).abs();
@@ -75,7 +74,7 @@ pub struct Reward {
 
 /// One running episode.
 #[derive(Clone, Debug)]
-struct Episode {
+struct Episode<'a> {
     scene: usize,
     /// Current frame.
     frame: usize,
@@ -84,7 +83,7 @@ struct Episode {
     ego: EgoPose,
     prev: Option<EgoPose>,
     /// The scene's agents from the start frame on, where they react.
-    agents: Option<SimulatedAgents>,
+    agents: Option<SimulatedAgents<'a>>,
 }
 
 /// What one step of one episode gave.
@@ -98,8 +97,8 @@ pub struct Transition {
 
 /// Many episodes over the training scenes, stepped together.
 pub struct TrainingEnv<'a> {
-    scenes: Cow<'a, [Scene]>,
-    episodes: Vec<Episode>,
+    scenes: &'a [Scene],
+    episodes: Vec<Episode<'a>>,
     episode_steps: usize,
     limits: KinematicLimits,
     rng: Rng,
@@ -115,13 +114,12 @@ impl<'a> TrainingEnv<'a> {
     /// `envs` episodes of `episode_steps` steps over `scenes`, start frames drawn from `seed`.
     /// Scenes too short for an episode are never drawn.
     pub fn new(
-        scenes: impl Into<Cow<'a, [Scene]>>,
+        scenes: &'a [Scene],
         envs: usize,
         episode_steps: usize,
         limits: KinematicLimits,
         seed: u64,
     ) -> Result<Self, String> {
-        let scenes = scenes.into();
         if !scenes.iter().any(|s| s.frames.len() > episode_steps + 1) {
             return Err(format!("no training scene is longer than an episode of {episode_steps} steps"));
         }
@@ -147,7 +145,7 @@ impl<'a> TrainingEnv<'a> {
     /// off-log starts with its perturbation) for `seed` over training window `window`
     /// (`scenes`), with the default kinematic limits.
     pub fn for_training(
-        scenes: Cow<'a, [Scene]>,
+        scenes: &'a [Scene],
         profile: &crate::Profile,
         seed: u64,
         window: usize,
@@ -170,7 +168,7 @@ impl<'a> TrainingEnv<'a> {
         Ok(env)
     }
 
-    fn start(&mut self) -> Episode {
+    fn start(&mut self) -> Episode<'a> {
         loop {
             let scene = self.rng.below(self.scenes.len());
             let s = &self.scenes[scene];
@@ -243,7 +241,7 @@ impl<'a> TrainingEnv<'a> {
             .map(|(e, a)| {
                 let s = &scenes[e.scene];
                 if let Some(agents) = &mut e.agents {
-                    agents.step(s, &e.ego, e.prev.as_ref());
+                    agents.step(&e.ego, e.prev.as_ref());
                 }
                 let next = unicycle_step(e.ego, to_control(*a, &limits), &limits, s.dt_s);
                 e.prev = Some(e.ego);
@@ -323,8 +321,8 @@ mod tests {
         profile.rl.envs = 64;
         profile.rl.off_log_starts = 1.0;
         profile.perturbation.speed_std_mps = 1.0;
-        let env = TrainingEnv::for_training(Cow::Borrowed(&scenes[..]), &profile, 3, 0).unwrap();
-        let again = TrainingEnv::for_training(Cow::Borrowed(&scenes[..]), &profile, 3, 0).unwrap();
+        let env = TrainingEnv::for_training(&scenes, &profile, 3, 0).unwrap();
+        let again = TrainingEnv::for_training(&scenes, &profile, 3, 0).unwrap();
         let mut moved = 0;
         for (e, f) in env.episodes.iter().zip(&again.episodes) {
             assert_eq!((e.scene, e.frame, e.ego.position, e.ego.speed_mps), (f.scene, f.frame, f.ego.position, f.ego.speed_mps));
@@ -342,7 +340,7 @@ mod tests {
         assert!(moved > 55, "{moved} of 64 episodes start off the log");
         // With no share, every episode starts on the log.
         profile.rl.off_log_starts = 0.0;
-        let on = TrainingEnv::for_training(Cow::Borrowed(&scenes[..]), &profile, 3, 0).unwrap();
+        let on = TrainingEnv::for_training(&scenes, &profile, 3, 0).unwrap();
         for e in &on.episodes {
             assert_eq!(e.ego.position, scenes[e.scene].frames[e.frame].ego.position);
         }

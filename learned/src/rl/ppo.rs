@@ -37,7 +37,8 @@ pub fn train(
     let value = Value::new(&(vs.root() / "critic" / "value"), width, c.hidden);
     let mut opt = nn::Adam::default().build(&vs, settings.lr).map_err(|e| TrainError::Torch(e.to_string()))?;
     let mut window = 0;
-    let mut env = TrainingEnv::for_training(train.window(0)?, profile, seed, 0)?;
+    let mut scenes = train.window(0)?;
+    let mut env = TrainingEnv::for_training(&scenes, profile, seed, 0)?;
     let dt = env.dt_s(0);
     let n = env.len();
     let per_iteration = n * c.episode_steps;
@@ -51,7 +52,10 @@ pub fn train(
         let k = train.window_at(collected, settings.steps);
         if k != window {
             window = k;
-            env = TrainingEnv::for_training(train.window(k)?, profile, seed, k)?;
+            // The episodes borrow the window's scenes: they end before the next window loads.
+            drop(env);
+            scenes = train.window(k)?;
+            env = TrainingEnv::for_training(&scenes, profile, seed, k)?;
         }
         env.restart_all();
         let mut states: Vec<Encoded> = Vec::with_capacity(c.episode_steps);

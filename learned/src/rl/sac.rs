@@ -118,7 +118,8 @@ pub fn train(
     let mut alpha_opt = nn::Adam::default().build(&alpha_vs, settings.lr).map_err(torch)?;
     let imkl = ImKl { tau: c.imkl_tau, alpha: c.imkl_alpha, log_pi0_clip: c.imkl_log_pi0_clip };
     let mut window = 0;
-    let mut env = TrainingEnv::for_training(train.window(0)?, profile, seed, 0)?;
+    let mut scenes = train.window(0)?;
+    let mut env = TrainingEnv::for_training(&scenes, profile, seed, 0)?;
     let mut replay = Replay::new(c.buffer.min(settings.steps.max(1)), width, device);
     let dt = env.dt_s(0);
     let log_std0 = |n: i64| Tensor::full([n, 2], c.log_std0, (Kind::Float, device));
@@ -134,7 +135,10 @@ pub fn train(
             // The next window of a streamed split: fresh episodes on its scenes (the replay
             // buffer keeps the transitions of the earlier ones).
             window = k;
-            env = TrainingEnv::for_training(train.window(k)?, profile, seed, k)?;
+            // The episodes borrow the window's scenes: they end before the next window loads.
+            drop(env);
+            scenes = train.window(k)?;
+            env = TrainingEnv::for_training(&scenes, profile, seed, k)?;
             state = encoder.encode(&env.inputs(), dt);
         }
         let n = env.len() as i64;

@@ -264,7 +264,55 @@ impl Network {
         for l in &mut lanes {
             l.predecessors.sort();
         }
-        MapData { id, lanes, crosswalks: self.crosswalks.clone(), stop_lines: self.stop_lines.clone() }
+        MapData {
+            id,
+            lanes,
+            crosswalks: self.crosswalks.clone(),
+            stop_lines: self.stop_lines.clone(),
+            drivable_areas: self.drivable_areas(),
+            road_edges: vec![],
+        }
+    }
+
+    /// The drivable surface as polygons: each road's carriageway from kerb to kerb (parking
+    /// strips included) between the junction boxes at its ends, then each junction's box, the
+    /// kerb corners of its arms at the setback, in order round the junction.
+    fn drivable_areas(&self) -> Vec<Vec<Point>> {
+        let lane_w = self.lane_w;
+        let mut areas = Vec::new();
+        for road in &self.roads {
+            let len = road.centre.length();
+            let (s0, s1) = (self.nodes[road.a].setback, len - self.nodes[road.b].setback);
+            if s1 <= s0 {
+                continue;
+            }
+            let (kl, kr) = (road.kerb(false, lane_w), road.kerb(true, lane_w));
+            let steps = ((s1 - s0) / 2.0).ceil().max(1.0) as usize;
+            let (mut left, mut right) = (Vec::with_capacity(steps + 1), Vec::with_capacity(steps + 1));
+            for k in 0..=steps {
+                let (c, l) = road.offset_point(s0 + (s1 - s0) * k as f64 / steps as f64);
+                left.push(c + l * kl);
+                right.push(c - l * kr);
+            }
+            left.extend(right.into_iter().rev());
+            areas.push(left);
+        }
+        for node in self.nodes.iter().filter(|n| !matches!(n.control, Control::Terminal)) {
+            let mut corners: Vec<Point> = Vec::new();
+            for arm in &node.arms {
+                let road = &self.roads[arm.road];
+                let s = if arm.at_start { node.setback } else { road.centre.length() - node.setback };
+                let (c, l) = road.offset_point(s);
+                corners.push(c + l * road.kerb(false, lane_w));
+                corners.push(c - l * road.kerb(true, lane_w));
+            }
+            let angle = |p: &Point| (*p - node.pos).heading();
+            corners.sort_by(|a, b| angle(a).total_cmp(&angle(b)));
+            if corners.len() >= 3 {
+                areas.push(corners);
+            }
+        }
+        areas
     }
 
     /// The road lane a connector leads into.

@@ -194,6 +194,7 @@ pub fn read_scenes_with_map(
                 lanes: vec![],
                 crosswalks: vec![],
                 stop_lines: vec![],
+                ..Default::default()
             };
             (empty, semantic_map::LightLinks::default())
         }

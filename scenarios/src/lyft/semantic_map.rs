@@ -472,7 +472,7 @@ pub fn convert(
             lanes[s.0 as usize].predecessors.push(LaneId(i as u32));
         }
     }
-    Ok((MapData { id, lanes, crosswalks, stop_lines }, links))
+    Ok((MapData { id, lanes, crosswalks, stop_lines, ..Default::default() }, links))
 }
 
 /// Reads `semantic_map.pb` and `meta.json` into map data.

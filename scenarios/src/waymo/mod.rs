@@ -343,6 +343,8 @@ fn stop_line_across(lane: &Lane, at: Point, lane_id: LaneId) -> StopLine {
 ///   side (Waymo's junction connectors); the speed limit converted from mph;
 /// - traffic control: `signal` for lanes that any step's signal states name, else `stop` for
 ///   lanes a stop sign controls;
+/// - road edges: every `road_edge` polyline (boundaries and medians), oriented as Waymo draws
+///   them, with the road on their left;
 /// - crosswalks: the `crosswalk` polygons; stop lines: across each stop-sign lane at the point
 ///   nearest the sign, and across each signalled lane at its first recorded stop point.
 pub fn convert_map(s: &Scenario, id: &str) -> Result<(MapData, HashMap<i64, LaneId>), String> {
@@ -392,7 +394,7 @@ pub fn convert_map(s: &Scenario, id: &str) -> Result<(MapData, HashMap<i64, Lane
         v.iter().filter_map(|n| lane_of_feature.get(&n.feature_id?).copied()).collect()
     };
     let mut lanes = Vec::with_capacity(lane_of_feature.len());
-    let (mut crosswalks, mut stop_signs) = (Vec::new(), Vec::new());
+    let (mut crosswalks, mut stop_signs, mut road_edges) = (Vec::new(), Vec::new(), Vec::new());
     for f in &s.map_features {
         let fid = f.id.unwrap_or(-1);
         match &f.data {
@@ -425,6 +427,7 @@ pub fn convert_map(s: &Scenario, id: &str) -> Result<(MapData, HashMap<i64, Lane
                 crosswalks.push(Crosswalk { polygon: c.polygon.iter().map(xy).collect() });
             }
             Some(FeatureData::StopSign(st)) => stop_signs.push(st),
+            Some(FeatureData::RoadEdge(e)) if e.polyline.len() >= 2 => road_edges.push(e.polyline.iter().map(xy).collect()),
             _ => {}
         }
     }
@@ -448,7 +451,7 @@ pub fn convert_map(s: &Scenario, id: &str) -> Result<(MapData, HashMap<i64, Lane
             }
         }
     }
-    Ok((MapData { id: id.to_string(), lanes, crosswalks, stop_lines }, lane_of_feature))
+    Ok((MapData { id: id.to_string(), lanes, crosswalks, stop_lines, drivable_areas: vec![], road_edges }, lane_of_feature))
 }
 
 #[cfg(test)]
