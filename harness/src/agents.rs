@@ -16,8 +16,9 @@
 //! poses alone: the metrics and the playback of a run need nothing stored beyond the ego.
 
 use scenarios::columns::FrameColumns;
-use scenarios::geometry::{bounding_box, Point};
-use scenarios::{AgentKind, AgentState, Extent, OrientedBox, Scene};
+use scenarios::geometry::Point;
+use scenarios::tracks::LoggedPath;
+use scenarios::{AgentState, OrientedBox, Scene};
 use serde::{Deserialize, Serialize};
 
 use crate::kinematics::EgoPose;
@@ -116,31 +117,11 @@ impl ReactiveIdm {
 /// A lagging agent drives at least this much faster than its log until it is back on it, m/s.
 const MIN_CATCH_UP_MPS: f64 = 0.5;
 
-/// A track that never moves farther than this from where it was first seen is parked, m.
-pub const PARKED_MAX_MOVE_M: f64 = 2.0;
-
-/// Whether a track of `kind` may be reactive (vehicles and `other`; pedestrians never are).
-fn reactive_kind(kind: AgentKind) -> bool {
-    kind.is_vehicle() || kind == AgentKind::Other
-}
-
-/// One reactive track: its logged path and its simulated state along it.
+/// One reactive track: its logged path (the scene's, [`scenarios::tracks::LoggedPath`]) and its
+/// simulated state along it.
 #[derive(Clone, Debug)]
-struct Track {
-    track_id: u64,
-    extent: Extent,
-    /// First and last frame of the track in the log.
-    first: usize,
-    /// Row of the track in the logged frame `first + k`, `None` where the log misses it.
-    rows: Vec<Option<u32>>,
-    /// Logged position per frame from `first` (a gap interpolated between its ends).
-    points: Vec<Point>,
-    /// Logged yaw per frame from `first` (a gap holds the last seen).
-    yaws: Vec<f64>,
-    /// Arc length of `points`, m (non-decreasing).
-    arc: Vec<f64>,
-    /// The path in chords of a few metres, for the corridor test.
-    coarse: Vec<Coarse>,
+struct Track<'s> {
+    path: &'s LoggedPath,
     /// Simulated arc length and speed along the path.
     s_m: f64,
     v_mps: f64,
@@ -148,14 +129,14 @@ struct Track {
     on_log: bool,
 }
 
-impl Track {
+impl Track<'_> {
     fn last(&self) -> usize {
-        self.first + self.points.len() - 1
+        self.path.first + self.path.points.len() - 1
     }
 
     /// Whether the log has the track (or a gap of it) at frame `t`.
     fn spans(&self, t: usize) -> bool {
-        (self.first..=self.last()).contains(&t)
+        (self.path.first..=self.last()).contains(&t)
     }
 
     /// Puts the agent on its log at frame `t`, at the log's speed onward.
@@ -167,7 +148,7 @@ impl Track {
 
     /// Arc length of the log at frame `t` (clamped to the track's frames).
     fn log_arc(&self, t: usize) -> f64 {
-        self.arc[t.saturating_sub(self.first).min(self.arc.len() - 1)]
+        self.path.arc[t.saturating_sub(self.path.first).min(self.path.arc.len() - 1)]
     }
 
     /// The logged path's speed from frame `t` to `t + 1`, m/s.
@@ -178,45 +159,61 @@ impl Track {
     /// The segment holding arc length `s`: the last `k` with `arc[k] <= s` and a segment of
     /// positive length after it where there is one.
     fn segment(&self, s: f64) -> usize {
-        let n = self.arc.len();
+        let n = self.path.arc.len();
         if n < 2 {
             return 0;
         }
-        let mut k = self.arc.partition_point(|a| *a <= s).saturating_sub(1).min(n - 2);
+        let mut k = self.path.arc.partition_point(|a| *a <= s).saturating_sub(1).min(n - 2);
         // Skip forward over standstill segments to the one that moves on from here.
-        while k + 2 < n && self.arc[k + 1] - self.arc[k] <= 0.0 {
+        while k + 2 < n && self.path.arc[k + 1] - self.path.arc[k] <= 0.0 {
             k += 1;
         }
         k
     }
 
-    /// Position and heading at arc length `s`.
-    fn pose_at(&self, s: f64) -> (Point, f64) {
-        if self.points.len() < 2 {
-            return (self.points[0], self.yaws[0]);
+    /// Position at arc length `s` (the position of [`Track::pose_at`], without its heading).
+    fn position_at(&self, s: f64) -> Point {
+        if self.path.points.len() < 2 {
+            return self.path.points[0];
         }
         let k = self.segment(s);
-        let (a, b) = (self.points[k], self.points[k + 1]);
-        let len = self.arc[k + 1] - self.arc[k];
+        let (a, b) = (self.path.points[k], self.path.points[k + 1]);
+        let len = self.path.arc[k + 1] - self.path.arc[k];
         if len <= 1e-6 {
-            return (a, self.yaws[k]);
+            return a;
         }
-        let t = ((s - self.arc[k]) / len).clamp(0.0, 1.0);
+        let t = ((s - self.path.arc[k]) / len).clamp(0.0, 1.0);
+        a + (b - a) * t
+    }
+
+    /// Position and heading at arc length `s`.
+    fn pose_at(&self, s: f64) -> (Point, f64) {
+        if self.path.points.len() < 2 {
+            return (self.path.points[0], self.path.yaws[0]);
+        }
+        let k = self.segment(s);
+        let (a, b) = (self.path.points[k], self.path.points[k + 1]);
+        let len = self.path.arc[k + 1] - self.path.arc[k];
+        if len <= 1e-6 {
+            return (a, self.path.yaws[k]);
+        }
+        let t = ((s - self.path.arc[k]) / len).clamp(0.0, 1.0);
         (a + (b - a) * t, (b - a).heading())
     }
 
     /// The stretch of path from arc length `from_m` (where the agent is at `origin`) to `to_m`:
     /// its coarse segments, the path's direction at its start, and the box of its points.
     fn window(&self, from_m: f64, to_m: f64, origin: Point) -> Window {
-        let first = self.coarse.partition_point(|c| c.arc1 <= from_m).min(self.coarse.len().saturating_sub(1));
+        let first =
+            self.path.coarse.partition_point(|c| c.arc1 <= from_m).min(self.path.coarse.len().saturating_sub(1));
         let mut bounds = [origin.x, origin.y, origin.x, origin.y];
         let mut end = first;
-        while end < self.coarse.len() && self.coarse[end].arc0 <= to_m {
-            let b = &self.coarse[end].bounds;
+        while end < self.path.coarse.len() && self.path.coarse[end].arc0 <= to_m {
+            let b = &self.path.coarse[end].bounds;
             bounds = [bounds[0].min(b[0]), bounds[1].min(b[1]), bounds[2].max(b[2]), bounds[3].max(b[3])];
             end += 1;
         }
-        Window { first, end, from_m, to_m, dir: self.coarse[first].dir, bounds }
+        Window { first, end, from_m, to_m, dir: self.path.coarse[first].dir, bounds }
     }
 
     /// Where each of `points` lies along the window: its distance along the path beyond the
@@ -225,8 +222,8 @@ impl Track {
     fn along<const N: usize>(&self, w: &Window, points: &[Point; N]) -> [Option<(f64, f64)>; N] {
         let mut best: [Option<(f64, f64)>; N] = [None; N];
         for k in w.first..w.end {
-            let c = &self.coarse[k];
-            let (first_segment, last_segment) = (k == w.first, k + 1 == self.coarse.len());
+            let c = &self.path.coarse[k];
+            let (first_segment, last_segment) = (k == w.first, k + 1 == self.path.coarse.len());
             let per_m = (c.arc1 - c.arc0) / c.chord;
             for (p, best) in points.iter().zip(best.iter_mut()) {
                 let rel = *p - c.start;
@@ -243,42 +240,6 @@ impl Track {
         }
         best
     }
-}
-
-/// Coarse segments of a logged path are at least this long, m: the corridor test scans them,
-/// not every frame's point (a queue's standstill leaves hundreds of points within a metre).
-const COARSE_SEGMENT_M: f64 = 2.0;
-
-/// One chord of a track's coarse path: from `start` along the unit `dir` for `chord` metres,
-/// spanning the logged arc lengths `arc0`…`arc1`.
-#[derive(Clone, Copy, Debug)]
-struct Coarse {
-    start: Point,
-    dir: Point,
-    chord: f64,
-    arc0: f64,
-    arc1: f64,
-    /// Its box, `[min x, min y, max x, max y]`.
-    bounds: [f64; 4],
-}
-
-/// The coarse path through `points` (arc lengths `arc`): a chord whenever the path has gone
-/// [`COARSE_SEGMENT_M`] on, and one to the last point.
-fn coarse_path(points: &[Point], arc: &[f64]) -> Vec<Coarse> {
-    let mut out = Vec::new();
-    let mut from = 0;
-    for k in 1..points.len() {
-        let last = k + 1 == points.len();
-        let chord = points[from].distance(points[k]);
-        if chord >= COARSE_SEGMENT_M || (last && chord > 1e-6) {
-            let dir = (points[k] - points[from]) * (1.0 / chord);
-            let (a, b) = (points[from], points[k]);
-            let bounds = bounding_box([a, b].into_iter());
-            out.push(Coarse { start: a, dir, chord, arc0: arc[from], arc1: arc[k], bounds });
-            from = k;
-        }
-    }
-    out
 }
 
 /// A stretch of a track's path ahead of it ([`Track::window`]).
@@ -315,7 +276,7 @@ pub struct SimulatedAgents<'s> {
     /// Per frame, the simulated rows where they differ from the log; `None` where every row is
     /// the logged one.
     changed: Vec<Option<Box<ChangedFrame>>>,
-    tracks: Vec<Track>,
+    tracks: Vec<Track<'s>>,
     /// The last simulated frame.
     now: usize,
     dt: f64,
@@ -421,36 +382,43 @@ impl<'s> SimulatedAgents<'s> {
         off_log.clear();
         for track in &self.tracks {
             if track.spans(t) && !track.on_log {
-                if let Some(r) = track.rows[t - track.first] {
+                if let Some(r) = track.path.rows[t - track.path.first] {
                     off_log.push(r);
                 }
             }
         }
         off_log.sort_unstable();
+        let ego_heading = Point::from_heading(ego_box.yaw);
+        let ego_velocity = ego_heading * speed_mps;
+        // The logged ego's speed measured as the simulated ego's is.
+        let logged_ego = (scene.ego_footprint(t), {
+            let e = &scene.frames[t].ego;
+            let before = t.checked_sub(1).map(|k| scene.frames[k].ego.position);
+            Point::from_heading(e.yaw_rad) * step_speed(e.position, before, self.dt, e.speed_mps)
+        });
+        let ahead = |b: &OrientedBox, v: Point| OrientedBox { center: b.center + v * idm.anticipation_s, ..*b };
         let around = Around {
             current,
             columns: columns_at(scene, &self.changed, t),
             logged: &scene.frames[t].agents,
             off_log_rows: &off_log,
             ego: &ego_box,
-            // Its speed measured as the simulated ego's is.
-            logged_ego: (scene.ego_footprint(t), {
-                let e = &scene.frames[t].ego;
-                let before = t.checked_sub(1).map(|k| scene.frames[k].ego.position);
-                Point::from_heading(e.yaw_rad) * step_speed(e.position, before, self.dt, e.speed_mps)
-            }),
-            ego_speed_mps: speed_mps,
+            ego_heading,
+            ego_velocity,
+            ego_ahead: ahead(&ego_box, ego_velocity),
+            logged_ego_ahead: ahead(&logged_ego.0, logged_ego.1),
+            logged_ego,
         };
         for track in &mut self.tracks {
             if !track.spans(t + 1) {
                 continue;
             }
-            if t + 1 == track.first {
+            if t + 1 == track.path.first {
                 track.start_at(t + 1, dt);
             } else {
                 advance(track, t, dt, &idm, &around);
             }
-            if let Some(row_index) = track.rows[t + 1 - track.first] {
+            if let Some(row_index) = track.path.rows[t + 1 - track.path.first] {
                 if !track.on_log {
                     let (position, yaw) = track.pose_at(track.s_m);
                     moved.push((row_index, position, yaw, track.v_mps));
@@ -516,7 +484,13 @@ struct Around<'a> {
     ego: &'a OrientedBox,
     /// The logged ego's box at this frame and its velocity.
     logged_ego: (OrientedBox, Point),
-    ego_speed_mps: f64,
+    /// The ego's unit heading and velocity.
+    ego_heading: Point,
+    ego_velocity: Point,
+    /// The ego's box and the logged ego's where they will be [`ReactiveIdm::anticipation_s`]
+    /// later at their velocities.
+    ego_ahead: OrientedBox,
+    logged_ego_ahead: OrientedBox,
 }
 
 /// One step of a reactive track from frame `t` to `t + 1`.
@@ -557,18 +531,25 @@ fn advance(track: &mut Track, t: usize, dt: f64, idm: &ReactiveIdm, around: &Aro
 /// the ego or another agent that is off the log in its way. Two tracks whose logged boxes overlap
 /// now never block each other (one vehicle tracked twice, or tracking noise).
 fn obstacle_ahead(track: &Track, t: usize, idm: &ReactiveIdm, around: &Around<'_>) -> Option<(f64, f64)> {
-    let Around { current, columns, logged, off_log_rows, ego, logged_ego, ego_speed_mps } = *around;
-    let own_row = track.rows.get(t.wrapping_sub(track.first)).copied().flatten();
-    let (position, _) = track.pose_at(track.s_m);
+    let Around {
+        current,
+        columns,
+        logged,
+        off_log_rows,
+        ego,
+        logged_ego,
+        ego_heading,
+        ego_velocity,
+        ego_ahead,
+        logged_ego_ahead,
+    } = *around;
+    let own_row = track.path.rows.get(t.wrapping_sub(track.path.first)).copied().flatten();
+    let position = track.position_at(track.s_m);
     let reach = idm.lookahead_m(track.v_mps);
-    let half_length = 0.5 * track.extent.length_m;
-    let half_width = 0.5 * track.extent.width_m;
+    let half_length = 0.5 * track.path.extent.length_m;
+    let half_width = 0.5 * track.path.extent.width_m;
     // Far enough for the largest box (a bus's half-diagonal) beyond the reach.
     let length = reach + half_length + 10.0;
-    let ego_heading = Point::from_heading(ego.yaw);
-    let ego_velocity = ego_heading * ego_speed_mps;
-    let ahead = |b: &OrientedBox, v: Point| OrientedBox { center: b.center + v * idm.anticipation_s, ..*b };
-    let ego_ahead = ahead(ego, ego_velocity);
     // An agent on its log looks only at the ego and at the agents off their log; where none of
     // them is within the path's length of it (every point of the stretch ahead is), nothing can
     // be in its corridor, and the stretch is not even built.
@@ -622,7 +603,7 @@ fn obstacle_ahead(track: &Track, t: usize, idm: &ReactiveIdm, around: &Around<'_
     consider(ego, ego_velocity, ego_heading, true, &logged_ego.0);
     // Where the ego will be at its velocity a little later: a cut-in is braked for before the
     // ego is in the corridor, not once it is.
-    consider(&ego_ahead, ego_velocity, ego_heading, true, &ahead(&logged_ego.0, logged_ego.1));
+    consider(&ego_ahead, ego_velocity, ego_heading, true, &logged_ego_ahead);
     // On the log, an agent on its log too is where the log has it: nothing to react to, so only
     // the rows off their log are looked at.
     let (listed, all): (&[u32], usize) = if track.on_log { (off_log_rows, 0) } else { (&[], columns.len()) };
@@ -632,7 +613,7 @@ fn obstacle_ahead(track: &Track, t: usize, idm: &ReactiveIdm, around: &Around<'_
             continue;
         }
         let a = &current[r];
-        if a.track_id == track.track_id {
+        if a.track_id == track.path.track_id {
             continue;
         }
         let was = logged[r].footprint();
@@ -646,87 +627,10 @@ fn obstacle_ahead(track: &Track, t: usize, idm: &ReactiveIdm, around: &Around<'_
     nearest
 }
 
-/// The tracks of `scene` that react: vehicles (and `other`) that move at least
-/// [`PARKED_MAX_MOVE_M`] from where the log first has them, seen in two frames or more.
-fn reactive_tracks(scene: &Scene) -> Vec<Track> {
-    // Sightings by the columns' dense track index (id order), so no map is needed.
-    let columns = scene.agent_columns();
-    let mut seen: Vec<Vec<(usize, u32)>> = vec![Vec::new(); columns.tracks()];
-    for (t, f) in scene.frames.iter().enumerate() {
-        let dense = scene.frame_columns(t).track;
-        for (r, a) in f.agents.iter().enumerate() {
-            if reactive_kind(a.kind) {
-                seen[dense[r] as usize].push((t, r as u32));
-            }
-        }
-    }
-    let row = |t: usize, r: u32| &scene.frames[t].agents[r as usize];
-    let mut tracks = Vec::new();
-    for (k, sightings) in seen.into_iter().enumerate() {
-        if sightings.is_empty() {
-            continue;
-        }
-        let id = columns.track_id(k as u32);
-        let (first, r0) = sightings[0];
-        let last = sightings.last().expect("a track has a sighting").0;
-        let origin = row(first, r0).centroid;
-        let moved = sightings.iter().any(|&(t, r)| row(t, r).centroid.distance(origin) >= PARKED_MAX_MOVE_M);
-        if last == first || !moved {
-            continue;
-        }
-        let span = last - first + 1;
-        let mut rows = vec![None; span];
-        for &(t, r) in &sightings {
-            rows[t - first] = Some(r);
-        }
-        let mut points = Vec::with_capacity(span);
-        let mut yaws = Vec::with_capacity(span);
-        let mut before = (first, r0);
-        for (k, cell) in rows.iter().enumerate() {
-            let t = first + k;
-            match cell {
-                Some(r) => {
-                    before = (t, *r);
-                    points.push(row(t, *r).centroid);
-                    yaws.push(row(t, *r).yaw_rad);
-                }
-                None => {
-                    let after = sightings.iter().find(|s| s.0 > t).copied().expect("a gap ends in a sighting");
-                    let (a, b) = (row(before.0, before.1).centroid, row(after.0, after.1).centroid);
-                    let w = (t - before.0) as f64 / (after.0 - before.0) as f64;
-                    points.push(a + (b - a) * w);
-                    yaws.push(row(before.0, before.1).yaw_rad);
-                }
-            }
-        }
-        let mut arc = Vec::with_capacity(span);
-        let mut s = 0.0;
-        for (k, p) in points.iter().enumerate() {
-            if k > 0 {
-                s += points[k - 1].distance(*p);
-            }
-            arc.push(s);
-        }
-        let coarse = coarse_path(&points, &arc);
-        if coarse.is_empty() {
-            continue;
-        }
-        tracks.push(Track {
-            coarse,
-            track_id: id,
-            extent: row(first, r0).extent,
-            first,
-            rows,
-            points,
-            yaws,
-            arc,
-            // Set by `start_at` when the track's first frame is reached.
-            s_m: 0.0,
-            v_mps: 0.0,
-            on_log: true,
-        });
-    }
-    tracks
+/// The tracks of `scene` that react, on their log from their first frame: the scene's moving
+/// tracks ([`Scene::moving_paths`], found once per scene).
+fn reactive_tracks(scene: &Scene) -> Vec<Track<'_>> {
+    scene.moving_paths().iter().map(|path| Track { path, s_m: 0.0, v_mps: 0.0, on_log: true }).collect()
 }
 
 /// Mean distance of the reactive agents to their logged positions over the first `frames`
@@ -736,8 +640,8 @@ pub fn mean_log_deviation_m(scene: &Scene, agents: &SimulatedAgents<'_>, frames:
     let mut total = 0.0;
     let mut rows = 0;
     for track in &agents.tracks {
-        for (k, cell) in track.rows.iter().enumerate() {
-            let t = track.first + k;
+        for (k, cell) in track.path.rows.iter().enumerate() {
+            let t = track.path.first + k;
             if t > agents.now || t >= frames {
                 break;
             }
@@ -753,7 +657,7 @@ pub fn mean_log_deviation_m(scene: &Scene, agents: &SimulatedAgents<'_>, frames:
 
 #[cfg(test)]
 mod tests {
-    use scenarios::{EgoState, Frame};
+    use scenarios::{AgentKind, EgoState, Extent, Frame};
 
     use super::*;
 
@@ -806,7 +710,7 @@ mod tests {
         let scene = road();
         let agents = SimulatedAgents::new(&scene, ReactiveIdm::DEFAULT);
         assert_eq!(agents.reactive_tracks(), 1, "the pedestrian and the parked car replay their log");
-        assert_eq!(agents.tracks[0].track_id, 1);
+        assert_eq!(agents.tracks[0].path.track_id, 1);
     }
 
     #[test]

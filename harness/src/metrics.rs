@@ -302,9 +302,15 @@ pub fn time_to_collision(ego: &OrientedBox, speed_mps: f64, agents: &[AgentState
         // in τ, so only the steps inside its roots are tested.
         let (d, w) = (a.centroid - ego.center, a.velocity_mps - velocity);
         let (l, wd) = (a.extent.length_m, a.extent.width_m);
+        let qb = 2.0 * d.dot(w);
+        // Apart and not closing: never met. Half the sum of the sides bounds the half-diagonal,
+        // so most agents are ruled out before its square root.
+        let reach_bound = ego_radius + 0.5 * (l.abs() + wd.abs());
+        if qb >= 0.0 && d.norm2() >= reach_bound * reach_bound {
+            continue;
+        }
         let reach = ego_radius + 0.5 * (l * l + wd * wd).sqrt();
-        let (qa, qb, qc) = (w.norm2(), 2.0 * d.dot(w), d.norm2() - reach * reach);
-        // Apart and not closing: never met.
+        let (qa, qc) = (w.norm2(), d.norm2() - reach * reach);
         if qc >= 0.0 && qb >= 0.0 {
             continue;
         }

@@ -390,5 +390,6 @@ pub fn read_scenario(parquet: &Path, map_json: &Path) -> Result<Scene, SceneErro
         frames,
         columns: Default::default(),
         route: Default::default(),
+        paths: Default::default(),
     })
 }

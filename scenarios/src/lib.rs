@@ -35,6 +35,7 @@ pub mod set;
 mod spatial;
 pub mod stats;
 pub mod store;
+pub mod tracks;
 pub mod waymo;
 
 use std::path::PathBuf;

@@ -166,12 +166,27 @@ impl BandedPolygon {
         BandedPolygon { points, bounds, along_x, start, width, bands }
     }
 
-    /// How far `p` is from the outline, m.
-    fn gap(&self, p: Point) -> f64 {
+    /// Whether `p` is within `tolerance_m` of the outline: only the edges of the bands within
+    /// `tolerance_m` of it can be.
+    fn near_outline(&self, p: Point, tolerance_m: f64) -> bool {
+        let b = self.bounds;
         let n = self.points.len();
-        (0..n)
-            .map(|i| point_segment_distance(p, self.points[i], self.points[(i + 1) % n]).0)
-            .fold(f64::INFINITY, f64::min)
+        if n == 0
+            || p.x < b[0] - tolerance_m
+            || p.x > b[2] + tolerance_m
+            || p.y < b[1] - tolerance_m
+            || p.y > b[3] + tolerance_m
+        {
+            return false;
+        }
+        let u = if self.along_x { p.x } else { p.y };
+        let band = |x: f64| (((x - self.start) / self.width).floor().max(0.0) as usize).min(self.bands.len() - 1);
+        (band(u - tolerance_m)..=band(u + tolerance_m)).any(|k| {
+            self.bands[k].iter().any(|&i| {
+                let i = i as usize;
+                point_segment_distance(p, self.points[i], self.points[(i + 1) % n]).0 <= tolerance_m
+            })
+        })
     }
 
     /// Whether `p` is inside (the even-odd rule, with the ray cast across the bands).
@@ -287,7 +302,7 @@ impl Map {
 
     /// Whether `p` is on lane `id` (inside its surface) or within `tolerance_m` of it.
     pub fn on_lane(&self, id: LaneId, p: Point, tolerance_m: f64) -> bool {
-        self.inside_lane(id, p) || self.lane_gap(id, p) <= tolerance_m
+        self.inside_lane(id, p) || self.near_lane(id, p, tolerance_m)
     }
 
     fn inside_lane(&self, id: LaneId, p: Point) -> bool {
@@ -297,13 +312,14 @@ impl Map {
         }
     }
 
-    /// How far `p` is from lane `id`'s surface (its outline), m.
-    fn lane_gap(&self, id: LaneId, p: Point) -> f64 {
-        match self.lane_surface(id) {
-            Some(poly) => (0..poly.len())
-                .map(|i| point_segment_distance(p, poly[i], poly[(i + 1) % poly.len()]).0)
-                .fold(f64::INFINITY, f64::min),
-            None => crate::geometry::point_polyline_distance(p, &self.lane(id).centerline) - LANE_HALF_WIDTH_M,
+    /// Whether `p` is within `tolerance_m` of lane `id`'s surface outline.
+    fn near_lane(&self, id: LaneId, p: Point, tolerance_m: f64) -> bool {
+        match self.surface(id) {
+            Some(surface) => surface.near_outline(p, tolerance_m),
+            None => {
+                crate::geometry::point_polyline_distance(p, &self.lane(id).centerline) - LANE_HALF_WIDTH_M
+                    <= tolerance_m
+            }
         }
     }
 
@@ -329,9 +345,9 @@ impl Map {
             }
         }
         let spread = points.iter().map(|p| p.distance(*first)).fold(0.0, f64::max);
-        let mut near: Vec<LaneId> = Vec::new();
+        let mut near: Vec<LaneId> = Vec::with_capacity(32);
         self.lane_index.for_each_within(*first, 8.0 + tolerance_m + spread, |i, _| near.push(LaneId(i)));
-        let mut areas: Vec<u32> = Vec::new();
+        let mut areas: Vec<u32> = Vec::with_capacity(8);
         self.area_index.for_each_within(*first, tolerance_m + spread, |i, _| areas.push(i));
         let mut last = 0;
         let mut first_lane = None;
@@ -347,8 +363,8 @@ impl Map {
             }
             areas.iter().any(|&i| self.areas[i as usize].contains(p))
                 || self.road_edge_side(p).is_some_and(|d| d <= tolerance_m)
-                || near.iter().any(|&id| self.lane_gap(id, p) <= tolerance_m)
-                || areas.iter().any(|&i| self.areas[i as usize].gap(p) <= tolerance_m)
+                || near.iter().any(|&id| self.near_lane(id, p, tolerance_m))
+                || areas.iter().any(|&i| self.areas[i as usize].near_outline(p, tolerance_m))
         });
         if first_lane.is_some() {
             *hint = first_lane;
@@ -862,7 +878,7 @@ mod tests {
     }
 
     #[test]
-    fn banded_containment_is_the_plain_even_odd_rule() {
+    fn banded_containment_and_outline_distance_are_the_plain_ones() {
         let mut rng = crate::rng::Rng::new(11);
         for case in 0..200 {
             // A lane-like strip along a wandering centerline, at any heading, and a few blobs.
@@ -888,6 +904,12 @@ mod tests {
             for _ in 0..300 {
                 let p = Point::new(rng.uniform(b[0] - 2.0, b[2] + 2.0), rng.uniform(b[1] - 2.0, b[3] + 2.0));
                 assert_eq!(banded.contains(p), point_in_polygon(p, &poly), "case {case} at {p:?}");
+                let gap = (0..poly.len())
+                    .map(|i| point_segment_distance(p, poly[i], poly[(i + 1) % poly.len()]).0)
+                    .fold(f64::INFINITY, f64::min);
+                for tolerance in [0.0, 0.3, 1.0] {
+                    assert_eq!(banded.near_outline(p, tolerance), gap <= tolerance, "case {case} at {p:?}");
+                }
             }
         }
     }

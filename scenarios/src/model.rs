@@ -254,6 +254,10 @@ pub struct Scene {
     /// `Default::default()`. Derived data: not serialised, not compared.
     #[serde(skip)]
     pub route: crate::route::RouteCache,
+    /// The logged paths of the tracks that move, found on first use ([`Scene::moving_paths`]);
+    /// start it as `Default::default()`. Derived data: not serialised, not compared.
+    #[serde(skip)]
+    pub paths: crate::tracks::PathsCache,
 }
 
 impl Scene {
@@ -280,7 +284,14 @@ impl Scene {
             frames,
             columns: Default::default(),
             route: Default::default(),
+            paths: Default::default(),
         }
+    }
+
+    /// The logged paths of the tracks that move ([`crate::tracks::moving_paths`]), found on the
+    /// first call and kept with the scene.
+    pub fn moving_paths(&self) -> &[crate::tracks::LoggedPath] {
+        self.paths.get_or_init(|| crate::tracks::moving_paths(self))
     }
 
     /// The agents of every frame in columns, built on the first call and kept with the scene

@@ -239,6 +239,7 @@ mod tests {
             frames,
             columns: Default::default(),
             route: Default::default(),
+            paths: Default::default(),
         };
         assert_eq!(coverage(&scene, scene.route()), 1.0);
         assert!(coverage(&scene, &[LaneId(1)]) < 0.6, "the first lane alone explains about half");

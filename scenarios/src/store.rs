@@ -326,6 +326,7 @@ pub fn read_scenes(path: &Path, mut visit: impl FnMut(Scene) -> Result<(), Scene
             frames,
             columns: Default::default(),
             route: Default::default(),
+            paths: Default::default(),
         })
     };
     for (n, msg) in stream.enumerate() {

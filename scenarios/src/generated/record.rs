@@ -88,6 +88,7 @@ pub(crate) fn generate_scene_with_report(split: Split, index: u64) -> Result<(Sc
                 frames,
                 columns: Default::default(),
                 route: Default::default(),
+                paths: Default::default(),
             };
             return Ok((scene, GenerationReport { attempts: attempt + 1, ..report }));
         }
@@ -215,6 +216,7 @@ fn run_and_record(
             frames: scene_frames(&frames, &lights, &ego, c.id),
             columns: Default::default(),
             route: Default::default(),
+            paths: Default::default(),
         };
         let ev = scene_events(&scene);
         if ev.log_collisions > 0 {

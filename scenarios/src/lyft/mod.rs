@@ -314,6 +314,7 @@ pub fn read_scenes_with_map(
             frames: out_frames,
             columns: Default::default(),
             route: Default::default(),
+            paths: Default::default(),
         })?;
     }
     Ok(scenes.len)

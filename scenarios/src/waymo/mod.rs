@@ -262,6 +262,7 @@ pub fn convert(s: &Scenario, file: &str) -> Result<Scene, String> {
         frames,
         columns: Default::default(),
         route: Default::default(),
+        paths: Default::default(),
     })
 }
 
