@@ -9,7 +9,6 @@ use harness::collision::first_collision;
 use harness::kinematics::{unicycle_step, Action, KinematicLimits};
 use harness::metrics::{logged_poses, score, score_with};
 use scenarios::generated::Split;
-use scenarios::OrientedBox;
 
 fn bench(c: &mut Criterion) {
     let scenes = scenarios::set::generate_range(Split::Heldout, 0, 4).unwrap();
