@@ -21,7 +21,8 @@
 //!   front, rear, lateral) and whether the ego was at fault by its rule (a lateral contact is the
 //!   ego's fault where its box was not inside one lane of the map);
 //! - off-road (nuPlan's `drivable_area_compliance`): a frame where a corner of the ego box is more
-//!   than 0.3 m outside the drivable area, taken as the union of the map's lane surfaces;
+//!   than 0.3 m outside the drivable area: the map's lane surfaces, drivable-area polygons and
+//!   the road side of its road edges ([`scenarios::Map::all_on_drivable_area`]);
 //! - time to collision (nuPlan's `time_to_collision_within_bound`): the ego and every agent ahead
 //!   of it and not already touching it projected at constant velocity in 0.1 s steps up to 3 s;
 //!   the first step at which the boxes meet, `None` beyond 3 s or with the ego stopped; a frame
@@ -72,7 +73,8 @@ pub struct FrameMetrics {
     pub at_fault: bool,
     /// Time to collision at constant velocities, s; `None` beyond the 3 s horizon or stopped.
     pub ttc_s: Option<f64>,
-    /// A corner of the ego box is off the drivable area (the lanes) by more than 0.3 m.
+    /// A corner of the ego box is off the drivable area (lanes, drivable areas, road edges) by
+    /// more than 0.3 m.
     pub off_road: bool,
     /// Speed, m/s.
     pub speed_mps: f64,

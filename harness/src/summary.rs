@@ -40,7 +40,7 @@ pub const KEYS: [(&str, &str); 21] = [
     ("cl_fail", "CL(≥1): cf_fail + cr_fail + cs_fail (the paper sums the types)"),
     ("cl_at_fault_frames", "μ_CL_at_fault: colliding frames where the ego was at fault by nuPlan's rule, per scene"),
     ("cl_at_fault_fail", "CL_at_fault(≥1): scenes with at least one colliding frame where the ego was at fault"),
-    ("off_road_fail", "off-road: scenes with some frame where a corner of the ego box is more than 0.3 m off the drivable area (the lanes)"),
+    ("off_road_fail", "off-road: scenes with some frame where a corner of the ego box is more than 0.3 m off the drivable area (lanes, drivable areas, road edges)"),
     ("ttc_fail", "TTC(<0.95 s): scenes with some frame whose time to collision at constant velocities is below 0.95 s"),
     ("acc_abs_mean_mps2", "μ_ACC: mean |acceleration| over all frames of all scenes, m/s²"),
     ("acc_over_2_pct", "ACC(≥2 m/s²): percentage of frames with |acceleration| ≥ 2 m/s²"),

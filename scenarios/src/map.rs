@@ -323,12 +323,14 @@ impl Map {
         }
     }
 
-    /// Whether every point of `points` (the corners of a box, say) lies on the drivable area,
-    /// taken as the union of the lanes' surfaces (junction lanes included), or within
-    /// `tolerance_m` of it: nuPlan's drivable-area test of the corners of the ego box, with the
-    /// lanes standing for the road surface every source has. The lanes near the points are
-    /// gathered once (a lane's surface reaches at most a few metres beyond its centerline's box),
-    /// and the lane that held the previous point is tried first.
+    /// Whether every point of `points` (the corners of a box, say) lies on the drivable area or
+    /// within `tolerance_m` of it: nuPlan's drivable-area test of the corners of the ego box. The
+    /// drivable area is the union of the lanes' surfaces (junction lanes included, the road
+    /// surface every source has), the map's drivable-area polygons ([`MapData::drivable_areas`])
+    /// and, within [`ROAD_EDGE_REACH_M`] of a road edge, the road side of the edges
+    /// ([`Map::road_edge_side`]). The lanes near the points are gathered once (a lane's surface
+    /// reaches at most a few metres beyond its centerline's box), and the lane that held the
+    /// previous point is tried first.
     pub fn all_on_drivable_area(&self, points: &[Point], tolerance_m: f64) -> bool {
         self.all_on_drivable_area_from(points, tolerance_m, &mut None)
     }
