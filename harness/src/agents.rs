@@ -171,34 +171,33 @@ impl Track<'_> {
         k
     }
 
-    /// Position at arc length `s` (the position of [`Track::pose_at`], without its heading).
-    fn position_at(&self, s: f64) -> Point {
+    /// Position at arc length `s`, the frame `k` whose segment holds it, and whether that
+    /// segment has length (else the path stands still there, or has one point).
+    fn locate(&self, s: f64) -> (Point, usize, bool) {
         if self.path.points.len() < 2 {
-            return self.path.points[0];
+            return (self.path.points[0], 0, false);
         }
         let k = self.segment(s);
         let (a, b) = (self.path.points[k], self.path.points[k + 1]);
         let len = self.path.arc[k + 1] - self.path.arc[k];
         if len <= 1e-6 {
-            return a;
+            return (a, k, false);
         }
         let t = ((s - self.path.arc[k]) / len).clamp(0.0, 1.0);
-        a + (b - a) * t
+        (a + (b - a) * t, k, true)
     }
 
-    /// Position and heading at arc length `s`.
+    /// Position at arc length `s` (that of [`Track::pose_at`], without its heading).
+    fn position_at(&self, s: f64) -> Point {
+        self.locate(s).0
+    }
+
+    /// Position and heading at arc length `s`: the segment's heading, or the logged yaw where
+    /// the path stands still.
     fn pose_at(&self, s: f64) -> (Point, f64) {
-        if self.path.points.len() < 2 {
-            return (self.path.points[0], self.path.yaws[0]);
-        }
-        let k = self.segment(s);
-        let (a, b) = (self.path.points[k], self.path.points[k + 1]);
-        let len = self.path.arc[k + 1] - self.path.arc[k];
-        if len <= 1e-6 {
-            return (a, self.path.yaws[k]);
-        }
-        let t = ((s - self.path.arc[k]) / len).clamp(0.0, 1.0);
-        (a + (b - a) * t, (b - a).heading())
+        let (position, k, moving) = self.locate(s);
+        let yaw = if moving { (self.path.points[k + 1] - self.path.points[k]).heading() } else { self.path.yaws[k] };
+        (position, yaw)
     }
 
     /// The stretch of path from arc length `from_m` (where the agent is at `origin`) to `to_m`:
@@ -332,11 +331,6 @@ impl<'s> SimulatedAgents<'s> {
         }
     }
 
-    /// The scene these agents are simulated in.
-    pub fn scene(&self) -> &'s Scene {
-        self.scene
-    }
-
     /// The last simulated frame.
     pub fn now(&self) -> usize {
         self.now
@@ -428,12 +422,9 @@ impl<'s> SimulatedAgents<'s> {
         self.off_log = off_log;
         // The frame is the log's unless a row left it: then its rows are copied and those change.
         self.changed[t + 1] = (!moved.is_empty()).then(|| {
-            let rows = &scene.frames[t + 1].agents;
-            let mut c = ChangedFrame {
-                rows: rows.clone(),
-                x: rows.iter().map(|a| a.centroid.x).collect(),
-                y: rows.iter().map(|a| a.centroid.y).collect(),
-            };
+            let logged = scene.frame_columns(t + 1);
+            let mut c =
+                ChangedFrame { rows: scene.frames[t + 1].agents.clone(), x: logged.x.to_vec(), y: logged.y.to_vec() };
             for &(r, position, yaw, v_mps) in &moved {
                 let (r, row) = (r as usize, &mut c.rows[r as usize]);
                 row.centroid = position;

@@ -154,16 +154,28 @@ impl BandedPolygon {
         let n = points.len();
         let count = (n / 2).clamp(1, 256);
         let width = ((end - start) / count as f64).max(1e-9);
-        let mut bands = vec![Vec::new(); count];
-        let u = |p: Point| if along_x { p.x } else { p.y };
+        let mut polygon = BandedPolygon { points, bounds, along_x, start, width, bands: vec![Vec::new(); count] };
         for i in 0..n {
-            let (a, b) = (u(points[i]), u(points[(i + 1) % n]));
-            let band = |x: f64| (((x - start) / width).floor().max(0.0) as usize).min(count - 1);
-            for k in band(a.min(b))..=band(a.max(b)) {
-                bands[k].push(i as u32);
+            let (a, b) = (polygon.along(polygon.points[i]), polygon.along(polygon.points[(i + 1) % n]));
+            for k in polygon.band(a.min(b))..=polygon.band(a.max(b)) {
+                polygon.bands[k].push(i as u32);
             }
         }
-        BandedPolygon { points, bounds, along_x, start, width, bands }
+        polygon
+    }
+
+    /// The coordinate of `p` along the bands' axis.
+    fn along(&self, p: Point) -> f64 {
+        if self.along_x {
+            p.x
+        } else {
+            p.y
+        }
+    }
+
+    /// The band holding coordinate `u` along the axis (the first or last beyond either end).
+    fn band(&self, u: f64) -> usize {
+        (((u - self.start) / self.width).floor().max(0.0) as usize).min(self.bands.len() - 1)
     }
 
     /// Whether `p` is within `tolerance_m` of the outline: only the edges of the bands within
@@ -179,9 +191,8 @@ impl BandedPolygon {
         {
             return false;
         }
-        let u = if self.along_x { p.x } else { p.y };
-        let band = |x: f64| (((x - self.start) / self.width).floor().max(0.0) as usize).min(self.bands.len() - 1);
-        (band(u - tolerance_m)..=band(u + tolerance_m)).any(|k| {
+        let u = self.along(p);
+        (self.band(u - tolerance_m)..=self.band(u + tolerance_m)).any(|k| {
             self.bands[k].iter().any(|&i| {
                 let i = i as usize;
                 point_segment_distance(p, self.points[i], self.points[(i + 1) % n]).0 <= tolerance_m
@@ -198,10 +209,9 @@ impl BandedPolygon {
         // (u, v): u along the bands' axis, v across it.
         let uv = |q: Point| if self.along_x { (q.x, q.y) } else { (q.y, q.x) };
         let (pu, pv) = uv(p);
-        let k = (((pu - self.start) / self.width).floor().max(0.0) as usize).min(self.bands.len() - 1);
         let n = self.points.len();
         let mut inside = false;
-        for &i in &self.bands[k] {
+        for &i in &self.bands[self.band(pu)] {
             let (a, c) = (uv(self.points[i as usize]), uv(self.points[(i as usize + 1) % n]));
             if (a.0 > pu) != (c.0 > pu) && pv < (c.1 - a.1) * (pu - a.0) / (c.0 - a.0) + a.1 {
                 inside = !inside;
