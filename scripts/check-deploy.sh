@@ -14,4 +14,21 @@ if [ ! -x "$tools/bin/shellcheck" ] || [ ! -x "$tools/bin/kubernetes-validate" ]
 fi
 "$tools/bin/shellcheck" -x deploy/slurm/*.sbatch deploy/slurm/*.sh scripts/*.sh .ci/run
 "$tools/bin/kubernetes-validate" --strict --kubernetes-version 1.30.0 deploy/k8s/*.yaml
-echo "check-deploy: shell scripts and Kubernetes manifests pass"
+
+# The image: what can be checked without a Docker daemon. The context it copies must not carry
+# build output or the local libtorch, each file it copies must exist, and libtorch must come from
+# scripts/setup.sh (one pinned version) and stay in the runtime stage.
+for ignored in target .venv models runs; do
+    grep -qx "$ignored" .dockerignore || { echo "check-deploy: .dockerignore does not exclude $ignored" >&2; exit 1; }
+done
+grep -E '^COPY ' deploy/Dockerfile | grep -v -- '--from=' | while read -r _ src _; do
+    [ "$src" = "." ] || [ -e "$src" ] || { echo "check-deploy: deploy/Dockerfile copies $src, which does not exist" >&2; exit 1; }
+done
+grep -q 'bash scripts/setup.sh' deploy/Dockerfile || { echo "check-deploy: the image does not install libtorch with scripts/setup.sh" >&2; exit 1; }
+grep -q 'COPY --from=build /runtime/src /src' deploy/Dockerfile || { echo "check-deploy: the runtime stage does not keep libtorch" >&2; exit 1; }
+if command -v docker >/dev/null 2>&1 && docker info >/dev/null 2>&1; then
+    docker build --check -f deploy/Dockerfile .
+else
+    echo "check-deploy: no Docker daemon here; the image itself is not built" >&2
+fi
+echo "check-deploy: shell scripts, Kubernetes manifests and the image's Dockerfile pass"

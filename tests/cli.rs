@@ -1,6 +1,6 @@
 //! End-to-end tests of the `bench` binary.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use serde_json::Value;
@@ -530,19 +530,24 @@ fn three_shards_merge_into_the_unsharded_run() {
 /// The Python example planner through `bench run`: its rows appear in the tables next to idm.
 #[test]
 fn a_python_planner_runs_through_exec() {
-    if !Command::new("python3").arg("--version").output().is_ok_and(|o| o.status.success()) {
-        eprintln!("skipping: python3 is not installed");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let python = std::env::var_os("BENCH_PYTHON").map(PathBuf::from).unwrap_or_else(|| root.join(".venv/bin/python"));
+    if !Command::new(&python).args(["-c", "import bench_planner"]).output().is_ok_and(|o| o.status.success()) {
+        eprintln!("skipping: {} has no bench_planner package (scripts/test.sh installs it)", python.display());
         return;
     }
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("py");
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/exec_planner.py");
-    let planners = format!("idm,exec:python3 {}", script.display());
+    let serve = |example: &str| format!("exec:{} -m bench_planner {}", python.display(), root.join(example).display());
+    let (cruise, stopper) = (serve("examples/python/cruise.py"), serve("examples/python/stopper.py"));
+    let planners = format!("idm,{cruise}");
     let text = ok(
         &[
             "run",
             "--planners",
             &planners,
+            "--planners",
+            &stopper,
             "--seeds",
             "1",
             "--scenes",
@@ -554,20 +559,25 @@ fn a_python_planner_runs_through_exec() {
         ],
         dir.path(),
     );
-    assert!(text.contains("exec:python3"), "{text}");
+    // Two exec: planners in one run, each tabulated under the name it gave in its handshake.
     let tables = std::fs::read_to_string(out.join("tables.md")).unwrap();
-    let row =
-        tables.lines().find(|l| l.starts_with("| exec:python3")).unwrap_or_else(|| panic!("no exec row:\n{tables}"));
-    assert!(row.contains(" ± – |"), "{row}");
     let summary: Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    let name = format!("exec:python3 {}", script.display());
-    assert_eq!(
-        summary["planners"][&name]["planner_errors"]["mean"].as_f64(),
-        Some(0.0),
-        "{}",
-        summary["planner_failures"]
-    );
-    assert!(summary["planners"][&name]["ade_m"]["mean"].as_f64().unwrap() > 0.0);
+    for name in ["python-cruise", "python-lane-idm"] {
+        assert!(text.contains(name), "{text}");
+        let row = tables
+            .lines()
+            .find(|l| l.starts_with(&format!("| {name} |")))
+            .unwrap_or_else(|| panic!("no {name} row:\n{tables}"));
+        assert!(row.contains(" ± – |"), "{row}");
+        assert_eq!(
+            summary["planners"][name]["planner_errors"]["mean"].as_f64(),
+            Some(0.0),
+            "{}",
+            summary["planner_failures"]
+        );
+        assert!(summary["planners"][name]["ade_m"]["mean"].as_f64().unwrap() > 0.0);
+    }
+    assert!(!tables.contains("| exec:"), "no row under its command:\n{tables}");
 }
 
 #[test]
@@ -622,7 +632,7 @@ fn learned_planners_train_first_then_run_report_and_export() {
     let first: Value = serde_json::from_str(&summary).unwrap();
     assert_eq!(first["planners"], again["planners"]);
     let text = ok(
-        &["train", "--planner", "bc-perturb", "--seeds", "0", "--profile", "smoke", "--models", models_s],
+        &["train", "--planners", "bc-perturb", "--seed-list", "0", "--profile", "smoke", "--models", models_s],
         dir.path(),
     );
     assert!(text.contains("a matching checkpoint exists; skipped"), "{text}");
@@ -659,7 +669,7 @@ fn learned_planners_train_first_then_run_report_and_export() {
     bytes[n - 1] ^= 1;
     std::fs::write(&w, &bytes).unwrap();
     let retrained = bench(
-        &["train", "--planner", "bc-perturb", "--seeds", "0", "--profile", "smoke", "--models", models_s],
+        &["train", "--planners", "bc-perturb", "--seed-list", "0", "--profile", "smoke", "--models", models_s],
         dir.path(),
     );
     assert!(retrained.status.success(), "{}", String::from_utf8_lossy(&retrained.stderr));

@@ -65,6 +65,17 @@ impl KinematicLimits {
     /// 0.6 m/step² (60 m/s², because its velocity is in metres per step).
     pub const L5KIT_PARITY: KinematicLimits =
         KinematicLimits { max_yaw_rate_radps: std::f64::consts::FRAC_PI_4, max_accel_mps2: 60.0, allow_reverse: true };
+    /// The names of the limits sets, for `bench run --kinematics`.
+    pub const NAMES: [&'static str; 2] = ["default", "l5kit"];
+
+    /// The limits called `name`: `default` ([`Self::DEFAULT`]) or `l5kit` ([`Self::L5KIT_PARITY`]).
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "default" => Some(Self::DEFAULT),
+            "l5kit" => Some(Self::L5KIT_PARITY),
+            _ => None,
+        }
+    }
 }
 
 impl Default for KinematicLimits {

@@ -20,9 +20,12 @@ pub mod collision;
 pub mod experiment;
 pub mod kinematics;
 pub mod metrics;
+pub mod perf;
 pub mod planner;
 pub mod results;
+pub mod reward;
 pub mod runner;
+pub mod score;
 pub mod shard;
 pub mod summary;
 

@@ -292,6 +292,42 @@ pub fn planners_summary(
     order.iter().cloned().zip(entries).collect()
 }
 
+/// The columns of the console table that `bench run` prints when it ends: summary key, header.
+pub const CONSOLE_COLUMNS: [(&str, &str); 9] = [
+    ("ade_m", "ADE m"),
+    ("d2r_mean_m", "D2R m"),
+    ("d2r_fail", "D2R≥4"),
+    ("cl_frames", "μCL"),
+    ("cl_fail", "CL≥1"),
+    ("acc_abs_mean_mps2", "ACC"),
+    ("acc_over_2_pct", "ACC≥2 %"),
+    ("failure", "Failure"),
+    ("failed_scenes_unique", "failed scenes"),
+];
+
+/// The console table of a `summary.json` ([`planners_summary`]): a row per planner of `names`,
+/// mean ± std over seeds of each of the [`CONSOLE_COLUMNS`] (`–` where the summary has none).
+pub fn console_table(summary: &serde_json::Value, names: &[String]) -> String {
+    let mut out = format!("{:20}", "planner");
+    for (_, h) in CONSOLE_COLUMNS {
+        out += &format!(" {h:>16}");
+    }
+    out.push('\n');
+    for n in names {
+        out += &format!("{n:20}");
+        for (k, _) in CONSOLE_COLUMNS {
+            let v = &summary["planners"][n][k];
+            out += &match (v["mean"].as_f64(), v["std"].as_f64()) {
+                (None, _) => format!(" {:>16}", "–"),
+                (Some(mean), Some(sd)) => format!(" {:>16}", format!("{mean:.2} ± {sd:.2}")),
+                (Some(mean), None) => format!(" {mean:>16.2}"),
+            };
+        }
+        out.push('\n');
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -302,6 +338,19 @@ mod tests {
         assert_eq!(s.mean, 2.0);
         assert!((s.std.unwrap() - 1.0).abs() < 1e-12);
         assert_eq!(over_seeds(vec![5.0]).std, None);
+    }
+
+    #[test]
+    fn the_console_table_has_a_row_per_planner_and_a_dash_where_a_value_is_missing() {
+        let summary = serde_json::json!({"planners": {"idm": {
+            "failure": {"mean": 72.0, "std": 1.5},
+            "ade_m": {"mean": 2.25}
+        }}});
+        let t = console_table(&summary, &["idm".to_string()]);
+        let lines: Vec<&str> = t.lines().collect();
+        assert_eq!(lines.len(), 2);
+        assert!(lines[0].starts_with("planner") && lines[0].contains("Failure"));
+        assert!(lines[1].contains("72.00 ± 1.50") && lines[1].contains("2.25") && lines[1].contains('–'), "{t}");
     }
 
     fn row(i: usize, error: bool) -> SceneRow {

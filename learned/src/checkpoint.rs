@@ -13,9 +13,10 @@ use tch::{nn, Device};
 
 pub use crate::data::{data_description, training_data, TrainScenes, TrainingData};
 use crate::model::Backbone;
+use crate::profile::TRAINING_CODE_VERSION;
 use crate::profile::{Method, Profile};
-use crate::train::CurvePoint;
-use crate::{TrainError, TRAINING_CODE_VERSION};
+use crate::validation::CurvePoint;
+use crate::TrainError;
 
 /// What a checkpoint is.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -190,69 +191,6 @@ pub fn load(dir: &Path, planner: &str, profile: &str, seed: u64, device: Device)
     vs.load(&weights).map_err(|e| TrainError::Checkpoint { path: weights.clone(), reason: e.to_string() })?;
     vs.freeze();
     Ok(Loaded { vs, net, manifest })
-}
-
-/// Trains `method` for `seed` under `profile` on `data` and writes its checkpoint into `dir`.
-pub fn train_and_save(
-    method: Method,
-    profile: &Profile,
-    seed: u64,
-    data: &TrainingData,
-    dir: &Path,
-    device: Device,
-    on_event: impl FnMut(crate::train::TrainEvent<'_>),
-) -> Result<Manifest, TrainError> {
-    let init = if method.starts_from_bc(profile) {
-        Some(load_usable(dir, Method::BcPerturb, profile, seed, device).map_err(|why| TrainError::Checkpoint {
-            path: paths(dir, "bc-perturb", &profile.name, seed).1,
-            reason: format!(
-                "{} of the {} profile starts from bc-perturb seed {seed}, which is not ready: {why}",
-                method.name(),
-                profile.name
-            ),
-        })?)
-    } else {
-        None
-    };
-    let mut manifest = Manifest {
-        planner: method.name().into(),
-        profile: if method.is_rl() { profile.name.clone() } else { profile.imitation_name() },
-        seed,
-        steps: profile.settings(method).steps,
-        data: data.description.clone(),
-        data_hash: data.hash.clone(),
-        config_hash: profile.config_hash(method),
-        config: profile.clone(),
-        differences_from_paper: profile.differences(),
-        code_version: code_version(),
-        weights_sha256: String::new(),
-        train_seconds: 0.0,
-        samples_per_s: 0.0,
-        device: format!("{device:?}"),
-        curve: Vec::new(),
-        initialised_from: init.as_ref().map(|l| l.manifest.weights_sha256.clone()),
-        kept_step: None,
-    };
-    if method.is_rl() {
-        let bc = init.as_ref().expect("RL planners start from BC-perturb");
-        let t = crate::rl::train(method, profile, seed, &data.train, &data.val, device, bc, on_event)?;
-        (manifest.train_seconds, manifest.samples_per_s, manifest.curve) = (t.seconds, t.samples_per_s, t.curve);
-        manifest.kept_step = t.kept_step;
-        return save_tensors(dir, &t.tensors, manifest);
-    }
-    let t = crate::train::train(
-        method,
-        profile,
-        seed,
-        &data.train,
-        &data.val,
-        device,
-        init.as_ref().map(|l| &l.vs),
-        on_event,
-    )?;
-    (manifest.train_seconds, manifest.samples_per_s, manifest.curve) = (t.seconds, t.samples_per_s, t.curve);
-    manifest.kept_step = t.kept_step;
-    save(dir, &t.vs, manifest)
 }
 
 /// Why the checkpoint whose manifest is `m` does not serve (`method`, `profile`), judged on the

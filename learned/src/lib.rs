@@ -9,6 +9,8 @@
 
 pub mod checkpoint;
 pub mod data;
+pub mod decode;
+pub mod jobs;
 pub mod model;
 pub mod observation;
 pub mod perf;
@@ -19,6 +21,7 @@ pub mod rl_losses;
 pub mod samples;
 pub mod torchscript;
 pub mod train;
+pub mod validation;
 
 pub use planner::LearnedPlanner;
 pub use profile::{Method, Profile, METHODS};
@@ -27,9 +30,7 @@ pub use torchscript::TorchScriptPlanner;
 
 use std::path::{Path, PathBuf};
 
-/// Version of the training code: part of every config hash, so a change that alters training
-/// results makes old checkpoints stale. Bump it with such a change.
-pub const TRAINING_CODE_VERSION: u32 = 3;
+pub use profile::{RL_CODE_VERSION, TRAINING_CODE_VERSION};
 
 /// Errors of training and checkpoints.
 #[derive(Debug, thiserror::Error)]

@@ -177,7 +177,7 @@ impl Backbone {
         let index = avail.reshape([-1]).gt(0.5).nonzero().squeeze_dim(1); // [N]
         let element_of = index.floor_divide_scalar(POINTS as i64); // [N], into B·E
         let point_of = index.remainder(POINTS as i64); // [N], the point's slot (its position)
-        // [B·E, d] zeros; shapes come from the input, so a traced module takes any batch.
+                                                       // [B·E, d] zeros; shapes come from the input, so a traced module takes any batch.
         let zeros = Tensor::zeros_like(&avail.narrow(2, 0, 1)).reshape([-1, 1]).repeat([1, d]);
         // The max over each element's points; an element with none keeps 0 (as the dense
         // pass's fill of invalid elements).

@@ -12,6 +12,14 @@ use crate::model::BackboneConfig;
 use crate::samples::Perturbation;
 use crate::TrainError;
 
+/// Version of the training code: part of every config hash, so a change that alters training
+/// results makes old checkpoints stale. Bump it with such a change.
+pub const TRAINING_CODE_VERSION: u32 = 3;
+
+/// Version of the RL training code: part of the RL planners' config hash (with
+/// [`TRAINING_CODE_VERSION`]).
+pub const RL_CODE_VERSION: u32 = 2;
+
 /// The planners this crate trains: two by imitation, four by reinforcement learning.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -244,6 +252,77 @@ pub fn imitation_name(name: &str) -> String {
     } else {
         base.to_string()
     }
+}
+
+/// `name` with the override `kv` added, unless it has it already: `cpu` and `agents=reactive`
+/// give `cpu+agents=reactive` (`bench train --agents reactive`).
+pub fn with_override(name: &str, kv: &str) -> String {
+    if name.split('+').skip(1).any(|o| o == kv) {
+        name.to_string()
+    } else {
+        format!("{name}+{kv}")
+    }
+}
+
+/// One point of a coefficient sweep: the overrides it sets, in the order of its axes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SweepPoint {
+    /// (key, value) of each override: `w_entropy`, `w_kl` or `kl`.
+    pub params: Vec<(&'static str, f64)>,
+}
+
+impl SweepPoint {
+    /// `w_entropy=0.7,w_kl=0.3`: the point's folder under `points/`.
+    pub fn label(&self) -> String {
+        self.params.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(",")
+    }
+
+    /// The profile it trains and runs: `cpu+w_entropy=0.7+w_kl=0.3` (read back by
+    /// [`Profile::named`]).
+    pub fn profile(&self, base: &str) -> String {
+        self.params.iter().fold(base.to_string(), |name, (k, v)| format!("{name}+{k}={v}"))
+    }
+}
+
+/// The grid of `bench sweep`: every combination of the given values of the planner's
+/// coefficients (SAC-ImKL: `w_entropy`, `w_kl`; SAC-ExKL: `kl`; an axis left empty keeps the
+/// profile's), and the coefficient plotted on the x axis.
+pub fn sweep_grid(
+    planner: Method,
+    w_kl: &[f64],
+    w_entropy: &[f64],
+    kl: &[f64],
+) -> Result<(Vec<SweepPoint>, &'static str), TrainError> {
+    let bad = |why: &str| Err(TrainError::Profile(why.to_string()));
+    let (axes, x): (Vec<(&'static str, &[f64])>, &'static str) = match planner {
+        Method::SacImkl => {
+            if !kl.is_empty() {
+                return bad("--kl is SAC-ExKL's; sac-imkl sweeps --w-kl and --w-entropy");
+            }
+            let x = if w_kl.len() > 1 || w_entropy.len() <= 1 { "w_kl" } else { "w_entropy" };
+            (vec![("w_entropy", w_entropy), ("w_kl", w_kl)], x)
+        }
+        Method::SacExkl => {
+            if !w_kl.is_empty() || !w_entropy.is_empty() {
+                return bad("--w-kl and --w-entropy are SAC-ImKL's; sac-exkl sweeps --kl");
+            }
+            (vec![("kl", kl)], "kl")
+        }
+        other => return bad(&format!("--planner {}: `bench sweep` sweeps sac-imkl or sac-exkl", other.name())),
+    };
+    let mut points = vec![SweepPoint { params: vec![] }];
+    for (key, values) in axes.iter().filter(|(_, v)| !v.is_empty()) {
+        points = points
+            .into_iter()
+            .flat_map(|p| {
+                values.iter().map(move |v| SweepPoint { params: [p.params.clone(), vec![(*key, *v)]].concat() })
+            })
+            .collect();
+    }
+    if points.iter().all(|p| p.params.is_empty()) {
+        return bad("no values to sweep: give e.g. --w-kl 0,0.1,0.3 (sac-imkl) or --kl 0,0.3,1 (sac-exkl)");
+    }
+    Ok((points, x))
 }
 
 fn route_shown() -> bool {
@@ -496,7 +575,7 @@ impl Profile {
             "settings": self.settings(method),
             "from_bc": method == Method::Bptt && self.bptt_from_bc,
             "closed_loop_points": if method.is_rl() { 0 } else { self.closed_loop_points },
-            "code": crate::TRAINING_CODE_VERSION,
+            "code": TRAINING_CODE_VERSION,
         });
         if self.weight_ema > 0.0 && !method.is_rl() {
             v["weight_ema"] = self.weight_ema.into();
@@ -510,7 +589,7 @@ impl Profile {
         }
         if method.is_rl() {
             v["rl"] = serde_json::to_value(&self.rl).expect("RL settings serialise");
-            v["rl_code"] = crate::rl::RL_CODE_VERSION.into();
+            v["rl_code"] = RL_CODE_VERSION.into();
         }
         scenarios::digest::sha256_hex(v.to_string().as_bytes())[..16].to_string()
     }
@@ -605,9 +684,32 @@ impl Profile {
     }
 }
 
+/// The learning rate at `step` of `steps`: linear from `lr` to `lr_end`.
+pub fn lr_at(step: usize, steps: usize, lr: f64, lr_end: f64) -> f64 {
+    if steps <= 1 {
+        return lr;
+    }
+    lr + (lr_end - lr) * step as f64 / (steps - 1) as f64
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_sweep_grid_is_every_combination_and_its_profiles_read_back() {
+        let (points, x) = sweep_grid(Method::SacImkl, &[0.0, 0.3], &[0.7], &[]).unwrap();
+        assert_eq!(x, "w_kl");
+        let labels: Vec<String> = points.iter().map(SweepPoint::label).collect();
+        assert_eq!(labels, ["w_entropy=0.7,w_kl=0", "w_entropy=0.7,w_kl=0.3"]);
+        let p = Profile::named(&points[1].profile("cpu")).unwrap();
+        assert!((p.rl.imkl_tau - 1.0).abs() < 1e-12 && (p.rl.imkl_alpha - 0.3).abs() < 1e-12);
+        assert!(sweep_grid(Method::SacImkl, &[], &[], &[0.1]).is_err());
+        assert!(sweep_grid(Method::SacExkl, &[], &[], &[]).is_err());
+        assert!(sweep_grid(Method::Ppo, &[], &[], &[0.1]).is_err());
+        assert_eq!(with_override("cpu", AGENTS_REACTIVE), "cpu+agents=reactive");
+        assert_eq!(with_override("cpu+agents=reactive", AGENTS_REACTIVE), "cpu+agents=reactive");
+    }
 
     #[test]
     fn overrides_set_the_rl_coefficients_and_only_the_rl_hashes() {

@@ -102,8 +102,11 @@ impl Perturbation {
     /// Draws an offset of every kind, whatever `probability` says (the off-log starts of RL
     /// episodes).
     pub fn draw_offset(&self, rng: &mut Rng) -> Offset {
-        let (lon, lat, yaw) =
-            (rng.normal() * self.longitudinal_std_m, rng.normal() * self.lateral_std_m, rng.normal() * self.yaw_std_rad);
+        let (lon, lat, yaw) = (
+            rng.normal() * self.longitudinal_std_m,
+            rng.normal() * self.lateral_std_m,
+            rng.normal() * self.yaw_std_rad,
+        );
         let speed = if self.speed_std_mps > 0.0 { rng.normal() * self.speed_std_mps } else { 0.0 };
         Offset { longitudinal_m: lon, lateral_m: lat, yaw_rad: yaw, speed_mps: speed }
     }
@@ -392,9 +395,8 @@ mod tests {
         let scenes = scenarios::set::generate_range(scenarios::generated::Split::Train, 0, 2).unwrap();
         let refs: Vec<SampleRef> = (0..2).map(|scene| SampleRef { scene, frame: 20 }).collect();
         let offsets = vec![Offset::NONE; refs.len()];
-        let on_route = |types: &[u8]| {
-            types.iter().filter(|&&t| t as i64 >= 5 + crate::observation::ROUTE_TYPE_OFFSET).count()
-        };
+        let on_route =
+            |types: &[u8]| types.iter().filter(|&&t| t as i64 >= 5 + crate::observation::ROUTE_TYPE_OFFSET).count();
         let with = open_loop_batch(&scenes, &refs, 12, &offsets, true);
         let without = open_loop_batch(&scenes, &refs, 12, &offsets, false);
         assert!(on_route(&with.obs.types) > 0, "the route is shown by default");
@@ -468,7 +470,8 @@ mod tests {
                 assert!(d12 < 0.5 * d0, "offset {off:?}: {d0} m from the path at first, {d12} m at the end");
             } else {
                 // A heading offset is turned back at the simulator's 45°/s at most.
-                let err = scenarios::geometry::wrap_angle(poses[11].yaw_rad - WorldPose::of_log(s, t + 12).yaw_rad).abs();
+                let err =
+                    scenarios::geometry::wrap_angle(poses[11].yaw_rad - WorldPose::of_log(s, t + 12).yaw_rad).abs();
                 assert!(err < 0.5 * off.yaw_rad.abs(), "offset {off:?}: heading error {err} rad at the end");
             }
             let mut last = start;
@@ -498,7 +501,11 @@ mod tests {
     /// logged path minus the log's own.
     fn gaps(s: &Scene, t: usize, b: &OpenLoopBatch, i: usize, start: WorldPose) -> Vec<f64> {
         let (path, arc) = logged_path(s, t, 40);
-        world_targets(b, i, start).iter().enumerate().map(|(k, p)| path.project(Point::new(p.x, p.y)).0 - arc[k + 1]).collect()
+        world_targets(b, i, start)
+            .iter()
+            .enumerate()
+            .map(|(k, p)| path.project(Point::new(p.x, p.y)).0 - arc[k + 1])
+            .collect()
     }
 
     #[test]
@@ -524,7 +531,9 @@ mod tests {
             .iter()
             .enumerate()
             .flat_map(|(i, s)| {
-                (1..s.frames.len() - 21).filter(move |&t| (t..t + 20).all(|k| log_speed(s, k + 1) < 1.0)).map(move |t| (i, t))
+                (1..s.frames.len() - 21)
+                    .filter(move |&t| (t..t + 20).all(|k| log_speed(s, k + 1) < 1.0))
+                    .map(move |t| (i, t))
             })
             .step_by(7)
             .take(40)
@@ -548,7 +557,9 @@ mod tests {
                 // No more than the log itself turns over the horizon (a queue in a curve).
                 let s = &scenes[r.scene];
                 let logged: f64 = (r.frame..r.frame + 12)
-                    .map(|k| scenarios::geometry::wrap_angle(s.frames[k + 1].ego.yaw_rad - s.frames[k].ego.yaw_rad).abs())
+                    .map(|k| {
+                        scenarios::geometry::wrap_angle(s.frames[k + 1].ego.yaw_rad - s.frames[k].ego.yaw_rad).abs()
+                    })
                     .sum();
                 assert!(
                     turned < logged + 0.02,

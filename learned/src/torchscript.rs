@@ -20,9 +20,9 @@ use std::path::PathBuf;
 use harness::{EgoView, Plan, Planner, PlannerError, SceneInfo};
 use tch::{CModule, Device, IValue, Tensor};
 
+use crate::decode::{bc_execution, decode_open_loop_with, decode_unroll_step, trajectories};
 use crate::model::observation_tensors;
 use crate::observation::{ObsInput, ObservationBatch};
-use crate::planner::trajectories;
 
 /// The registry prefix.
 pub const PREFIX: &str = "torchscript:";
@@ -124,10 +124,8 @@ pub fn export(
     let mut f = |inputs: &[Tensor]| {
         let out = net.forward(&inputs[0], &inputs[1], &inputs[2]);
         let decoded = match method {
-            crate::Method::BcPerturb => {
-                crate::planner::bc_execution(&crate::train::decode_open_loop_with(&out, &scales))
-            }
-            crate::Method::Bptt => crate::train::decode_unroll_step(&out),
+            crate::Method::BcPerturb => bc_execution(&decode_open_loop_with(&out, &scales)),
+            crate::Method::Bptt => decode_unroll_step(&out),
             rl => unreachable!("{} is not exported (an RL planner outputs controls)", rl.name()),
         };
         vec![decoded]

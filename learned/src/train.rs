@@ -4,51 +4,22 @@ use std::time::Instant;
 
 use scenarios::rng::{mix_seed, Rng};
 use scenarios::Scene;
-use serde::{Deserialize, Serialize};
 use tch::nn::{self, OptimizerConfig};
 use tch::{Device, Kind, Tensor};
 
 use crate::data::TrainScenes;
+use crate::decode::UNROLL_MAX_YAW_RAD;
 use crate::model::{observation_tensors, xy_scale, xy_scales, Backbone};
 use crate::observation::{AGENTS, AGENT_FRAMES, ELEMENTS, FEATURES, POINTS};
+use crate::profile::lr_at;
 use crate::profile::{Method, Profile};
 use crate::samples::{
     open_loop_batch, sample_refs, unroll_batch, Offset, SampleRef, UnrollBatch, FIRST_STATIC, STATIC_ELEMENTS,
 };
+use crate::validation::{
+    better_closed_loop, closed_loop_point, ClosedLoopPoint, CurvePoint, TrainEvent, TrainingPlanner,
+};
 use crate::TrainError;
-
-/// Bound of the per-step yaw of the unroll model, rad (Urban Driver's `0.3·tanh`).
-pub const UNROLL_MAX_YAW_RAD: f64 = 0.3;
-
-/// One point of a loss curve.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct CurvePoint {
-    /// Optimiser steps done.
-    pub step: usize,
-    /// Mean training loss over the steps since the previous point (none at step 0).
-    pub train_loss: Option<f64>,
-    /// Loss on the fixed validation batch.
-    pub val_loss: f64,
-    /// Training samples per second since the previous point (RL: environment transitions).
-    pub samples_per_s: f64,
-    /// RL planners: the deterministic policy driving whole validation scenes in closed loop
-    /// (their `val_loss` is minus its mean return).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub closed_loop: Option<crate::rl::policy::ClosedLoopPoint>,
-}
-
-/// What a training run reports as it goes.
-pub enum TrainEvent<'a> {
-    /// An optimiser step finished.
-    Step {
-        /// Steps done.
-        done: usize,
-        /// Its loss.
-        loss: f64,
-    },
-    /// A validation point.
-    Curve(&'a CurvePoint),
-}
 
 /// A trained network with its curve.
 pub struct Trained {
@@ -65,13 +36,6 @@ pub struct Trained {
     /// The step whose weights these are, where closed-loop validation chose them (the point with
     /// the fewest failures); `None`: the last step's.
     pub kept_step: Option<usize>,
-}
-
-/// Whether closed-loop validation point `a` is better than `b`: fewer failures, then fewer
-/// colliding frames, then a smaller mean distance to the logged path.
-pub fn better_closed_loop(a: &crate::rl::policy::ClosedLoopPoint, b: &crate::rl::policy::ClosedLoopPoint) -> bool {
-    (a.failures, a.collision_frames).cmp(&(b.failures, b.collision_frames)).then(a.d2r_mean_m.total_cmp(&b.d2r_mean_m))
-        == std::cmp::Ordering::Less
 }
 
 /// The steps between closed-loop validation points of a run of `steps` (see
@@ -91,26 +55,6 @@ pub fn open_loop_loss(out: &Tensor, targets: &Tensor) -> Tensor {
     let xy = targets.narrow(2, 0, 2) / scales.unsqueeze(0);
     let target = Tensor::cat(&[xy, targets.narrow(2, 2, 1)], 2);
     (out - target).abs().mean(Kind::Float)
-}
-
-/// Decodes the open-loop head: `[B, T, 3]` normalised → positions (m) and yaws (rad).
-pub fn decode_open_loop(out: &Tensor) -> Tensor {
-    decode_open_loop_with(out, &xy_scales(out.size()[1] as usize, out.device()))
-}
-
-/// [`decode_open_loop`] with the scales ([`xy_scales`]) given: a traced module must see them
-/// made before tracing starts, as its parameters are, or the trace keeps no copy of them.
-pub fn decode_open_loop_with(out: &Tensor, scales: &Tensor) -> Tensor {
-    Tensor::cat(&[out.narrow(2, 0, 2) * scales.unsqueeze(0), out.narrow(2, 2, 1)], 2)
-}
-
-/// Decodes one unroll step `[B, 1, 3]` → the step (x, y in m, yaw bounded to ±0.3 rad).
-pub fn decode_unroll_step(out: &Tensor) -> Tensor {
-    let (sx, sy) = xy_scale(0);
-    let x = out.narrow(2, 0, 1) * sx;
-    let y = out.narrow(2, 1, 1) * sy;
-    let yaw = out.narrow(2, 2, 1).tanh() * UNROLL_MAX_YAW_RAD;
-    Tensor::cat(&[x, y, yaw], 2)
 }
 
 fn tensor(v: &[f32], shape: &[i64], device: Device) -> Tensor {
@@ -208,13 +152,6 @@ pub fn unroll_loss(net: &Backbone, batch: &UnrollBatch, discount: f64, device: D
     total / future as f64
 }
 
-pub(crate) fn lr_at(step: usize, steps: usize, lr: f64, lr_end: f64) -> f64 {
-    if steps <= 1 {
-        return lr;
-    }
-    lr + (lr_end - lr) * step as f64 / (steps - 1) as f64
-}
-
 fn draw_refs(rng: &mut Rng, refs: &[SampleRef], n: usize) -> Vec<SampleRef> {
     (0..n).map(|_| refs[rng.below(refs.len())]).collect()
 }
@@ -254,7 +191,7 @@ fn batch_loss(
             let b = unroll_batch(scenes, refs, profile.horizon, profile.route);
             unroll_loss(net, &b, profile.discount, device)
         }
-        rl => unreachable!("{} trains in crate::rl", rl.name()),
+        rl => unreachable!("{} trains in the RL trainer", rl.name()),
     }
 }
 
@@ -332,10 +269,10 @@ pub fn train(
     // of the best point is kept, and its weights restored at the end.
     let cl_every = closed_loop_interval(profile, settings.steps);
     let config = net.config;
-    let mut best: Option<(crate::rl::policy::ClosedLoopPoint, usize, nn::VarStore)> = None;
+    let mut best: Option<(ClosedLoopPoint, usize, nn::VarStore)> = None;
     let mut consider = |step: usize, vs: &nn::VarStore| -> Result<_, TrainError> {
-        let mut planner = crate::planner::TrainingPlanner::copy_of(method, config, vs)?;
-        let point = crate::rl::policy::closed_loop_point(&mut planner, val, profile.route);
+        let mut planner = TrainingPlanner::copy_of(method, config, vs)?;
+        let point = closed_loop_point(&mut planner, val, profile.route);
         if best.as_ref().is_none_or(|(b, _, _)| better_closed_loop(&point, b)) {
             best = Some((point.clone(), step, planner.into_weights()));
         }

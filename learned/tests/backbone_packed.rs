@@ -112,4 +112,3 @@ fn the_packed_pass_is_the_dense_pass_at_the_cpu_size() {
 fn the_packed_pass_is_the_dense_pass_at_the_paper_size() {
     check(BackboneConfig::paper(12));
 }
-

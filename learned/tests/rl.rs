@@ -7,6 +7,7 @@ use harness::kinematics::{inverse_dynamics, EgoPose, KinematicLimits, LocalPose}
 use harness::runner::{simulate, SimConfig};
 use harness::{EgoView, Plan, Planner};
 use learned::checkpoint::{self, TrainingData};
+use learned::jobs;
 use learned::rl::env::to_normalised;
 use learned::rl::nets::{Actor, PRIOR_ACTION_BOUND};
 use learned::rl::RlPolicy;
@@ -30,17 +31,16 @@ fn each_rl_planner_trains_from_bc_perturb_saves_and_drives_heldout_scenes() {
     let dir = tempfile::tempdir().unwrap();
     let (profile, data) = smoke();
     // Without BC-perturb there is nothing to start from, and the error says so.
-    let err = checkpoint::train_and_save(Method::Sac, &profile, 0, &data, dir.path(), Device::Cpu, |_| {})
-        .unwrap_err()
-        .to_string();
+    let err =
+        jobs::train_and_save(Method::Sac, &profile, 0, &data, dir.path(), Device::Cpu, |_| {}).unwrap_err().to_string();
     assert!(err.contains("starts from bc-perturb seed 0"), "{err}");
-    checkpoint::train_and_save(Method::BcPerturb, &profile, 0, &data, dir.path(), Device::Cpu, |_| {}).unwrap();
+    jobs::train_and_save(Method::BcPerturb, &profile, 0, &data, dir.path(), Device::Cpu, |_| {}).unwrap();
     let scenes = scenarios::set::generate_range(Split::Heldout, 0, 2).unwrap();
     let indexed: Vec<(usize, &Scene)> = scenes.iter().enumerate().collect();
     for method in [Method::Ppo, Method::Sac, Method::SacExkl, Method::SacImkl] {
         let mut steps_seen = 0;
-        let m = checkpoint::train_and_save(method, &profile, 0, &data, dir.path(), Device::Cpu, |e| {
-            if let learned::train::TrainEvent::Step { done, loss } = e {
+        let m = jobs::train_and_save(method, &profile, 0, &data, dir.path(), Device::Cpu, |e| {
+            if let learned::validation::TrainEvent::Step { done, loss } = e {
                 assert!(loss.is_finite());
                 steps_seen = done;
             }
@@ -63,7 +63,7 @@ fn each_rl_planner_trains_from_bc_perturb_saves_and_drives_heldout_scenes() {
         let best = m.curve[at].closed_loop.as_ref().unwrap();
         for (i, p) in m.curve.iter().enumerate() {
             let c = p.closed_loop.as_ref().unwrap();
-            assert!(!learned::train::better_closed_loop(c, best), "{name}: step {} beats the kept {kept}", p.step);
+            assert!(!learned::validation::better_closed_loop(c, best), "{name}: step {} beats the kept {kept}", p.step);
             assert!(i >= at || c != best, "{name}: an earlier point ties the kept one");
         }
         let bc = checkpoint::read_manifest(dir.path(), "bc-perturb", "smoke", 0).unwrap().unwrap();
@@ -90,7 +90,7 @@ fn each_rl_planner_trains_from_bc_perturb_saves_and_drives_heldout_scenes() {
     // A BC-perturb trained again makes every planner that started from it stale.
     let mut longer = profile.clone();
     longer.bc.steps += 1;
-    checkpoint::train_and_save(Method::BcPerturb, &longer, 0, &data, dir.path(), Device::Cpu, |_| {}).unwrap();
+    jobs::train_and_save(Method::BcPerturb, &longer, 0, &data, dir.path(), Device::Cpu, |_| {}).unwrap();
     let why = checkpoint::status(dir.path(), Method::SacImkl, &profile, 0).unwrap_err();
     assert!(why.contains("bc-perturb checkpoint it started from"), "{why}");
 }
@@ -100,7 +100,7 @@ fn the_untrained_residual_actor_is_pi0_bc_perturbs_step_through_the_inverse_dyna
     let dir = tempfile::tempdir().unwrap();
     let (profile, data) = smoke();
     assert!(profile.rl.residual_actor);
-    checkpoint::train_and_save(Method::BcPerturb, &profile, 0, &data, dir.path(), Device::Cpu, |_| {}).unwrap();
+    jobs::train_and_save(Method::BcPerturb, &profile, 0, &data, dir.path(), Device::Cpu, |_| {}).unwrap();
     let bc = checkpoint::load(dir.path(), "bc-perturb", "smoke", 0, Device::Cpu).unwrap();
     let mut tensors: Vec<(String, Tensor)> =
         bc.vs.variables().into_iter().map(|(k, v)| (format!("backbone.{k}"), v)).collect();
@@ -134,10 +134,8 @@ fn the_untrained_residual_actor_is_pi0_bc_perturbs_step_through_the_inverse_dyna
 fn training_an_rl_planner_twice_gives_the_same_weights() {
     let (profile, data) = smoke();
     let sha = |dir: &std::path::Path| {
-        checkpoint::train_and_save(Method::BcPerturb, &profile, 1, &data, dir, Device::Cpu, |_| {}).unwrap();
-        checkpoint::train_and_save(Method::SacExkl, &profile, 1, &data, dir, Device::Cpu, |_| {})
-            .unwrap()
-            .weights_sha256
+        jobs::train_and_save(Method::BcPerturb, &profile, 1, &data, dir, Device::Cpu, |_| {}).unwrap();
+        jobs::train_and_save(Method::SacExkl, &profile, 1, &data, dir, Device::Cpu, |_| {}).unwrap().weights_sha256
     };
     let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     assert_eq!(sha(a.path()), sha(b.path()));

@@ -7,6 +7,7 @@ use harness::kinematics::{EgoPose, LocalPose};
 use harness::runner::{simulate, SceneRun, SimConfig};
 use harness::{EgoView, Plan, Planner};
 use learned::checkpoint::{self, TrainingData};
+use learned::jobs;
 use learned::tch::{CModule, Device, Kind, Tensor};
 use learned::{LearnedPlanner, Method, Profile, TorchScriptPlanner};
 use scenarios::generated::Split;
@@ -29,7 +30,7 @@ fn closed_loop(planner: &mut dyn Planner, scenes: &[Scene]) -> Vec<SceneRun> {
 
 fn train_checks(method: Method, dir: &Path) {
     let (profile, data) = smoke();
-    let m = checkpoint::train_and_save(method, &profile, 0, &data, dir, Device::Cpu, |_| {}).unwrap();
+    let m = jobs::train_and_save(method, &profile, 0, &data, dir, Device::Cpu, |_| {}).unwrap();
     let (first, last) = (m.curve.first().unwrap(), m.curve.last().unwrap());
     assert_eq!(first.step, 0);
     assert_eq!(last.step, profile.settings(method).steps);
@@ -112,8 +113,8 @@ fn closed_loop_validation_keeps_the_weights_of_the_best_point() {
     let (mut profile, data) = smoke();
     profile.closed_loop_points = 3;
     let dir = tempfile::tempdir().unwrap();
-    let m = checkpoint::train_and_save(Method::BcPerturb, &profile, 0, &data, dir.path(), Device::Cpu, |_| {}).unwrap();
-    let points: Vec<(usize, &learned::rl::policy::ClosedLoopPoint)> =
+    let m = jobs::train_and_save(Method::BcPerturb, &profile, 0, &data, dir.path(), Device::Cpu, |_| {}).unwrap();
+    let points: Vec<(usize, &learned::validation::ClosedLoopPoint)> =
         m.curve.iter().filter_map(|p| p.closed_loop.as_ref().map(|c| (p.step, c))).collect();
     let steps = profile.bc.steps;
     assert!(points.len() >= 3, "{points:?}");
@@ -121,12 +122,12 @@ fn closed_loop_validation_keeps_the_weights_of_the_best_point() {
     assert!(points.iter().all(|(_, c)| c.scenes == data.val.len()));
     let kept = m.kept_step.expect("the kept step is recorded");
     let best = points.iter().find(|(s, _)| *s == kept).expect("a closed-loop point").1;
-    assert!(points.iter().all(|(_, c)| !learned::train::better_closed_loop(c, best)));
+    assert!(points.iter().all(|(_, c)| !learned::validation::better_closed_loop(c, best)));
     // The saved weights drive the validation scenes exactly as the kept point did.
     let loaded = checkpoint::load(dir.path(), "bc-perturb", "smoke", 0, Device::Cpu).unwrap();
     let mut planner =
-        learned::planner::TrainingPlanner::copy_of(Method::BcPerturb, loaded.net.config, &loaded.vs).unwrap();
-    assert_eq!(&learned::rl::policy::closed_loop_point(&mut planner, &data.val, true), best);
+        learned::validation::TrainingPlanner::copy_of(Method::BcPerturb, loaded.net.config, &loaded.vs).unwrap();
+    assert_eq!(&learned::validation::closed_loop_point(&mut planner, &data.val, true), best);
     // Without closed-loop points the last weights are kept and none is recorded.
     let plain = Profile::named("smoke").unwrap();
     assert_eq!(plain.closed_loop_points, 0);
@@ -143,20 +144,20 @@ fn the_moving_average_of_the_weights_is_what_is_validated_and_kept() {
     assert_ne!(profile.config_hash(Method::BcPerturb), raw_hash, "the average decides the weights");
     assert!(profile.differences().iter().any(|d| d.contains("moving average")));
     let dir = tempfile::tempdir().unwrap();
-    let m = checkpoint::train_and_save(Method::BcPerturb, &profile, 0, &data, dir.path(), Device::Cpu, |_| {}).unwrap();
+    let m = jobs::train_and_save(Method::BcPerturb, &profile, 0, &data, dir.path(), Device::Cpu, |_| {}).unwrap();
     let kept = m.kept_step.expect("a kept step");
     let best = m.curve.iter().find(|p| p.step == kept).and_then(|p| p.closed_loop.clone()).unwrap();
     let loaded = checkpoint::load(dir.path(), "bc-perturb", "smoke", 0, Device::Cpu).unwrap();
     let mut planner =
-        learned::planner::TrainingPlanner::copy_of(Method::BcPerturb, loaded.net.config, &loaded.vs).unwrap();
-    assert_eq!(learned::rl::policy::closed_loop_point(&mut planner, &data.val, true), best);
+        learned::validation::TrainingPlanner::copy_of(Method::BcPerturb, loaded.net.config, &loaded.vs).unwrap();
+    assert_eq!(learned::validation::closed_loop_point(&mut planner, &data.val, true), best);
     // Without closed-loop selection the average itself is kept, not the last weights: the same
     // seed trained without it ends elsewhere.
     let last = |ema: f64| {
         let dir = tempfile::tempdir().unwrap();
         let mut p = profile.clone();
         (p.closed_loop_points, p.weight_ema) = (0, ema);
-        checkpoint::train_and_save(Method::BcPerturb, &p, 0, &data, dir.path(), Device::Cpu, |_| {}).unwrap();
+        jobs::train_and_save(Method::BcPerturb, &p, 0, &data, dir.path(), Device::Cpu, |_| {}).unwrap();
         checkpoint::load(dir.path(), "bc-perturb", "smoke", 0, Device::Cpu).unwrap()
     };
     let (averaged, other) = (last(0.9), last(0.0));
@@ -180,7 +181,7 @@ fn bptt_smoke_trains_and_plans_one_bounded_step() {
     match &plans[0] {
         Plan::Trajectory(t) => {
             assert_eq!(t.len(), 1);
-            assert!(t[0].yaw_rad.abs() <= learned::train::UNROLL_MAX_YAW_RAD + 1e-6);
+            assert!(t[0].yaw_rad.abs() <= learned::decode::UNROLL_MAX_YAW_RAD + 1e-6);
         }
         p => panic!("expected a one-step trajectory, got {p:?}"),
     }
@@ -252,12 +253,11 @@ fn a_streamed_split_trains_window_by_window() {
     assert!(data.train.is_streamed() && data.train.windows() == 2);
     assert_eq!(data.hash, resident.hash);
     let dir = tempfile::tempdir().unwrap();
-    let bc =
-        checkpoint::train_and_save(Method::BcPerturb, &profile, 0, &data, dir.path(), Device::Cpu, |_| {}).unwrap();
+    let bc = jobs::train_and_save(Method::BcPerturb, &profile, 0, &data, dir.path(), Device::Cpu, |_| {}).unwrap();
     let (first, last) = (bc.curve.first().unwrap(), bc.curve.last().unwrap());
     assert!(last.val_loss < 0.8 * first.val_loss, "streamed BC-perturb: {} -> {}", first.val_loss, last.val_loss);
     assert_ne!(bc.config_hash, whole.config_hash(Method::BcPerturb), "the window is part of a streamed config");
-    let sac = checkpoint::train_and_save(Method::Sac, &profile, 0, &data, dir.path(), Device::Cpu, |_| {}).unwrap();
+    let sac = jobs::train_and_save(Method::Sac, &profile, 0, &data, dir.path(), Device::Cpu, |_| {}).unwrap();
     assert_eq!(sac.data_hash, resident.hash);
     assert_eq!(checkpoint::status(dir.path(), Method::Sac, &profile, 0), Ok(()));
 }

@@ -1,5 +1,6 @@
 //! Cost of the exec protocol per lockstep frame at batch 100: one `step` with 100 views out, 100
-//! plans back, against the Python example answering constant actions (`--constant`), so the
+//! plans back, against the Python example answering constant actions (`--constant`; the
+//! `bench-planner` package in `.venv`, as `scripts/test.sh` installs it), so the
 //! time is the protocol's (encoding, pipes, decoding on both sides), not planning.
 //! Also the harness side alone: encoding the `step` and decoding the 100 `plans`.
 //! `cargo bench -p planners --bench exec_protocol`.
@@ -13,7 +14,8 @@ use planners::exec::{decode_plans, encode_step, ExecPlanner, Framing};
 use scenarios::generated::Split;
 
 fn bench(c: &mut Criterion) {
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/exec_planner.py");
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    let script = format!("{root}/.venv/bin/python -m bench_planner {root}/examples/python/stopper.py");
     let scenes = scenarios::set::generate_range(Split::Heldout, 0, 100).unwrap();
     let frame = 10;
     let histories: Vec<Vec<EgoPose>> =
@@ -24,7 +26,7 @@ fn bench(c: &mut Criterion) {
     for framing in ["jsonl", "msgpack"] {
         let mut p = ExecPlanner::new(
             "exec:bench",
-            &format!("python3 {script} --constant --framing {framing}"),
+            &format!("{script} --constant --framing {framing}"),
             Duration::from_secs(30),
         );
         p.reset(&infos, 0).unwrap();

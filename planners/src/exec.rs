@@ -530,6 +530,15 @@ fn read_loop(stdout: std::process::ChildStdout, tx: Sender<Result<Vec<u8>, Strin
     }
 }
 
+/// The name the planner `command` gives in its handshake: it is started, greeted and sent `bye`
+/// (each work unit starts it afresh). `bench run` tabulates an `exec:` planner under this name
+/// ([`crate::Registry::name_exec_planners`]).
+pub fn handshake_name(command: &str, wait: Duration) -> Result<String, String> {
+    let (session, name) = Session::start(command, wait)?;
+    session.stop();
+    Ok(name)
+}
+
 /// A planner in another process.
 pub struct ExecPlanner {
     name: String,
@@ -541,7 +550,8 @@ pub struct ExecPlanner {
 }
 
 impl ExecPlanner {
-    /// A planner that runs `command`; `name` is its registry name (`exec:COMMAND`).
+    /// A planner that runs `command`; `name` is its registry name (`exec:COMMAND`, or the name
+    /// it gave in its handshake).
     pub fn new(name: &str, command: &str, wait: Duration) -> Self {
         ExecPlanner {
             name: name.to_string(),

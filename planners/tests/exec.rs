@@ -1,4 +1,5 @@
-//! The exec planner with the Python example (`examples/exec_planner.py`): both framings give the
+//! The exec planner with the Python example (`examples/python/stopper.py`, served by the
+//! `bench-planner` package of `python/`, which `scripts/test.sh` installs into `.venv`): both framings give the
 //! same drive, and every fault (crash, hang, garbage, wrong batch size) fails only its batch with
 //! the reason, kills the child and leaves no zombie. Skipped with a message where python3 is absent.
 
@@ -11,12 +12,19 @@ use planners::exec::ExecPlanner;
 use scenarios::generated::{generate, Split};
 use scenarios::Scene;
 
+/// The command that serves the example: the Python of `BENCH_PYTHON`, else of the repository's
+/// `.venv`, running the `bench_planner` package; `None` (the test skips) where it is not installed.
 fn example() -> Option<String> {
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../examples/exec_planner.py");
-    match std::process::Command::new("python3").arg("--version").output() {
-        Ok(o) if o.status.success() => Some(format!("python3 {}", script.display())),
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let python = std::env::var_os("BENCH_PYTHON").map(PathBuf::from).unwrap_or_else(|| root.join(".venv/bin/python"));
+    let script = root.join("examples/python/stopper.py");
+    match std::process::Command::new(&python).args(["-c", "import bench_planner"]).output() {
+        Ok(o) if o.status.success() => Some(format!("{} -m bench_planner {}", python.display(), script.display())),
         _ => {
-            eprintln!("skipping: python3 is not installed");
+            eprintln!(
+                "skipping: {} has no bench_planner package (scripts/test.sh installs it: pip install ./python)",
+                python.display()
+            );
             None
         }
     }
@@ -54,7 +62,7 @@ fn the_python_example_drives_the_same_in_both_framings() {
     let _one_at_a_time = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
     let Some(cmd) = example() else { return };
     let s = scenes();
-    let mut jsonl = ExecPlanner::new("exec:py", &cmd, Duration::from_secs(30));
+    let mut jsonl = ExecPlanner::new("exec:py", &format!("{cmd} --framing jsonl"), Duration::from_secs(30));
     let a = run(&mut jsonl, &s);
     assert_eq!(jsonl.child_name, "python-lane-idm");
     let mut msgpack = ExecPlanner::new("exec:py", &format!("{cmd} --framing msgpack"), Duration::from_secs(30));
@@ -92,7 +100,8 @@ fn faults_fail_the_batch_kill_the_child_and_leave_no_zombie() {
         ("garbage", "not valid JSON"),
         ("wrong-batch", "1 plans for 2 views"),
     ] {
-        let mut p = ExecPlanner::new("exec:faulty", &format!("{cmd} --fault {fault}"), Duration::from_secs(1));
+        let mut p =
+            ExecPlanner::new("exec:faulty", &format!("{cmd} --framing jsonl --fault {fault}"), Duration::from_secs(1));
         let started = std::time::Instant::now();
         let runs = run(&mut p, &s);
         for r in &runs {

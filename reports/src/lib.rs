@@ -24,6 +24,8 @@ pub mod foxglove;
 pub mod plots;
 pub mod profiles;
 pub mod replay;
+#[cfg(feature = "replay")]
+mod rerun_rrd;
 mod scene_svg;
 pub mod sweep;
 pub mod tables;
@@ -125,9 +127,10 @@ pub fn report_with(dir: &Path, options: &ReportOptions) -> Result<Vec<PathBuf>, 
     Ok(wrote)
 }
 
-/// Writes `DIR/worst.rrd` (one Rerun recording per unit) and a still of each unit
-/// (`DIR/worst/{unit}.svg`, at its first colliding frame) for the `k` worst units of the run in
-/// `dir`, and the same units as MCAP to `mcap` when given. Returns the units and the files written.
+/// Writes `DIR/worst.rrd` (one Rerun recording per unit; with the `replay` feature, a default
+/// one) and a still of each unit (`DIR/worst/{unit}.svg`, at its first colliding frame) for the
+/// `k` worst units of the run in `dir`, and the same units as MCAP to `mcap` when given. Returns
+/// the units and the files written, the recording first where there is one.
 pub fn replay(
     dir: &Path,
     k: usize,
@@ -144,9 +147,13 @@ pub fn replay(
             Ok(sim)
         })
         .collect::<Result<Vec<_>, ReportError>>()?;
-    let rrd = dir.join("worst.rrd");
-    replay::write_rrd(&rrd, &units, &scenes, &frames)?;
-    let mut wrote = vec![rrd];
+    let mut wrote = Vec::new();
+    #[cfg(feature = "replay")]
+    {
+        let rrd = dir.join("worst.rrd");
+        rerun_rrd::write_rrd(&rrd, &units, &scenes, &frames)?;
+        wrote.push(rrd);
+    }
     // A still of each unit at its first colliding frame (else its farthest from the log).
     let stills = dir.join("worst");
     std::fs::create_dir_all(&stills).map_err(|source| ReportError::Io { path: stills.clone(), source })?;

@@ -74,6 +74,14 @@ pub enum SceneError {
         /// Scenes in the set.
         count: usize,
     },
+    /// A scene set named on a command line that names none.
+    #[error("scene set `{name}`: {reason}")]
+    BadName {
+        /// The name given.
+        name: String,
+        /// What is wrong with it.
+        reason: String,
+    },
     /// The generator could not make a scene.
     #[error("generated scene {split}/{index}: {reason}")]
     Generation {

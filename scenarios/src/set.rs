@@ -18,6 +18,22 @@ const GENERATE_BLOCK: usize = 50;
 /// Scenes per cache file.
 pub const CACHE_BLOCK: usize = 250;
 
+/// The formats of a real-log source `FORMAT:PATH` (`lyft` is another name of `l5kit`).
+pub const SOURCE_FORMATS: [&str; 4] = ["l5kit", "lyft", "waymo", "av2"];
+
+/// A scene source with its path made absolute (`l5kit:data/x` → `l5kit:/home/me/data/x`).
+pub fn absolute_source(source: &str) -> Result<String, SceneError> {
+    let absolute = |p: &str| -> Result<String, SceneError> {
+        std::path::absolute(p)
+            .map(|a| a.display().to_string())
+            .map_err(|source| SceneError::Io { path: PathBuf::from(p), source })
+    };
+    match source.split_once(':') {
+        Some((format, path)) if SOURCE_FORMATS.contains(&format) => Ok(format!("{format}:{}", absolute(path)?)),
+        _ => absolute(source),
+    }
+}
+
 /// A named set of scenes.
 #[derive(Clone, Debug, PartialEq)]
 pub enum SceneSet {
@@ -95,6 +111,39 @@ impl SceneSet {
             Some(("av2", path)) => SceneSet::Av2(PathBuf::from(path)),
             _ => SceneSet::File(PathBuf::from(spec)),
         }
+    }
+
+    /// A scene set named on a command line: `heldout` or `train` (its first `count` scenes;
+    /// train scenes cached under `cache` when given: they are worth keeping, the held-out set is
+    /// made in a few seconds), else a source ([`SceneSet::from_source`]) with its path made
+    /// absolute, so a run's manifest names the scenes wherever `bench report` is started from.
+    pub fn named(name: &str, count: Option<usize>, cache: Option<PathBuf>) -> Result<Self, SceneError> {
+        if let Ok(split) = name.parse::<Split>() {
+            let s = SceneSet::generated(split, count);
+            return Ok(match cache {
+                Some(dir) if split == Split::Train => s.with_cache(dir),
+                _ => s,
+            });
+        }
+        if count.is_some() {
+            return Err(SceneError::BadName {
+                name: name.into(),
+                reason: "--count applies to the generated sets (heldout, train) only".into(),
+            });
+        }
+        Ok(SceneSet::from_source(&absolute_source(name)?))
+    }
+
+    /// A real log of format `format` (`l5kit`, `lyft`, `waymo` or `av2`) at `path`: the same
+    /// set as the source `FORMAT:PATH`.
+    pub fn with_format(format: &str, path: &Path) -> Result<Self, SceneError> {
+        if !SOURCE_FORMATS.contains(&format) {
+            return Err(SceneError::BadName {
+                name: format!("{format}:{}", path.display()),
+                reason: format!("unknown format `{format}` (expected l5kit, waymo or av2)"),
+            });
+        }
+        Ok(SceneSet::from_source(&format!("{format}:{}", path.display())))
     }
 
     /// Short name for reports: the split name or the file path.
@@ -287,4 +336,23 @@ fn cached_block(dir: &Path, split: Split, start: usize, end: usize) -> Result<Ve
     let scenes = generate_range(split, start, end)?;
     store::write_scenes(&path, &scenes)?;
     Ok(scenes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_command_line_name_is_a_split_or_a_source_with_an_absolute_path() {
+        assert_eq!(SceneSet::named("heldout", Some(3), None).unwrap(), SceneSet::generated(Split::Heldout, Some(3)));
+        let cached = SceneSet::named("train", None, Some(PathBuf::from("/c"))).unwrap();
+        assert_eq!(cached, SceneSet::generated(Split::Train, None).with_cache(PathBuf::from("/c")));
+        let here = std::env::current_dir().unwrap();
+        assert_eq!(SceneSet::named("waymo:x.tfrecord", None, None).unwrap(), SceneSet::Waymo(here.join("x.tfrecord")));
+        assert_eq!(SceneSet::named("s.mcap", None, None).unwrap(), SceneSet::File(here.join("s.mcap")));
+        let err = SceneSet::named("s.mcap", Some(2), None).unwrap_err().to_string();
+        assert!(err.contains("s.mcap") && err.contains("--count"), "{err}");
+        assert!(SceneSet::with_format("nuplan", Path::new("x")).unwrap_err().to_string().contains("nuplan"));
+        assert_eq!(SceneSet::with_format("av2", Path::new("/d")).unwrap(), SceneSet::Av2(PathBuf::from("/d")));
+    }
 }

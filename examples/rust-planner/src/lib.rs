@@ -1,6 +1,8 @@
 //! A planner crate of its own, outside `planners/`: it depends on `harness` for the `Planner`
 //! trait and nothing else is needed. `CruiseControl` holds the lane it starts on at a cruise
-//! speed, slowing for the agent ahead; `registry` adds it by name next to bench's planners.
+//! speed, slowing for the agent ahead; [`registry`] adds it by name to bench's registry
+//! (`planners::Registry::with`). It builds without libtorch: bench's `planners` crate without its
+//! `learned` feature.
 
 use harness::kinematics::{to_local, Action};
 use harness::{EgoView, Plan, Planner, PlannerError, SceneInfo};
@@ -75,11 +77,11 @@ impl Planner for CruiseControl {
     }
 }
 
-/// bench's registry with this crate's planner added by name.
-pub fn registry(name: &str) -> Result<Box<dyn Planner>, PlannerError> {
-    if name == NAME {
-        Ok(Box::new(CruiseControl::default()))
-    } else {
-        planners::create(name)
-    }
+/// bench's registry with this crate's planner added by name, next to bench's own.
+pub fn registry() -> planners::Registry {
+    planners::Registry::builtin(&planners::Settings::default()).expect("the default settings are valid").with(
+        NAME,
+        "holds its lane at a cruise speed, with a time gap to the agent ahead",
+        || Ok(Box::new(CruiseControl::default())),
+    )
 }

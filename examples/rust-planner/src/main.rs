@@ -10,17 +10,15 @@ fn main() -> Result<()> {
     let flag = |name: &str| args.iter().position(|a| a == name).and_then(|i| args.get(i + 1)).cloned();
     let Some(out) = flag("--out") else { bail!("usage: rust-planner-example [--count N] [--planners LIST] --out DIR") };
     let count: usize = flag("--count").map(|c| c.parse()).transpose().context("--count")?.unwrap_or(100);
-    let names: Vec<String> = flag("--planners")
-        .unwrap_or_else(|| format!("idm,{}", rust_planner_example::NAME))
-        .split(',')
-        .map(str::to_string)
-        .collect();
+    let registry = rust_planner_example::registry();
+    let names =
+        registry.expand(&flag("--planners").unwrap_or_else(|| format!("idm,{}", rust_planner_example::NAME)))?;
     let scenes = SceneSet::generated(Split::Heldout, Some(count)).load_all()?;
     let spec = harness::experiment::RunSpec {
         command: args.clone(),
         ..harness::experiment::RunSpec::new(std::path::Path::new(&out), "heldout", &scenes, &names, &[0])
     };
-    harness::experiment::run(&spec, &rust_planner_example::registry, |_, _, _| {}, |_| {})?;
+    harness::experiment::run(&spec, &|n| registry.create(n), |_, _, _| {}, |_| {})?;
     for path in reports::report(spec.dir)? {
         println!("wrote {}", path.display());
     }

@@ -4,20 +4,14 @@
 //! scenes at once. Episodes are short windows of a scene from random start frames, as
 //! DriverGym's.
 
-
 use harness::agents::{ReactiveIdm, SimulatedAgents};
-use harness::collision::first_collision_in;
 use harness::kinematics::{unicycle_step, Action, EgoPose, KinematicLimits};
-use scenarios::geometry::wrap_angle;
 use scenarios::rng::Rng;
 use scenarios::Scene;
 
 use crate::observation::{ObsInput, WorldPose};
 
-/// Distance beyond which the reward's distance term stops growing, m (the paper's 20).
-pub const DISTANCE_CLIP_M: f64 = 20.0;
-/// Weight of each collision in the reward (the paper's 20 for front, side and rear).
-pub const COLLISION_WEIGHT: f64 = 20.0;
+pub use harness::reward::{reward, reward_with, Reward, COLLISION_WEIGHT, DISTANCE_CLIP_M};
 
 /// An action of the policy, both parts in [-1, 1]: (steer, accel), scaled by the kinematic limits.
 pub type NormalisedAction = [f64; 2];
@@ -33,43 +27,6 @@ pub fn to_control(a: NormalisedAction, limits: &KinematicLimits) -> Action {
 /// The normalised action of an SI control (not clipped).
 pub fn to_normalised(a: Action, limits: &KinematicLimits) -> NormalisedAction {
     [a.yaw_rate_radps / limits.max_yaw_rate_radps, a.accel_mps2 / limits.max_accel_mps2]
-}
-
-/// The reward of the paper's Table I for one simulated frame: −min(d, 20) − |yaw error| − 20·collision,
-/// with d the distance to the logged ego of the same frame and the collision tested against the
-/// agents of that same frame (not the episode's first frame, as the authors' code does).
-pub fn reward(scene: &Scene, frame: usize, ego: &EgoPose) -> Reward {
-    reward_with(scene, None, frame, ego)
-}
-
-/// [`reward`] with the collision tested against reactive agents (`agents`, simulated at least to
-/// `frame`), or the log's where `None`.
-pub fn reward_with(scene: &Scene, agents: Option<&SimulatedAgents<'_>>, frame: usize, ego: &EgoPose) -> Reward {
-    let log = &scene.frames[frame].ego;
-    let distance_m = ego.position.distance(log.position);
-    let yaw_error_rad = wrap_angle(ego.yaw_rad - log.yaw_rad).abs();
-    let footprint = scene.ego_extent.at(ego.position, ego.yaw_rad);
-    let collided = match agents {
-        Some(a) => first_collision_in(&footprint, a.frame(frame), a.frame_columns(frame)),
-        None => first_collision_in(&footprint, &scene.frames[frame].agents, scene.frame_columns(frame)),
-    }
-    .is_some();
-    Reward {
-        value: -distance_m.min(DISTANCE_CLIP_M) - yaw_error_rad - if collided { COLLISION_WEIGHT } else { 0.0 },
-        distance_m,
-        collided,
-    }
-}
-
-/// The reward of one step and what it is made of.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Reward {
-    /// The reward.
-    pub value: f64,
-    /// Distance to the logged ego, m.
-    pub distance_m: f64,
-    /// Whether the ego box met an agent.
-    pub collided: bool,
 }
 
 /// One running episode.
@@ -272,6 +229,8 @@ impl<'a> TrainingEnv<'a> {
 
 #[cfg(test)]
 mod tests {
+    use scenarios::geometry::wrap_angle;
+
     use super::*;
 
     fn scenes() -> Vec<Scene> {
@@ -325,7 +284,10 @@ mod tests {
         let again = TrainingEnv::for_training(&scenes, &profile, 3, 0).unwrap();
         let mut moved = 0;
         for (e, f) in env.episodes.iter().zip(&again.episodes) {
-            assert_eq!((e.scene, e.frame, e.ego.position, e.ego.speed_mps), (f.scene, f.frame, f.ego.position, f.ego.speed_mps));
+            assert_eq!(
+                (e.scene, e.frame, e.ego.position, e.ego.speed_mps),
+                (f.scene, f.frame, f.ego.position, f.ego.speed_mps)
+            );
             let log = &scenes[e.scene].frames[e.frame].ego;
             assert!(e.ego.speed_mps >= 0.0);
             if e.ego.position.distance(log.position) > 1e-3 && (e.ego.speed_mps - log.speed_mps).abs() > 1e-3 {
@@ -368,27 +330,5 @@ mod tests {
         let (log_hits, reactive_hits) = (brake(&mut logged), brake(&mut reactive));
         assert!(log_hits > 20, "log-replayed followers run into the braking egos ({log_hits})");
         assert!(reactive_hits * 2 <= log_hits, "reactive {reactive_hits} against log {log_hits}");
-    }
-
-    #[test]
-    fn the_reward_clips_distance_and_charges_collisions_at_the_current_frame() {
-        let scenes = scenes();
-        let s = &scenes[0];
-        let e = &s.frames[10].ego;
-        let on_log = EgoPose::from(e);
-        let r = reward(s, 10, &on_log);
-        assert_eq!(r.distance_m, 0.0);
-        let far = EgoPose { position: e.position + scenarios::Point::new(500.0, 0.0), ..on_log };
-        let rf = reward(s, 10, &far);
-        assert!((rf.value + DISTANCE_CLIP_M).abs() < 1e-9 || rf.collided, "{rf:?}");
-        // Put the ego on top of an agent of frame 10: a collision costs 20.
-        if let Some(a) = s.frames[10].agents.first() {
-            let on_agent = EgoPose { position: a.centroid, yaw_rad: a.yaw_rad, speed_mps: 0.0 };
-            let rc = reward(s, 10, &on_agent);
-            assert!(rc.collided);
-            let d = rc.distance_m.min(DISTANCE_CLIP_M);
-            let yaw = wrap_angle(a.yaw_rad - e.yaw_rad).abs();
-            assert!((rc.value - (-d - yaw - COLLISION_WEIGHT)).abs() < 1e-9);
-        }
     }
 }

@@ -10,7 +10,7 @@
 //!   the shared frozen features.
 //! - Episodes end at a time limit only, so every target bootstraps from the next state.
 //! - Every `eval_every` environment steps the deterministic policy drives whole validation
-//!   scenes in the harness's closed loop ([`policy::closed_loop_point`]): failures, colliding
+//!   scenes in the harness's closed loop ([`crate::validation::closed_loop_point`]): failures, colliding
 //!   frames, D2R and mean return make the training curve (the paper's Fig. 4–5).
 
 pub mod env;
@@ -27,13 +27,12 @@ use tch::{Device, Tensor};
 use crate::checkpoint::Loaded;
 use crate::data::TrainScenes;
 use crate::profile::{Method, Profile};
-use crate::train::{CurvePoint, TrainEvent};
+use crate::validation::{better_closed_loop, closed_loop_point, ClosedLoopPoint, CurvePoint, TrainEvent};
 use crate::TrainError;
 
 pub use policy::RlPolicy;
 
-/// Version of the RL training code: part of the RL planners' config hash.
-pub const RL_CODE_VERSION: u32 = 2;
+pub use crate::profile::RL_CODE_VERSION;
 
 /// What a training loop returns: the named tensors of its heads, its curve and the environment
 /// transitions it collected.
@@ -74,15 +73,15 @@ pub fn train(
     let backbone = named(&bc.vs, "backbone");
     // A validation point: the actor as it is now, in an owned policy, through the harness. The
     // heads of the best point so far are kept (the first with the fewest failures).
-    let mut best: Option<(policy::ClosedLoopPoint, Vec<(String, Tensor)>)> = None;
+    let mut best: Option<(ClosedLoopPoint, Vec<(String, Tensor)>)> = None;
     let mut validate = |actor_vs: &tch::nn::VarStore| {
         let heads = named(actor_vs, "");
         let mut tensors: Vec<(String, Tensor)> = backbone.iter().map(|(k, v)| (k.clone(), v.shallow_clone())).collect();
         tensors.extend(heads.iter().map(|(k, v)| (k.clone(), v.shallow_clone())));
         let mut policy = RlPolicy::from_tensors(method.name(), &tensors, profile, device)
             .expect("the policy of the training run has the profile's shapes");
-        let point = policy::closed_loop_point(&mut policy, val, profile.route);
-        if best.as_ref().is_none_or(|(b, _)| crate::train::better_closed_loop(&point, b)) {
+        let point = closed_loop_point(&mut policy, val, profile.route);
+        if best.as_ref().is_none_or(|(b, _)| better_closed_loop(&point, b)) {
             best = Some((point.clone(), heads));
         }
         point
@@ -143,12 +142,7 @@ impl CurveLog {
 
     /// Adds the closed-loop validation `point` at `step` (with the mean loss and the rate since
     /// the previous point) and reports it.
-    pub(crate) fn add(
-        &mut self,
-        step: usize,
-        point: policy::ClosedLoopPoint,
-        on_event: &mut impl FnMut(TrainEvent<'_>),
-    ) {
+    pub(crate) fn add(&mut self, step: usize, point: ClosedLoopPoint, on_event: &mut impl FnMut(TrainEvent<'_>)) {
         let train_loss = (!self.losses.is_empty()).then(|| self.losses.iter().sum::<f64>() / self.losses.len() as f64);
         self.losses.clear();
         let rate = (step - self.since.1) as f64 / self.since.0.elapsed().as_secs_f64().max(1e-9);

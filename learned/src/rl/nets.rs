@@ -7,10 +7,9 @@ use scenarios::rng::Rng;
 use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 
+use crate::decode::{bc_execution, decode_open_loop};
 use crate::model::{observation_tensors, Backbone};
 use crate::observation::{ObsInput, ObservationBatch};
-use crate::planner::bc_execution;
-use crate::train::decode_open_loop;
 
 use super::env::NormalisedAction;
 

@@ -4,10 +4,7 @@
 use std::path::Path;
 
 use harness::kinematics::KinematicLimits;
-use harness::runner::{simulate, SimConfig};
 use harness::{EgoView, Plan, Planner, PlannerError, SceneInfo};
-use scenarios::Scene;
-use serde::{Deserialize, Serialize};
 use tch::{nn, Device, Tensor};
 
 use crate::checkpoint::{self, Manifest};
@@ -15,7 +12,7 @@ use crate::model::Backbone;
 use crate::observation::ObsInput;
 use crate::profile::{Method, Profile};
 
-use super::env::{reward, to_control};
+use super::env::to_control;
 use super::nets::{to_actions, Actor, Encoder};
 
 /// A trained RL policy: frozen backbone and actor, owned (so it can be a [`Planner`]).
@@ -100,71 +97,4 @@ impl Planner for RlPolicy {
         let inputs: Vec<ObsInput<'_>> = views.iter().map(ObsInput::from_view).collect();
         Ok(self.act(&inputs, first.dt_s()).into_iter().map(Plan::Action).collect())
     }
-}
-
-/// The closed-loop validation of a policy at one point of training.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct ClosedLoopPoint {
-    /// Validation scenes driven (whole scenes, no resets).
-    pub scenes: usize,
-    /// The paper's Failure summed over the scenes.
-    pub failures: usize,
-    /// Frames with a collision of any type, summed over the scenes.
-    pub collision_frames: usize,
-    /// Mean distance to the logged path, m.
-    pub d2r_mean_m: f64,
-    /// Mean over scenes of the undiscounted sum of the training reward.
-    pub mean_return: f64,
-    /// The failures by kind: scenes with D2R over its bound, and with front, rear and side
-    /// collisions (they sum to `failures`).
-    #[serde(default)]
-    pub by_kind: FailureKinds,
-}
-
-/// Failures of a closed-loop validation by kind (the paper's Failure is their sum).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct FailureKinds {
-    /// Scenes whose distance to the logged path broke its bound.
-    pub d2r: usize,
-    /// Scenes with a front collision.
-    pub front: usize,
-    /// Scenes with a rear collision.
-    pub rear: usize,
-    /// Scenes with a side collision.
-    pub side: usize,
-}
-
-/// Drives `scenes` whole with the deterministic policy `planner` and scores it, showing it the
-/// route and goal or not (`route`, as `bench run --route`).
-///
-/// No step budget: the budget guards a benchmark against a planner that hangs, but here the
-/// planner is the training run's own policy, and a wall-clock limit would make the curve depend
-/// on the machine's load (a busy machine failed every validation scene of a frame).
-pub fn closed_loop_point(planner: &mut dyn Planner, scenes: &[Scene], route: bool) -> ClosedLoopPoint {
-    let indexed: Vec<(usize, &Scene)> = scenes.iter().enumerate().collect();
-    let config = SimConfig { step_budget: std::time::Duration::MAX, route, ..SimConfig::default() };
-    let runs = simulate(planner, &indexed, 0, &config, |_| {});
-    let n = runs.len().max(1) as f64;
-    let mut point = ClosedLoopPoint {
-        scenes: runs.len(),
-        failures: 0,
-        collision_frames: 0,
-        d2r_mean_m: 0.0,
-        mean_return: 0.0,
-        by_kind: FailureKinds::default(),
-    };
-    for (run, scene) in runs.iter().zip(scenes) {
-        let m = &run.metrics;
-        point.failures += m.failure();
-        let k = &mut point.by_kind;
-        k.d2r += m.d2r_fail as usize;
-        k.front += m.cf_fail() as usize;
-        k.rear += m.cr_fail() as usize;
-        k.side += m.cs_fail() as usize;
-        point.collision_frames += run.metrics.cl_frames();
-        point.d2r_mean_m += run.metrics.d2r_mean_m / n;
-        point.mean_return +=
-            run.poses.iter().enumerate().skip(1).map(|(t, p)| reward(scene, t, p).value).sum::<f64>() / n;
-    }
-    point
 }

@@ -5,14 +5,14 @@ use scenarios::rng::{mix_seed, Rng};
 use tch::nn::{self, OptimizerConfig};
 use tch::{Kind, Tensor};
 
+use crate::profile::lr_at;
 use crate::profile::{Method, Profile};
 use crate::rl_losses::{gae, gaussian_log_prob, ppo_clip_loss};
-use crate::train::{lr_at, TrainEvent};
+use crate::validation::{ClosedLoopPoint, TrainEvent};
 use crate::TrainError;
 
 use super::env::TrainingEnv;
 use super::nets::{normal, to_actions, Actor, Encoded, Encoder, Value};
-use super::policy::ClosedLoopPoint;
 use super::{named, CurveLog, LoopOutput};
 
 /// Trains PPO; returns the actor's and value head's tensors, the curve and the transitions

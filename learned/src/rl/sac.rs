@@ -5,16 +5,16 @@ use scenarios::rng::{mix_seed, Rng};
 use tch::nn::{self, OptimizerConfig};
 use tch::{Kind, Reduction, Tensor};
 
+use crate::profile::lr_at;
 use crate::profile::{Method, Profile};
 use crate::rl_losses::{
     actor_loss, entropy_tuning_loss, exkl_reward, gaussian_kl, imkl_target, sac_target, squashed_log_prob, ImKl,
 };
-use crate::train::{lr_at, TrainEvent};
+use crate::validation::{ClosedLoopPoint, TrainEvent};
 use crate::TrainError;
 
 use super::env::TrainingEnv;
 use super::nets::{normal, polyak, sample_squashed, to_actions, Actor, Encoded, Encoder, TwinQ};
-use super::policy::ClosedLoopPoint;
 use super::{named, CurveLog, LoopOutput};
 
 /// Encoded transitions, oldest overwritten first.

@@ -428,7 +428,9 @@ pub fn convert_map(s: &Scenario, id: &str) -> Result<(MapData, HashMap<i64, Lane
                 crosswalks.push(Crosswalk { polygon: c.polygon.iter().map(xy).collect() });
             }
             Some(FeatureData::StopSign(st)) => stop_signs.push(st),
-            Some(FeatureData::RoadEdge(e)) if e.polyline.len() >= 2 => road_edges.push(e.polyline.iter().map(xy).collect()),
+            Some(FeatureData::RoadEdge(e)) if e.polyline.len() >= 2 => {
+                road_edges.push(e.polyline.iter().map(xy).collect())
+            }
             _ => {}
         }
     }
@@ -452,7 +454,10 @@ pub fn convert_map(s: &Scenario, id: &str) -> Result<(MapData, HashMap<i64, Lane
             }
         }
     }
-    Ok((MapData { id: id.to_string(), lanes, crosswalks, stop_lines, drivable_areas: vec![], road_edges }, lane_of_feature))
+    Ok((
+        MapData { id: id.to_string(), lanes, crosswalks, stop_lines, drivable_areas: vec![], road_edges },
+        lane_of_feature,
+    ))
 }
 
 #[cfg(test)]

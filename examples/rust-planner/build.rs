@@ -1,5 +1,0 @@
-include!("../../build-support/libtorch_rpath.rs");
-
-fn main() {
-    libtorch_rpath();
-}
