@@ -50,12 +50,8 @@ pub struct PerfArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
-    /// Scene set (the workload): `heldout` by default.
-    #[arg(long, default_value = "heldout")]
-    pub scenes: String,
-    /// Use only the first N scenes of the set.
-    #[arg(long)]
-    pub count: Option<usize>,
+    #[command(flatten)]
+    pub set: SceneChoice,
     /// Layers to measure, separated by commas: `sim`, `reactive`, `obs`, `inference` (all by
     /// default).
     #[arg(long, value_delimiter = ',', default_value = "sim,reactive,obs,inference")]
@@ -81,12 +77,8 @@ pub struct SweepArgs {
     pub kl: Vec<f64>,
     #[command(flatten)]
     pub seeds: SeedArgs,
-    /// Scene set each point is evaluated on.
-    #[arg(long, default_value = "heldout")]
-    pub scenes: String,
-    /// Use only the first N scenes of the set.
-    #[arg(long)]
-    pub count: Option<usize>,
+    #[command(flatten)]
+    pub set: SceneChoice,
     /// Sweep directory: `points/` (one run per point), `sweep.json`, then the report.
     #[arg(long)]
     pub out: PathBuf,
@@ -107,6 +99,17 @@ pub struct ExportModelArgs {
     pub out: PathBuf,
     #[command(flatten)]
     pub model: ModelArgs,
+}
+
+/// Which scenes, the same for `bench run`, `bench sweep` and `bench perf`.
+#[derive(Args, Debug, Clone)]
+pub struct SceneChoice {
+    /// Scene set: `heldout`, `train`, an MCAP scene file, or a real log as `l5kit:DIR`, `waymo:FILE` or `av2:DIR`.
+    #[arg(long, default_value = "heldout")]
+    pub scenes: String,
+    /// Use only the first N scenes of the set.
+    #[arg(long)]
+    pub count: Option<usize>,
 }
 
 /// Which seeds, the same for `bench run`, `bench train` and `bench sweep`.
@@ -220,12 +223,8 @@ pub struct RunArgs {
     pub planners: Vec<String>,
     #[command(flatten)]
     pub seeds: SeedArgs,
-    /// Scene set: `heldout`, `train`, an MCAP scene file, or a real log as `l5kit:DIR`, `waymo:FILE` or `av2:DIR`.
-    #[arg(long, default_value = "heldout")]
-    pub scenes: String,
-    /// Use only the first N scenes of the set.
-    #[arg(long)]
-    pub count: Option<usize>,
+    #[command(flatten)]
+    pub set: SceneChoice,
     /// Run directory (created; a rerun resumes it).
     #[arg(long)]
     pub out: PathBuf,

@@ -49,7 +49,7 @@ pub fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
     let run_once = harness::experiment::declared_deterministic(&built);
     drop(built);
     let limits = harness::kinematics::KinematicLimits::from_name(&a.kinematics).expect("clap checked the value");
-    let set = SceneSet::named(&a.scenes, a.count, Some(cache.clone()))?;
+    let set = SceneSet::named(&a.set.scenes, a.set.count, Some(cache.clone()))?;
     let scenes = set.load_all()?;
     if scenes.is_empty() {
         bail!("the scene set {} is empty", set.name());

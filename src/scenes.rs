@@ -137,7 +137,7 @@ pub fn score(a: ScoreArgs, cache: PathBuf) -> Result<()> {
 
 /// `bench perf`: the throughput layers of [`harness::perf`] at the current thread count.
 pub fn perf(a: PerfArgs, cache: PathBuf) -> Result<()> {
-    let set = SceneSet::named(&a.scenes, a.count, Some(cache))?;
+    let set = SceneSet::named(&a.set.scenes, a.set.count, Some(cache))?;
     let scenes = set.load_all()?;
     if scenes.is_empty() {
         bail!("the scene set {} is empty", set.name());

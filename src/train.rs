@@ -210,8 +210,7 @@ pub fn sweep(a: SweepArgs, cache: PathBuf) -> Result<()> {
             RunArgs {
                 planners: vec![a.planner.clone()],
                 seeds: a.seeds.clone(),
-                scenes: a.scenes.clone(),
-                count: a.count,
+                set: a.set.clone(),
                 out: a.out.join(&run_dir),
                 kinematics: DEFAULT_KINEMATICS.into(),
                 step_budget_s: crate::cli::DEFAULT_STEP_BUDGET_S,

@@ -612,7 +612,7 @@ mod tests {
             let pts: Vec<scenarios::Point> = (0..n)
                 // Spread along y three times as far in every other case (the y sweep).
                 .map(|_| {
-                    let stretch = if n % 2 == 0 { 3.0 } else { 1.0 };
+                    let stretch = if n.is_multiple_of(2) { 3.0 } else { 1.0 };
                     scenarios::Point::new(rng.uniform(-50.0, 50.0).round(), stretch * rng.uniform(-50.0, 50.0))
                 })
                 .collect();

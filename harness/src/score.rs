@@ -65,7 +65,7 @@ pub fn read_trajectory(path: &Path, scene: &Scene) -> Result<Vec<EgoPose>, Traje
     }
     for (i, f) in scene.frames.iter().enumerate() {
         let d = Point::new(t.x[i], t.y[i]).distance(f.ego.position);
-        if !(d <= FARTHEST_M) {
+        if d.is_nan() || d > FARTHEST_M {
             return Err(invalid(format!(
                 "pose {i} is {d:.3e} m from the logged ego of scene {} (at most {FARTHEST_M} m): poses must be in the \
                  scene's world frame, in metres",

@@ -354,17 +354,19 @@ mod tests {
     }
 
     fn row(i: usize, error: bool) -> SceneRow {
-        let mut metrics = crate::metrics::SceneMetrics::default();
-        metrics.ade_m = 1.0 + i as f64;
-        metrics.d2r_mean_m = 0.5 * i as f64;
-        metrics.d2r_fail = i % 3 == 0;
-        metrics.cf_frames = i % 2;
-        metrics.cr_frames = 3 * (i % 4 == 1) as usize;
-        metrics.cs_frames = (i % 5 == 2) as usize;
-        metrics.acc_frames = 10 + i;
-        metrics.acc_abs_mean_mps2 = 0.1 * i as f64;
-        metrics.acc_over_2_frames = i % 3;
-        metrics.passive = i % 4 == 0;
+        let metrics = crate::metrics::SceneMetrics {
+            ade_m: 1.0 + i as f64,
+            d2r_mean_m: 0.5 * i as f64,
+            d2r_fail: i.is_multiple_of(3),
+            cf_frames: i % 2,
+            cr_frames: 3 * (i % 4 == 1) as usize,
+            cs_frames: (i % 5 == 2) as usize,
+            acc_frames: 10 + i,
+            acc_abs_mean_mps2: 0.1 * i as f64,
+            acc_over_2_frames: i % 3,
+            passive: i.is_multiple_of(4),
+            ..Default::default()
+        };
         SceneRow { scene_index: i, scene_id: format!("s{i}"), error: error.then(|| "broke".to_string()), metrics }
     }
 

@@ -176,7 +176,7 @@ mod tests {
         // Clipped to [−1, 0] as Munchausen RL.
         let clipped =
             vals(&imkl_target(&r, &done, &lp0, &q1, &q2, &lpi, gamma, ImKl { log_pi0_clip: Some(-1.0), ..c }));
-        close(&clipped, &[want[0], -3.5 + 0.48 * -1.0, want[2] - 0.48 * 0.7], 1e-5);
+        close(&clipped, &[want[0], -3.5 - 0.48, want[2] - 0.48 * 0.7], 1e-5);
         // α = 0: SAC's target with temperature τ.
         let zero = ImKl { alpha: 0.0, ..c };
         close(

@@ -26,7 +26,7 @@ fn batch() -> ObservationBatch {
             b.avail[(2 * ELEMENTS + e) * POINTS + p] = 0;
         }
     }
-    assert!(FIRST_CROSSWALK < ELEMENTS);
+    const { assert!(FIRST_CROSSWALK < ELEMENTS) };
     b
 }
 

@@ -28,7 +28,7 @@ pub const POWER: f64 = 0.8;
 /// The most seeds a power estimate tries.
 pub const MAX_SEEDS: usize = 1000;
 /// The seed of the bootstrap and permutation draws.
-pub const COMPARE_SEED: u64 = 0xC0_4D_A2E;
+pub const COMPARE_SEED: u64 = 0x0C04_DA2E;
 
 /// One compared metric: its per-scene key, its header, and whether it is shown per set (a count
 /// or indicator) or per scene (a mean).
@@ -157,7 +157,7 @@ pub fn pair(run: &FinishedRun, planner: &str, reference: &str, key: &str) -> Opt
 
 /// The verdict of a paired result with its adjusted p-value.
 pub fn verdict(p: &Paired, p_adjusted: f64) -> Verdict {
-    if !(p_adjusted < ALPHA) {
+    if p_adjusted.is_nan() || p_adjusted >= ALPHA {
         Verdict::NoDifference
     } else if p.mean_diff < 0.0 {
         Verdict::Better

@@ -172,7 +172,7 @@ pub enum SeedsNeeded {
 pub fn seeds_needed(per_seed: &[f64], alpha: f64, power: f64, max: usize) -> SeedsNeeded {
     let (_, mean, sd) = mean_sd(per_seed);
     let Some(sd) = sd else { return SeedsNeeded::Unknown };
-    if !(sd > 0.0) || mean == 0.0 {
+    if sd.is_nan() || sd <= 0.0 || mean == 0.0 {
         return SeedsNeeded::Unknown;
     }
     for k in 2..=max {
