@@ -204,14 +204,18 @@ pub fn aggregate(dir: &Path) -> Result<Aggregate, ReportError> {
     let manifest = harness::experiment::read_manifest(dir).map_err(|e| ReportError::Run(e.to_string()))?;
     let (planners, seeds) =
         harness::experiment::manifest_units(&manifest, dir).map_err(|e| ReportError::Run(e.to_string()))?;
-    let per_seed =
-        units_frame(dir, &manifest, &planners, &seeds)?.group_by([col("planner"), col("seed")]).agg(seed_exprs());
+    // Stable groups, in the order the unit files are read (planner, then seed): the sums over
+    // seeds then always run in one order, so the same run gives the same bytes (an unstable
+    // group_by gave the last digit of a std a different value from one report to the next).
+    let per_seed = units_frame(dir, &manifest, &planners, &seeds)?
+        .group_by_stable([col("planner"), col("seed")])
+        .agg(seed_exprs());
     let mut over: Vec<Expr> = Vec::new();
     for k in METRICS {
         over.push(col(k).mean().alias(format!("{k}:mean")));
         over.push(col(k).std(1).alias(format!("{k}:std")));
     }
-    let df = per_seed.group_by([col("planner")]).agg(over).collect().map_err(polars_err(dir))?;
+    let df = per_seed.group_by_stable([col("planner")]).agg(over).collect().map_err(polars_err(dir))?;
     let names = df.column("planner").map_err(polars_err(dir))?.str().map_err(polars_err(dir))?.clone();
     let mut by_planner: BTreeMap<String, BTreeMap<String, Stat>> = BTreeMap::new();
     for i in 0..df.height() {
