@@ -18,9 +18,10 @@ no_torch_no_rerun() {
 }
 
 no_torch_no_rerun -p bench --no-default-features
-cargo build --locked -p bench --no-default-features
 no_torch_no_rerun -p rust-planner-example
-cargo build --locked -p rust-planner-example
+# One build for both: they share one feature set (the example asks for no feature of `planners`),
+# so the dependencies are compiled once.
+cargo build --locked --no-default-features -p bench -p rust-planner-example
 cargo clippy --locked --workspace --all-targets -- -D warnings
 cargo fmt --all --check
 echo "check-build: feature-less build, example crate, clippy and rustfmt pass"
