@@ -25,7 +25,7 @@ pub fn registry(m: &ModelArgs, step_budget: std::time::Duration) -> Result<plann
 
 /// `bench run`.
 pub fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
-    let step_budget = planners::exec::wait_from_secs("--step-budget-s", a.step_budget_s).map_err(anyhow::Error::msg)?;
+    let step_budget = planners::exec::wait_from_secs("--step-budget-s", a.step_budget_s)?;
     let mut registry = registry(&a.model, step_budget)?;
     let mut names = Vec::new();
     for value in &a.planners {
@@ -39,7 +39,7 @@ pub fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
         bail!("--planners names no planner");
     }
     // `exec:` planners are tabulated under the names they give in their handshakes.
-    let wait = planners::exec::answer_wait(step_budget).map_err(anyhow::Error::msg)?;
+    let wait = planners::exec::answer_wait(step_budget)?;
     for note in registry.name_exec_planners(&mut names, wait) {
         eprintln!("{note}");
     }
@@ -58,7 +58,7 @@ pub fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
     #[cfg(feature = "learned")]
     let checkpoints = crate::train::checkpoints_for_run(&names, &seeds, &a, &cache)?;
     #[cfg(not(feature = "learned"))]
-    let checkpoints = serde_json::Value::Null;
+    let checkpoints = None;
     let spec = harness::experiment::RunSpec {
         dir: &a.out,
         set_name: set.name(),
@@ -75,10 +75,8 @@ pub fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
         command: std::env::args().collect(),
         scene_block: a.scene_block,
         shard: match (&a.shard, a.shards) {
-            (Some(s), _) => Some(harness::shard::Shard::parse(s).map_err(anyhow::Error::msg)?),
-            (None, Some(n)) => {
-                Some(harness::shard::Shard::from_env(n, |k| std::env::var(k).ok()).map_err(anyhow::Error::msg)?)
-            }
+            (Some(s), _) => Some(harness::shard::Shard::parse(s)?),
+            (None, Some(n)) => Some(harness::shard::Shard::from_env(n, |k| std::env::var(k).ok())?),
             (None, None) => None,
         },
         checkpoints,
@@ -138,8 +136,8 @@ pub fn run(a: RunArgs, cache: PathBuf) -> Result<()> {
         );
         return Ok(());
     };
-    print!("{}", harness::summary::console_table(&summary, &names));
-    let failures = summary["planner_failures"].as_array().map(Vec::len).unwrap_or(0);
+    print!("{}", harness::summary::console_table(&summary.planners, &names));
+    let failures = summary.planner_failures.len();
     crate::report::report(&a.out)?;
     if failures > 0 {
         eprintln!(

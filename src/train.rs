@@ -14,7 +14,12 @@ use crate::cli::{ExportModelArgs, ModelArgs, RunArgs, SweepArgs, TrainArgs, DEFA
 /// Before `bench run`: trains the missing or stale checkpoints of the learned planners among
 /// `names`, copies their manifests into the run's `training/`, and returns what the run's
 /// manifest records of them (and of each TorchScript module file).
-pub fn checkpoints_for_run(names: &[String], seeds: &[u64], a: &RunArgs, cache: &Path) -> Result<serde_json::Value> {
+pub fn checkpoints_for_run(
+    names: &[String],
+    seeds: &[u64],
+    a: &RunArgs,
+    cache: &Path,
+) -> Result<Option<harness::manifest::CheckpointRecords>> {
     let methods: Vec<Method> = names.iter().filter_map(|n| Method::from_name(n)).collect();
     let mut records = jobs::CheckpointRecords::new();
     if !methods.is_empty() {
@@ -47,7 +52,7 @@ pub fn checkpoints_for_run(names: &[String], seeds: &[u64], a: &RunArgs, cache: 
             seeds.iter().map(|s| (s.to_string(), CheckpointRecord::Module { module_sha256: sha.clone() })).collect();
         records.insert(n.clone(), per_seed);
     }
-    Ok(if records.is_empty() { serde_json::Value::Null } else { serde_json::to_value(records)? })
+    Ok((!records.is_empty()).then_some(records))
 }
 
 /// `bench export`: a checkpoint as a TorchScript module.
@@ -87,7 +92,7 @@ pub fn train(mut a: TrainArgs, cache: PathBuf) -> Result<()> {
             .collect::<Result<_>>()?
     };
     let seeds = a.seeds.list()?;
-    let shard = a.shard.as_deref().map(harness::shard::Shard::parse).transpose().map_err(anyhow::Error::msg)?;
+    let shard = a.shard.as_deref().map(harness::shard::Shard::parse).transpose()?;
     let in_shard = |key: &str| shard.is_none_or(|s| s.contains(key));
     let (todo, skipped) = jobs::for_train(&a.model.models, &methods, &profile, &seeds, a.force, in_shard);
     for (m, seed) in skipped {
@@ -102,7 +107,7 @@ fn train_jobs(todo: &[Job], profile: &Profile, m: &ModelArgs, cache: &Path) -> R
     if todo.is_empty() {
         return Ok(());
     }
-    let device = learned::parse_device(&m.device).map_err(anyhow::Error::msg)?;
+    let device = learned::parse_device(&m.device)?;
     let order = jobs::schedule(&m.models, todo, profile);
     for j in order.iter().filter(|j| !todo.contains(j)) {
         println!("bc-perturb seed {}: {}; training it first", j.seed, j.why);

@@ -13,8 +13,8 @@
 use std::path::{Path, PathBuf};
 
 use scenarios::Scene;
-use serde_json::{json, Value};
 
+use crate::manifest::{CheckpointRecords, RunManifest, RunOnce, RunSummary, SceneSetRecord, SimulatorRecord};
 use crate::planner::{Planner, PlannerError};
 use crate::results::{self, ResultsError, SceneRow};
 use crate::runner::{simulate, SimConfig};
@@ -85,11 +85,11 @@ pub struct RunSpec<'a> {
     pub scene_block: usize,
     /// The part of the work this process does; `None` for all of it.
     pub shard: Option<Shard>,
-    /// What the learned and TorchScript planners run from: `{planner: {seed: {...identity...}}}`
-    /// (a checkpoint's, or a module file's SHA-256; `Value::Null` when none). A directory whose
-    /// manifest names another identity for the same (planner, seed) is refused, so results of two
-    /// checkpoints, or of a module file changed under the same name, never mix.
-    pub checkpoints: Value,
+    /// What the learned and TorchScript planners run from, by planner and seed (a checkpoint's
+    /// record, or a module file's SHA-256; `None` when no planner runs from a file). A directory
+    /// whose manifest names another record for the same (planner, seed) is refused, so results
+    /// of two checkpoints, or of a module file changed under the same name, never mix.
+    pub checkpoints: Option<CheckpointRecords>,
 }
 
 impl<'a> RunSpec<'a> {
@@ -109,7 +109,7 @@ impl<'a> RunSpec<'a> {
             command: Vec::new(),
             scene_block: crate::shard::DEFAULT_SCENE_BLOCK,
             shard: None,
-            checkpoints: Value::Null,
+            checkpoints: None,
         }
     }
 }
@@ -209,37 +209,27 @@ pub enum UnitStatus {
 
 /// The manifest's `planner_files`: each planner's name and the key of its files
 /// ([`results::file_key`]).
-fn planner_files(planners: &[String]) -> Value {
-    Value::Object(planners.iter().map(|p| (p.clone(), json!(results::file_key(p)))).collect())
+fn planner_files(planners: &[String]) -> std::collections::BTreeMap<String, String> {
+    planners.iter().map(|p| (p.clone(), results::file_key(p))).collect()
 }
 
 /// The manifest's `run_once`: for each planner that declares itself deterministic, with two
 /// seeds or more, the seed it is simulated at and the seeds skipped (their results are that
-/// seed's, [`results_seed`]).
-fn run_once_json(spec: &RunSpec<'_>, once: &[String]) -> Value {
-    let Some((&first, rest)) = spec.seeds.split_first() else { return json!({}) };
+/// seed's, [`RunManifest::results_seed`]).
+fn run_once_of(spec: &RunSpec<'_>, once: &[String]) -> std::collections::BTreeMap<String, RunOnce> {
+    let Some((&first, rest)) = spec.seeds.split_first() else { return Default::default() };
     if rest.is_empty() {
-        return json!({});
+        return Default::default();
     }
-    Value::Object(once.iter().map(|p| (p.clone(), json!({ "ran_seed": first, "skipped_seeds": rest }))).collect())
-}
-
-/// The seed whose result files hold the results of (`planner`, `seed`) in the run of `manifest`:
-/// `seed` itself, or for a seed skipped because the planner is deterministic (the manifest's
-/// `run_once`), the seed it was simulated at.
-pub fn results_seed(manifest: &Value, planner: &str, seed: u64) -> u64 {
-    let once = &manifest["run_once"][planner];
-    let skipped = once["skipped_seeds"].as_array().is_some_and(|s| s.iter().any(|v| v.as_u64() == Some(seed)));
-    match once["ran_seed"].as_u64() {
-        Some(ran) if skipped => ran,
-        _ => seed,
-    }
+    once.iter()
+        .map(|p| (p.clone(), RunOnce { checked_seed: None, ran_seed: first, skipped_seeds: rest.to_vec() }))
+        .collect()
 }
 
 /// The unit files ([`results::unit_files`]) that hold the results of (`planner`, `seed`) in the
-/// run of `manifest` in `dir` ([`results_seed`]).
-pub fn results_files(dir: &Path, manifest: &Value, planner: &str, seed: u64) -> (PathBuf, PathBuf) {
-    results::unit_files(dir, planner, results_seed(manifest, planner, seed))
+/// run of `manifest` in `dir` ([`RunManifest::results_seed`]).
+pub fn results_files(dir: &Path, manifest: &RunManifest, planner: &str, seed: u64) -> (PathBuf, PathBuf) {
+    results::unit_files(dir, planner, manifest.results_seed(planner, seed))
 }
 
 /// The names of `planners` that declare themselves deterministic ([`Planner::deterministic`]).
@@ -247,76 +237,84 @@ pub fn declared_deterministic(planners: &[Box<dyn Planner>]) -> Vec<String> {
     planners.iter().filter(|p| p.deterministic()).map(|p| p.name().to_string()).collect()
 }
 
-fn manifest_json(spec: &RunSpec<'_>, once: &[String]) -> Value {
-    json!({
-        "bench_version": env!("CARGO_PKG_VERSION"),
-        "command": spec.command,
-        "scenes": { "set": spec.set_name, "count": spec.scenes.len(), "set_hash": spec.set_hash },
-        "simulator": {
-            "max_yaw_rate_radps": spec.config.limits.max_yaw_rate_radps,
-            "max_accel_mps2": spec.config.limits.max_accel_mps2,
-            "allow_reverse": spec.config.limits.allow_reverse,
-            "step_budget_s": spec.config.step_budget.as_secs_f64(),
-            "route": spec.config.route,
-            "agents": spec.config.agents.name(),
+fn manifest_of(spec: &RunSpec<'_>, once: &[String]) -> RunManifest {
+    RunManifest {
+        bench_version: env!("CARGO_PKG_VERSION").into(),
+        checkpoints: spec.checkpoints.clone(),
+        checksums: Default::default(),
+        command: spec.command.clone(),
+        merged_from: None,
+        planner_files: planner_files(spec.planners),
+        planners: spec.planners.to_vec(),
+        run_once: run_once_of(spec, once),
+        scene_block: spec.scene_block,
+        scenes: SceneSetRecord {
+            count: spec.scenes.len(),
+            set: spec.set_name.clone(),
+            set_hash: spec.set_hash.clone(),
         },
-        "scene_block": spec.scene_block,
-        "planners": spec.planners,
-        "planner_files": planner_files(spec.planners),
-        "seeds": spec.seeds,
-        "run_once": run_once_json(spec, once),
-        "shard": spec.shard.map(|s| json!({ "index": s.index, "count": s.count })),
-        "checkpoints": spec.checkpoints,
-    })
+        seeds: spec.seeds.to_vec(),
+        shard: spec.shard,
+        simulator: SimulatorRecord::of(&spec.config),
+    }
 }
 
-/// Manifest keys that must agree for two runs to share a directory or be merged.
-const SAME_RUN_KEYS: [&str; 3] = ["scenes", "simulator", "scene_block"];
+/// The first of the settings that must agree for two runs to share a directory or be merged
+/// (scene set, simulator, scenes per unit) where `a` and `b` differ: its name and both values.
+fn same_run_difference(a: &RunManifest, b: &RunManifest) -> Option<(&'static str, String, String)> {
+    if a.scenes != b.scenes {
+        return Some(("scenes", json_text(&a.scenes), json_text(&b.scenes)));
+    }
+    if a.simulator != b.simulator {
+        return Some(("simulator", json_text(&a.simulator), json_text(&b.simulator)));
+    }
+    if a.scene_block != b.scene_block {
+        return Some(("scene_block", a.scene_block.to_string(), b.scene_block.to_string()));
+    }
+    None
+}
+
+/// A manifest part as compact JSON, for messages.
+fn json_text(v: &impl serde::Serialize) -> String {
+    serde_json::to_string(v).expect("manifest parts serialise")
+}
 
 /// Checks that the run directory's manifest at `path`, if there is one, describes the same run as
 /// `new` (this run's manifest), and returns it.
-fn check_manifest(path: &Path, new: &Value) -> Result<Option<Value>, RunError> {
+fn check_manifest(path: &Path, new: &RunManifest) -> Result<Option<RunManifest>, RunError> {
     let path = path.to_path_buf();
-    let Ok(text) = std::fs::read_to_string(&path) else { return Ok(None) };
-    let old: Value = serde_json::from_str(&text)
-        .map_err(|e| RunError::Mismatch { path: path.clone(), what: format!("unreadable manifest: {e}") })?;
-    for key in SAME_RUN_KEYS {
-        if old[key] != new[key] {
+    if !path.exists() {
+        return Ok(None);
+    }
+    let old = read_manifest_file(&path)?;
+    if let Some((key, was, now)) = same_run_difference(&old, new) {
+        return Err(RunError::Mismatch {
+            path,
+            what: format!("this directory holds a run with other {key} ({was} vs {now}); use another --out"),
+        });
+    }
+    for (planner, key) in &new.planner_files {
+        if let Some(before) = old.planner_files.get(planner).filter(|k| *k != key) {
             return Err(RunError::Mismatch {
                 path,
                 what: format!(
-                    "this directory holds a run with other {key} ({} vs {}); use another --out",
-                    old[key], new[key]
+                    "this directory keeps the results of {planner} under another file key (\"{before}\" vs \"{key}\"); use another --out"
                 ),
             });
         }
     }
-    if let (Some(old), Some(new)) = (old["planner_files"].as_object(), new["planner_files"].as_object()) {
-        for (planner, key) in new {
-            if old.get(planner).is_some_and(|k| k != key) {
-                return Err(RunError::Mismatch {
-                    path,
-                    what: format!(
-                        "this directory keeps the results of {planner} under another file key ({} vs {key}); use another --out",
-                        old[planner]
-                    ),
-                });
-            }
-        }
-    }
-    if let (Some(old), Some(new)) = (old["checkpoints"].as_object(), new["checkpoints"].as_object()) {
-        for (planner, seeds) in new {
-            for (seed, id) in seeds.as_object().into_iter().flatten() {
-                let before = &old.get(planner).map(|s| &s[seed]);
-                if let Some(before) = before.filter(|b| !b.is_null()) {
-                    if before != id {
-                        return Err(RunError::Mismatch {
-                            path,
-                            what: format!(
-                                "this directory holds results of {planner} seed {seed} from another checkpoint ({before} vs {id}); use another --out"
-                            ),
-                        });
-                    }
+    if let (Some(old_records), Some(new_records)) = (&old.checkpoints, &new.checkpoints) {
+        for (planner, seeds) in new_records {
+            for (seed, id) in seeds {
+                if let Some(before) = old_records.get(planner).and_then(|s| s.get(seed)).filter(|b| *b != id) {
+                    return Err(RunError::Mismatch {
+                        path,
+                        what: format!(
+                            "this directory holds results of {planner} seed {seed} from another checkpoint ({} vs {}); use another --out",
+                            json_text(before),
+                            json_text(id)
+                        ),
+                    });
                 }
             }
         }
@@ -324,8 +322,8 @@ fn check_manifest(path: &Path, new: &Value) -> Result<Option<Value>, RunError> {
     Ok(Some(old))
 }
 
-fn write_json(path: &Path, v: &Value) -> Result<(), RunError> {
-    let text = serde_json::to_string_pretty(v).expect("JSON values serialise");
+fn write_json(path: &Path, v: &impl serde::Serialize) -> Result<(), RunError> {
+    let text = serde_json::to_string_pretty(v).expect("manifests and summaries serialise");
     scenarios::atomic::write(path, text.as_bytes())
         .map_err(|source| RunError::Results(ResultsError::Io { path: path.to_path_buf(), source }))
 }
@@ -334,12 +332,12 @@ fn write_json(path: &Path, v: &Value) -> Result<(), RunError> {
 /// their path inside the run directory), recorded when the file is written and checked before it
 /// is read again, so a damaged file is run again or refused, never read as numbers.
 #[derive(Clone, Debug, Default)]
-pub struct Checksums(serde_json::Map<String, Value>);
+pub struct Checksums(std::collections::BTreeMap<String, String>);
 
 impl Checksums {
     /// The checksums of a manifest (none in a manifest written before they were kept).
-    pub fn of(manifest: &Value) -> Checksums {
-        Checksums(manifest["checksums"].as_object().cloned().unwrap_or_default())
+    pub fn of(manifest: &RunManifest) -> Checksums {
+        Checksums(manifest.checksums.clone())
     }
 
     fn key(dir: &Path, path: &Path) -> String {
@@ -350,7 +348,7 @@ impl Checksums {
     /// Records the checksum of `path` (a file inside `dir`) as it is now.
     pub fn record(&mut self, dir: &Path, path: &Path) -> Result<(), ResultsError> {
         let sha = results::file_sha256(path)?;
-        self.0.insert(Checksums::key(dir, path), Value::String(sha));
+        self.0.insert(Checksums::key(dir, path), sha);
         Ok(())
     }
 
@@ -364,21 +362,17 @@ impl Checksums {
     /// Checks that `path` is the file that was written: an error names the file and says why not.
     pub fn verify(&self, dir: &Path, path: &Path) -> Result<(), ResultsError> {
         let invalid = |what: String| ResultsError::Invalid { path: path.to_path_buf(), what };
-        let Some(want) = self.0.get(&Checksums::key(dir, path)).and_then(Value::as_str) else {
+        let Some(want) = self.0.get(&Checksums::key(dir, path)) else {
             return Err(invalid(
                 "no checksum in the run's manifest: not written by this run (or written before checksums were kept)"
                     .into(),
             ));
         };
         let got = results::file_sha256(path)?;
-        if got != want {
+        if &got != want {
             return Err(invalid(format!("damaged: its SHA-256 is {got}, but {want} was recorded when it was written")));
         }
         Ok(())
-    }
-
-    fn into_value(self) -> Value {
-        Value::Object(self.0)
     }
 }
 
@@ -464,28 +458,27 @@ pub fn run(
     make: PlannerFactory<'_>,
     mut on_unit: impl FnMut(&str, u64, &UnitStatus),
     mut progress: impl FnMut(usize),
-) -> Result<Option<Value>, RunError> {
+) -> Result<Option<RunSummary>, RunError> {
     // Build every planner first, so an unknown or unavailable one fails before anything is
     // written or simulated.
     let mut planners: Vec<Box<dyn Planner>> = spec.planners.iter().map(|n| make(n)).collect::<Result<_, _>>()?;
     let once = declared_deterministic(&planners);
     let _lock = RunLock::acquire(spec.dir)?;
     let manifest_path = spec.dir.join("manifest.json");
-    let mut manifest = manifest_json(spec, &once);
+    let mut manifest = manifest_of(spec, &once);
     // The checksums of the files already in the directory, and the determinism checks done,
     // carry over to the new manifest.
     let old = check_manifest(&manifest_path, &manifest)?;
     let mut sums = old.as_ref().map(Checksums::of).unwrap_or_default();
     if let Some(old) = &old {
-        for name in &once {
-            let checked = &old["run_once"][name.as_str()]["checked_seed"];
-            if !checked.is_null() && manifest["run_once"][name.as_str()].is_object() {
-                manifest["run_once"][name.as_str()]["checked_seed"] = checked.clone();
+        for (name, entry) in &mut manifest.run_once {
+            if let Some(checked) = old.run_once.get(name).and_then(|o| o.checked_seed) {
+                entry.checked_seed = Some(checked);
             }
         }
     }
-    let write_manifest = |manifest: &mut Value, sums: &Checksums| {
-        manifest["checksums"] = sums.clone().into_value();
+    let write_manifest = |manifest: &mut RunManifest, sums: &Checksums| {
+        manifest.checksums = sums.0.clone();
         write_json(&manifest_path, manifest)
     };
     write_manifest(&mut manifest, &sums)?;
@@ -496,11 +489,12 @@ pub fn run(
         let k = spec.planners.iter().position(|p| *p == name).expect("planned from the list");
         let indexed: Vec<(usize, &Scene)> = (block.first..block.end).map(|i| (i, &spec.scenes[i])).collect();
         // The determinism check of a run-once planner, on its first block, where not yet done.
-        let check = manifest["run_once"][name.as_str()]
-            .as_object()
-            .filter(|o| block.first == 0 && o.get("checked_seed").is_none_or(Value::is_null))
-            .and_then(|o| o["skipped_seeds"].get(0)?.as_u64());
-        let checked = |planner: &mut dyn Planner, rows: Vec<SceneRow>, manifest: &mut Value| {
+        let check = manifest
+            .run_once
+            .get(&name)
+            .filter(|o| block.first == 0 && o.checked_seed.is_none())
+            .and_then(|o| o.skipped_seeds.first().copied());
+        let checked = |planner: &mut dyn Planner, rows: Vec<SceneRow>, manifest: &mut RunManifest| {
             let Some(other) = check else { return Ok(()) };
             let again = results::rows_of(&simulate(planner, &indexed, other, &spec.config, |_| {}));
             if let Some((r, _)) = rows.iter().zip(&again).find(|(a, b)| !crate::summary::same_results(a, b)) {
@@ -511,7 +505,9 @@ pub fn run(
                     scene: r.scene_id.clone(),
                 });
             }
-            manifest["run_once"][name.as_str()]["checked_seed"] = json!(other);
+            if let Some(entry) = manifest.run_once.get_mut(&name) {
+                entry.checked_seed = Some(other);
+            }
             Ok(())
         };
         if let Some(rows) = load_block(spec.dir, &sums, spec.scenes, &name, seed, block) {
@@ -558,7 +554,7 @@ pub fn run(
 /// with other planners or seeds) into `out`, then assembles and summarises it; `command` goes
 /// into the manifest. Every work unit must be present in some input; a unit found in several
 /// inputs must have identical files. Merging the same inputs again gives the same files.
-pub fn merge(inputs: &[PathBuf], out: &Path, command: Vec<String>) -> Result<Value, RunError> {
+pub fn merge(inputs: &[PathBuf], out: &Path, command: Vec<String>) -> Result<RunSummary, RunError> {
     let first = inputs.first().ok_or_else(|| RunError::Mismatch {
         path: out.to_path_buf(),
         what: "nothing to merge: name at least one run directory".into(),
@@ -566,25 +562,22 @@ pub fn merge(inputs: &[PathBuf], out: &Path, command: Vec<String>) -> Result<Val
     let base = read_manifest(first)?;
     let _lock = RunLock::acquire(out)?;
     let (mut planners, mut seeds) = (Vec::<String>::new(), Vec::<u64>::new());
-    let mut run_once = serde_json::Map::new();
+    let mut run_once = std::collections::BTreeMap::new();
     for dir in inputs {
         let m = read_manifest(dir)?;
-        merge_run_once(&mut run_once, &m["run_once"]);
-        for key in SAME_RUN_KEYS {
-            if m[key] != base[key] {
-                return Err(RunError::Mismatch {
-                    path: dir.join("manifest.json"),
-                    what: format!("{key} differs from {} ({} vs {})", first.display(), m[key], base[key]),
-                });
-            }
+        merge_run_once(&mut run_once, &m.run_once);
+        if let Some((key, this, other)) = same_run_difference(&m, &base) {
+            return Err(RunError::Mismatch {
+                path: dir.join("manifest.json"),
+                what: format!("{key} differs from {} ({this} vs {other})", first.display()),
+            });
         }
-        let (p, s) = manifest_units(&m, dir)?;
-        for name in p {
+        for name in m.planners {
             if !planners.contains(&name) {
                 planners.push(name);
             }
         }
-        seeds.extend(s);
+        seeds.extend(m.seeds);
     }
     seeds.sort_unstable();
     seeds.dedup();
@@ -619,20 +612,20 @@ pub fn merge(inputs: &[PathBuf], out: &Path, command: Vec<String>) -> Result<Val
             sums.record(out, &dst)?;
         }
     }
-    let mut manifest = base.clone();
-    manifest["planners"] = json!(planners);
-    manifest["planner_files"] = planner_files(&planners);
-    manifest["seeds"] = json!(seeds);
-    manifest["run_once"] = Value::Object(run_once);
-    manifest["shard"] = Value::Null;
-    manifest["command"] = json!(command);
-    manifest["merged_from"] = json!(inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>());
-    let count = base["scenes"]["count"].as_u64().unwrap_or(0) as usize;
-    let size = base["scene_block"].as_u64().unwrap_or(shard::DEFAULT_SCENE_BLOCK as u64) as usize;
-    let blocks = shard::blocks(count, size);
+    let blocks = shard::blocks(base.scenes.count, base.scene_block);
+    let mut manifest = RunManifest {
+        planner_files: planner_files(&planners),
+        planners,
+        seeds,
+        run_once,
+        shard: None,
+        command,
+        merged_from: Some(inputs.iter().map(|p| p.display().to_string()).collect()),
+        ..base
+    };
     let mut missing = Vec::new();
-    for name in &planners {
-        for seed in seeds.iter().copied().filter(|&s| results_seed(&manifest, name, s) == s) {
+    for name in &manifest.planners {
+        for seed in manifest.seeds.iter().copied().filter(|&s| manifest.results_seed(name, s) == s) {
             let lacking: Vec<Block> =
                 blocks.iter().copied().filter(|b| !results::block_files(out, name, seed, *b).0.exists()).collect();
             if lacking.is_empty() {
@@ -643,7 +636,7 @@ pub fn merge(inputs: &[PathBuf], out: &Path, command: Vec<String>) -> Result<Val
             }
         }
     }
-    manifest["checksums"] = sums.into_value();
+    manifest.checksums = sums.0;
     write_json(&out.join("manifest.json"), &manifest)?;
     if !missing.is_empty() {
         return Err(RunError::Mismatch {
@@ -660,55 +653,49 @@ pub fn merge(inputs: &[PathBuf], out: &Path, command: Vec<String>) -> Result<Val
 
 /// Adds the `run_once` entries of one input's manifest to those of a merge: the first input's
 /// simulated seed, the union of the skipped seeds, and a determinism check done in any input.
-fn merge_run_once(into: &mut serde_json::Map<String, Value>, from: &Value) {
-    for (planner, entry) in from.as_object().into_iter().flatten() {
+fn merge_run_once(
+    into: &mut std::collections::BTreeMap<String, RunOnce>,
+    from: &std::collections::BTreeMap<String, RunOnce>,
+) {
+    for (planner, entry) in from {
         let merged = into.entry(planner.clone()).or_insert_with(|| entry.clone());
-        let mut skipped: Vec<u64> = [&merged["skipped_seeds"], &entry["skipped_seeds"]]
-            .iter()
-            .flat_map(|v| v.as_array().into_iter().flatten().filter_map(Value::as_u64))
-            .collect();
+        let mut skipped: Vec<u64> = merged.skipped_seeds.iter().chain(&entry.skipped_seeds).copied().collect();
         skipped.sort_unstable();
         skipped.dedup();
-        merged["skipped_seeds"] = json!(skipped);
-        if merged["checked_seed"].is_null() && !entry["checked_seed"].is_null() {
-            merged["checked_seed"] = entry["checked_seed"].clone();
-        }
+        merged.skipped_seeds = skipped;
+        merged.checked_seed = merged.checked_seed.or(entry.checked_seed);
     }
 }
 
-fn summary_json(run: &FinishedRun, failures: Vec<String>) -> Value {
-    let (planners, units) = (&run.planners, &run.units);
-    let keys: serde_json::Map<String, Value> =
-        KEYS.iter().map(|(k, d)| (k.to_string(), Value::String(d.to_string()))).collect();
-    json!({
-        "planners": planners_summary(planners, units, &run.deterministic),
-        "deterministic_planners": run.deterministic,
-        "manifest": run.manifest,
-        "keys": keys,
-        "planner_failures": failures,
-    })
+fn summary_of(run: &FinishedRun, failures: Vec<String>) -> RunSummary {
+    RunSummary {
+        deterministic_planners: run.deterministic.clone(),
+        keys: KEYS.iter().map(|(k, d)| (k.to_string(), d.to_string())).collect(),
+        manifest: run.manifest.clone(),
+        planner_failures: failures,
+        planners: planners_summary(&run.planners, &run.units, &run.deterministic),
+    }
+}
+
+/// Reads a manifest file; an error names the file and what is wrong in it.
+fn read_manifest_file(path: &Path) -> Result<RunManifest, RunError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|source| RunError::Results(ResultsError::Io { path: path.to_path_buf(), source }))?;
+    serde_json::from_str(&text)
+        .map_err(|e| RunError::Mismatch { path: path.to_path_buf(), what: format!("unreadable manifest: {e}") })
 }
 
 /// The manifest of the run in `dir`.
-pub fn read_manifest(dir: &Path) -> Result<Value, RunError> {
-    let path = dir.join("manifest.json");
-    let text = std::fs::read_to_string(&path)
-        .map_err(|source| RunError::Results(ResultsError::Io { path: path.clone(), source }))?;
-    serde_json::from_str(&text).map_err(|e| RunError::Mismatch { path, what: format!("unreadable manifest: {e}") })
+pub fn read_manifest(dir: &Path) -> Result<RunManifest, RunError> {
+    read_manifest_file(&dir.join("manifest.json"))
 }
 
-/// Planner names and seeds of a manifest, in table order.
-pub fn manifest_units(manifest: &Value, path: &Path) -> Result<(Vec<String>, Vec<u64>), RunError> {
-    let bad = |what: &str| RunError::Mismatch { path: path.join("manifest.json"), what: what.to_string() };
-    let planners = manifest["planners"]
-        .as_array()
-        .and_then(|a| a.iter().map(|v| v.as_str().map(str::to_string)).collect::<Option<Vec<_>>>())
-        .ok_or_else(|| bad("`planners` is not a list of names"))?;
-    let seeds = manifest["seeds"]
-        .as_array()
-        .and_then(|a| a.iter().map(Value::as_u64).collect::<Option<Vec<_>>>())
-        .ok_or_else(|| bad("`seeds` is not a list of integers"))?;
-    Ok((planners, seeds))
+/// The `summary.json` of the run in `dir` (as the last `bench run` or `bench report` wrote it).
+pub fn read_summary(dir: &Path) -> Result<RunSummary, RunError> {
+    let path = dir.join("summary.json");
+    let text = std::fs::read_to_string(&path)
+        .map_err(|source| RunError::Results(ResultsError::Io { path: path.clone(), source }))?;
+    serde_json::from_str(&text).map_err(|e| RunError::Mismatch { path, what: format!("unreadable summary: {e}") })
 }
 
 /// The unit rows of a finished run in `dir`, checked against the manifest's checksums: the
@@ -716,12 +703,12 @@ pub fn manifest_units(manifest: &Value, path: &Path) -> Result<(Vec<String>, Vec
 /// that order. Every unit must be complete.
 pub fn read_units(dir: &Path) -> Result<FinishedRun, RunError> {
     let manifest = read_manifest(dir)?;
-    let (planners, seeds) = manifest_units(&manifest, dir)?;
+    let (planners, seeds) = (manifest.planners.clone(), manifest.seeds.clone());
     let sums = Checksums::of(&manifest);
     let mut units = Vec::new();
     for name in &planners {
         for &seed in &seeds {
-            let ran = results_seed(&manifest, name, seed);
+            let ran = manifest.results_seed(name, seed);
             let (scenes_file, _) = results::unit_files(dir, name, ran);
             if !scenes_file.exists() {
                 return Err(RunError::Mismatch {
@@ -742,7 +729,7 @@ pub fn read_units(dir: &Path) -> Result<FinishedRun, RunError> {
 /// What [`read_units`] reads.
 pub struct FinishedRun {
     /// The run's manifest.
-    pub manifest: Value,
+    pub manifest: RunManifest,
     /// Planner names in table order.
     pub planners: Vec<String>,
     /// Seeds in order.
@@ -762,13 +749,13 @@ impl FinishedRun {
 
 /// Rewrites `DIR/summary.json` from the manifest and the unit files of a finished run (what
 /// `bench report` does before it draws tables), and returns it. Every unit must be complete.
-pub fn summarise_dir(dir: &Path) -> Result<Value, RunError> {
+pub fn summarise_dir(dir: &Path) -> Result<RunSummary, RunError> {
     summarise_run(dir).map(|(summary, _)| summary)
 }
 
 /// [`summarise_dir`], also returning the rows it read (for reports that need them, so the unit
 /// files are read once).
-pub fn summarise_run(dir: &Path) -> Result<(Value, FinishedRun), RunError> {
+pub fn summarise_run(dir: &Path) -> Result<(RunSummary, FinishedRun), RunError> {
     let run = read_units(dir)?;
     let mut failures = Vec::new();
     for (name, seed, rows) in &run.units {
@@ -776,7 +763,7 @@ pub fn summarise_run(dir: &Path) -> Result<(Value, FinishedRun), RunError> {
             failures.push(format!("{name} seed {seed} scene {}: {}", r.scene_id, r.error.as_deref().unwrap_or("")));
         }
     }
-    let summary = summary_json(&run, failures);
+    let summary = summary_of(&run, failures);
     write_json(&dir.join("summary.json"), &summary)?;
     Ok((summary, run))
 }

@@ -19,6 +19,7 @@ pub mod agents;
 pub mod collision;
 pub mod experiment;
 pub mod kinematics;
+pub mod manifest;
 pub mod metrics;
 pub mod perf;
 pub mod planner;

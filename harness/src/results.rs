@@ -21,6 +21,7 @@ use std::fs::File;
 use std::path::{Path, PathBuf};
 
 use polars::prelude::*;
+use polars_io::prelude::ParquetWriter;
 
 use crate::metrics::SceneMetrics;
 use crate::runner::SceneRun;
@@ -107,7 +108,8 @@ pub fn read_parquet(path: &Path) -> Result<DataFrame, ResultsError> {
 /// [`read_parquet`] of the columns named (all with `None`).
 pub fn read_parquet_columns(path: &Path, columns: Option<&[&str]>) -> Result<DataFrame, ResultsError> {
     let f = File::open(path).map_err(|source| ResultsError::Io { path: path.to_path_buf(), source })?;
-    scenarios::parquet::read(f, columns).map_err(|what| ResultsError::Invalid { path: path.to_path_buf(), what })
+    scenarios::parquet::read(f, columns)
+        .map_err(|e| ResultsError::Invalid { path: path.to_path_buf(), what: e.to_string() })
 }
 
 /// Writes the (planner, seed) unit files by concatenating its block files in order (frames first,

@@ -15,7 +15,7 @@ use rayon::prelude::*;
 use scenarios::Scene;
 
 use crate::agents::{AgentMode, ReactiveIdm, SimulatedAgents};
-use crate::kinematics::{inverse_dynamics, unicycle_step, Action, EgoPose, KinematicLimits};
+use crate::kinematics::{inverse_dynamics, unicycle_step, Action, EgoPose, KinematicLimits, LocalPose};
 use crate::metrics::{score_with, FrameMetrics, SceneMetrics};
 use crate::planner::{EgoView, Plan, Planner, SceneInfo};
 
@@ -60,6 +60,20 @@ pub struct SceneRun {
     pub metrics: SceneMetrics,
 }
 
+/// A plan the simulator cannot execute: the scene ends there as a planner error.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum BadPlan {
+    /// A trajectory without poses.
+    #[error("empty trajectory")]
+    EmptyTrajectory,
+    /// A trajectory whose first pose is not finite.
+    #[error("non-finite trajectory point {0:?}")]
+    NonFinitePose(LocalPose),
+    /// An action that is not finite.
+    #[error("non-finite action {0:?}")]
+    NonFiniteAction(Action),
+}
+
 /// Executes one plan from `state`.
 pub fn apply_plan(
     plan: &Plan,
@@ -67,21 +81,21 @@ pub fn apply_plan(
     log_next: EgoPose,
     limits: &KinematicLimits,
     dt: f64,
-) -> Result<EgoPose, String> {
+) -> Result<EgoPose, BadPlan> {
     let action = match plan {
         Plan::FollowLog => return Ok(log_next),
         Plan::Action(a) => *a,
         Plan::Trajectory(poses) => {
-            let first = poses.first().ok_or("empty trajectory")?;
+            let first = poses.first().ok_or(BadPlan::EmptyTrajectory)?;
             if !(first.x.is_finite() && first.y.is_finite() && first.yaw_rad.is_finite()) {
-                return Err(format!("non-finite trajectory point {first:?}"));
+                return Err(BadPlan::NonFinitePose(*first));
             }
             inverse_dynamics(*first, state.speed_mps, dt)
         }
     };
     let Action { yaw_rate_radps, accel_mps2 } = action;
     if !(yaw_rate_radps.is_finite() && accel_mps2.is_finite()) {
-        return Err(format!("non-finite action {action:?}"));
+        return Err(BadPlan::NonFiniteAction(action));
     }
     Ok(unicycle_step(state, action, limits, dt))
 }

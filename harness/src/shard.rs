@@ -14,42 +14,92 @@ pub const DEFAULT_SCENE_BLOCK: usize = 25;
 /// Environment variables that carry a shard index, in the order they are read.
 pub const INDEX_VARS: [&str; 2] = ["SLURM_ARRAY_TASK_ID", "JOB_COMPLETION_INDEX"];
 
-/// Shard `index` of `count`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Shard `index` of `count`. (Fields in alphabetical order, as manifests list them.)
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Shard {
-    /// 0-based index.
-    pub index: usize,
     /// Number of shards.
     pub count: usize,
+    /// 0-based index.
+    pub index: usize,
+}
+
+/// Why a shard could not be told.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum ShardError {
+    /// `--shard` is not of the form `I/N`.
+    #[error("`{spec}`: expected I/N, e.g. 0/4")]
+    Format {
+        /// What was given.
+        spec: String,
+    },
+    /// The index or the count is not a number.
+    #[error("{from}: the shard {part} `{value}` is not a number")]
+    NotANumber {
+        /// Where it came from: `` `I/N` `` or `VAR=VALUE`.
+        from: String,
+        /// `index` or `count`.
+        part: &'static str,
+        /// The text that is not a number.
+        value: String,
+    },
+    /// The index is not below the count.
+    #[error("{from}shard index {index} must be below the shard count {count}")]
+    OutOfRange {
+        /// Where it came from (`` `I/N`: `` or `VAR=VALUE: `), or nothing.
+        from: String,
+        /// The index.
+        index: usize,
+        /// The count.
+        count: usize,
+    },
+    /// `--shards N` was given, but no scheduler variable holds the index.
+    #[error("--shards {count} needs the shard index in {}", INDEX_VARS.join(" or "))]
+    NoIndex {
+        /// The shard count asked for.
+        count: usize,
+    },
 }
 
 impl Shard {
     /// Parses `I/N` (0 ≤ I < N).
-    pub fn parse(s: &str) -> Result<Shard, String> {
-        let (i, n) = s.split_once('/').ok_or_else(|| format!("`{s}`: expected I/N, e.g. 0/4"))?;
-        let index: usize = i.trim().parse().map_err(|_| format!("`{s}`: shard index `{i}` is not a number"))?;
-        let count: usize = n.trim().parse().map_err(|_| format!("`{s}`: shard count `{n}` is not a number"))?;
-        Shard::new(index, count).map_err(|e| format!("`{s}`: {e}"))
+    pub fn parse(s: &str) -> Result<Shard, ShardError> {
+        let (i, n) = s.split_once('/').ok_or_else(|| ShardError::Format { spec: s.into() })?;
+        let number = |part, value: &str| {
+            value.trim().parse::<usize>().map_err(|_| ShardError::NotANumber {
+                from: format!("`{s}`"),
+                part,
+                value: value.into(),
+            })
+        };
+        let (index, count) = (number("index", i)?, number("count", n)?);
+        Shard::checked(index, count, format!("`{s}`: "))
     }
 
     /// Shard `index` of `count`, checked.
-    pub fn new(index: usize, count: usize) -> Result<Shard, String> {
+    pub fn new(index: usize, count: usize) -> Result<Shard, ShardError> {
+        Shard::checked(index, count, String::new())
+    }
+
+    fn checked(index: usize, count: usize, from: String) -> Result<Shard, ShardError> {
         if count == 0 || index >= count {
-            return Err(format!("shard index {index} must be below the shard count {count}"));
+            return Err(ShardError::OutOfRange { from, index, count });
         }
         Ok(Shard { index, count })
     }
 
     /// Shard of `count` whose index the scheduler set ([`INDEX_VARS`]), read through `var`.
-    pub fn from_env(count: usize, var: impl Fn(&str) -> Option<String>) -> Result<Shard, String> {
+    pub fn from_env(count: usize, var: impl Fn(&str) -> Option<String>) -> Result<Shard, ShardError> {
         for name in INDEX_VARS {
             if let Some(v) = var(name) {
-                let index: usize =
-                    v.trim().parse().map_err(|_| format!("{name}={v}: a shard index must be a number"))?;
-                return Shard::new(index, count).map_err(|e| format!("{name}={v}: {e}"));
+                let index = v.trim().parse::<usize>().map_err(|_| ShardError::NotANumber {
+                    from: format!("{name}={v}"),
+                    part: "index",
+                    value: v.clone(),
+                })?;
+                return Shard::checked(index, count, format!("{name}={v}: "));
             }
         }
-        Err(format!("--shards {count} needs the shard index in {}", INDEX_VARS.join(" or ")))
+        Err(ShardError::NoIndex { count })
     }
 
     /// Whether the unit with this key belongs to the shard.
@@ -130,7 +180,12 @@ mod tests {
         assert_eq!(Shard::from_env(3, slurm).unwrap(), Shard { index: 1, count: 3 });
         let k8s = |k: &str| (k == "JOB_COMPLETION_INDEX").then(|| "2".to_string());
         assert_eq!(Shard::from_env(3, k8s).unwrap(), Shard { index: 2, count: 3 });
-        assert!(Shard::from_env(3, |_| None).unwrap_err().contains("SLURM_ARRAY_TASK_ID"));
+        assert!(Shard::from_env(3, |_| None).unwrap_err().to_string().contains("SLURM_ARRAY_TASK_ID"));
+        assert_eq!(
+            Shard::parse("4/4").unwrap_err().to_string(),
+            "`4/4`: shard index 4 must be below the shard count 4"
+        );
+        assert!(matches!(Shard::parse("x/4"), Err(ShardError::NotANumber { part: "index", .. })));
         assert!(Shard::from_env(2, k8s).is_err(), "index 2 of 2");
     }
 

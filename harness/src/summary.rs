@@ -11,7 +11,7 @@
 use std::collections::BTreeMap;
 
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use stats::interval::{iqms_with_intervals, metric_intervals, t_interval, Estimator, SeedCells};
 
 use crate::results::SceneRow;
@@ -178,25 +178,28 @@ pub fn scene_value(row: &SceneRow, key: &str) -> f64 {
     }
 }
 
-/// One metric over seeds.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+/// One metric over seeds. Fields in alphabetical order, as `summary.json` has always listed them
+/// ([`crate::manifest`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct OverSeeds {
-    /// Mean over the seeds where the metric exists; NaN (`null` in JSON) where it exists in none.
-    pub mean: f64,
-    /// Sample standard deviation over those seeds (ddof 1); `None` with fewer than two.
-    pub std: Option<f64>,
-    /// The value of each seed, in seed order (NaN, `null` in JSON, where it is missing).
-    pub per_seed: Vec<f64>,
-    /// The 95 % Student t interval of the mean over seeds (`None` with fewer than two seeds).
-    pub t95: Option<[f64; 2]>,
     /// The 95 % hierarchical bootstrap interval (seeds, then scenes within each).
     pub boot95: Option<[f64; 2]>,
     /// The interquartile mean over all (seed, scene) values, for [`IQM_KEYS`].
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub iqm: Option<f64>,
     /// Its 95 % hierarchical bootstrap interval.
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub iqm95: Option<[f64; 2]>,
+    /// Mean over the seeds where the metric exists; NaN (`null` in JSON) where it exists in none.
+    #[serde(deserialize_with = "crate::manifest::nan_as_null::number")]
+    pub mean: f64,
+    /// The value of each seed, in seed order (NaN, `null` in JSON, where it is missing).
+    #[serde(deserialize_with = "crate::manifest::nan_as_null::numbers")]
+    pub per_seed: Vec<f64>,
+    /// Sample standard deviation over those seeds (ddof 1); `None` with fewer than two.
+    pub std: Option<f64>,
+    /// The 95 % Student t interval of the mean over seeds (`None` with fewer than two seeds).
+    pub t95: Option<[f64; 2]>,
 }
 
 /// Mean and sample std (ddof 1) of the finite values of `xs` (a missing metric is NaN), as
@@ -244,8 +247,8 @@ pub fn planners_summary(
     order: &[String],
     units: &[(String, u64, Vec<SceneRow>)],
     deterministic: &[String],
-) -> serde_json::Map<String, serde_json::Value> {
-    let entries: Vec<serde_json::Value> = order
+) -> BTreeMap<String, crate::manifest::PlannerSummary> {
+    let entries: Vec<crate::manifest::PlannerSummary> = order
         .par_iter()
         .map(|name| {
             let all: Vec<&[SceneRow]> = units.iter().filter(|u| &u.0 == name).map(|u| u.2.as_slice()).collect();
@@ -272,7 +275,7 @@ pub fn planners_summary(
             } else {
                 iqms_with_intervals(&iqm_values, stats::RESAMPLES, BOOTSTRAP_SEED, LEVEL)
             };
-            let mut entry = serde_json::Map::new();
+            let mut entry = crate::manifest::PlannerSummary::new();
             for (k, (key, _)) in KEYS.iter().enumerate() {
                 let mut o = over_seeds(per_seed.iter().map(|m| m[*key]).collect());
                 if deterministic {
@@ -284,9 +287,9 @@ pub fn planners_summary(
                     o.iqm = point.is_finite().then_some(point);
                     o.iqm95 = interval.map(|i| [i.lo, i.hi]);
                 }
-                entry.insert(key.to_string(), serde_json::to_value(o).expect("plain numbers"));
+                entry.insert(key.to_string(), o);
             }
-            serde_json::Value::Object(entry)
+            entry
         })
         .collect();
     order.iter().cloned().zip(entries).collect()
@@ -305,9 +308,9 @@ pub const CONSOLE_COLUMNS: [(&str, &str); 9] = [
     ("failed_scenes_unique", "failed scenes"),
 ];
 
-/// The console table of a `summary.json` ([`planners_summary`]): a row per planner of `names`,
+/// The console table of the `planners` of a `summary.json` ([`planners_summary`]): a row per planner of `names`,
 /// mean ± std over seeds of each of the [`CONSOLE_COLUMNS`] (`–` where the summary has none).
-pub fn console_table(summary: &serde_json::Value, names: &[String]) -> String {
+pub fn console_table(planners: &BTreeMap<String, crate::manifest::PlannerSummary>, names: &[String]) -> String {
     let mut out = format!("{:20}", "planner");
     for (_, h) in CONSOLE_COLUMNS {
         out += &format!(" {h:>16}");
@@ -316,8 +319,8 @@ pub fn console_table(summary: &serde_json::Value, names: &[String]) -> String {
     for n in names {
         out += &format!("{n:20}");
         for (k, _) in CONSOLE_COLUMNS {
-            let v = &summary["planners"][n][k];
-            out += &match (v["mean"].as_f64(), v["std"].as_f64()) {
+            let v = planners.get(n).and_then(|m| m.get(k));
+            out += &match (v.map(|o| o.mean).filter(|m| m.is_finite()), v.and_then(|o| o.std)) {
                 (None, _) => format!(" {:>16}", "–"),
                 (Some(mean), Some(sd)) => format!(" {:>16}", format!("{mean:.2} ± {sd:.2}")),
                 (Some(mean), None) => format!(" {mean:>16.2}"),
@@ -342,11 +345,12 @@ mod tests {
 
     #[test]
     fn the_console_table_has_a_row_per_planner_and_a_dash_where_a_value_is_missing() {
-        let summary = serde_json::json!({"planners": {"idm": {
-            "failure": {"mean": 72.0, "std": 1.5},
-            "ade_m": {"mean": 2.25}
-        }}});
-        let t = console_table(&summary, &["idm".to_string()]);
+        let mut idm = crate::manifest::PlannerSummary::new();
+        idm.insert("failure".into(), OverSeeds { std: Some(1.5), ..over_seeds(vec![72.0]) });
+        idm.insert("ade_m".into(), over_seeds(vec![2.25]));
+        idm.insert("d2r_mean_m".into(), over_seeds(vec![f64::NAN]));
+        let planners = BTreeMap::from([("idm".to_string(), idm)]);
+        let t = console_table(&planners, &["idm".to_string()]);
         let lines: Vec<&str> = t.lines().collect();
         assert_eq!(lines.len(), 2);
         assert!(lines[0].starts_with("planner") && lines[0].contains("Failure"));

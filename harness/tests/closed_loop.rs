@@ -140,7 +140,7 @@ fn unit_files_round_trip_and_runs_resume() {
         set_name: spec.set_name.clone(),
         set_hash: spec.set_hash.clone(),
         command: vec![],
-        checkpoints: serde_json::Value::Null,
+        checkpoints: None,
         ..spec
     };
     run(&seed7, &make, |_, _, _| {}, |_| {}).unwrap().unwrap();
@@ -149,16 +149,16 @@ fn unit_files_round_trip_and_runs_resume() {
     // A block file the run did not write (no checksum of it in the manifest) is not trusted.
     write_block(dir.path(), "coast", 6, Block { first: 0, end: 3 }, &runs).unwrap();
     let mut statuses = Vec::new();
-    let summary = run(&spec, &make, |_, seed, st| statuses.push((seed, st.clone())), |_| {}).unwrap().unwrap();
+    let summary = json(run(&spec, &make, |_, seed, st| statuses.push((seed, st.clone())), |_| {}).unwrap().unwrap());
     assert_eq!(statuses, vec![(6, UnitStatus::Ran), (7, UnitStatus::Resumed)]);
-    let again = run(&spec, &make, |_, _, st| assert_eq!(*st, UnitStatus::Resumed), |_| {}).unwrap().unwrap();
+    let again = json(run(&spec, &make, |_, _, st| assert_eq!(*st, UnitStatus::Resumed), |_| {}).unwrap().unwrap());
     assert_eq!(summary["planners"], again["planners"]);
     assert_eq!(summary["planners"]["coast"]["ade_m"]["per_seed"].as_array().unwrap().len(), 2);
     // A damaged unit file is not trusted: that unit runs again.
     let (seed6, _) = block_files(dir.path(), "coast", 6, Block { first: 0, end: 3 });
     std::fs::write(&seed6, b"not parquet").unwrap();
     let mut statuses = Vec::new();
-    let third = run(&spec, &make, |_, seed, st| statuses.push((seed, st.clone())), |_| {}).unwrap().unwrap();
+    let third = json(run(&spec, &make, |_, seed, st| statuses.push((seed, st.clone())), |_| {}).unwrap().unwrap());
     assert_eq!(statuses, vec![(6, UnitStatus::Ran), (7, UnitStatus::Resumed)]);
     assert_eq!(third["planners"], summary["planners"]);
     // Another scene set in the same directory is refused.
@@ -201,7 +201,7 @@ fn scenes_a_planner_failed_on_are_failures_and_never_zero_metrics() {
             _ => Box::new(Scripted { name: "replay", plan: |_| Plan::FollowLog }),
         })
     };
-    let summary = run(&spec(dir.path(), &s, &names), &make, |_, _, _| {}, |_| {}).unwrap().unwrap();
+    let summary = json(run(&spec(dir.path(), &s, &names), &make, |_, _, _| {}, |_| {}).unwrap().unwrap());
     let get = |p: &str, k: &str| summary["planners"][p][k]["mean"].clone();
     for p in ["broken", "late"] {
         assert_eq!(get(p, "failure"), 3.0, "{p}: each errored scene is one failure");
@@ -230,7 +230,7 @@ fn planners_whose_names_differ_only_in_punctuation_keep_their_own_files() {
             Box::new(Scripted { name: "replay", plan: |_| Plan::FollowLog })
         })
     };
-    let summary = run(&spec(dir.path(), &s, &names), &make, |_, _, _| {}, |_| {}).unwrap().unwrap();
+    let summary = json(run(&spec(dir.path(), &s, &names), &make, |_, _, _| {}, |_| {}).unwrap().unwrap());
     assert_eq!(summary["planners"][&names[0]]["planner_errors"]["mean"], 2.0);
     assert_eq!(summary["planners"][&names[1]]["planner_errors"]["mean"], 0.0);
     assert_ne!(unit_files(dir.path(), &names[0], 0).0, unit_files(dir.path(), &names[1], 0).0);
@@ -310,7 +310,7 @@ fn a_deterministic_planner_runs_at_its_first_seed_only_and_reports_as_every_seed
     let full = RunSpec { seeds: &[0, 1, 2], scene_block: 2, ..spec(dir.path(), &s, &names) };
     assert_eq!(harness::experiment::planned_units(&full, &["once".to_string()]).len(), 2 + 6);
     let mut units = Vec::new();
-    let summary = run(&full, &make, |p, seed, _| units.push((p.to_string(), seed)), |_| {}).unwrap().unwrap();
+    let summary = json(run(&full, &make, |p, seed, _| units.push((p.to_string(), seed)), |_| {}).unwrap().unwrap());
     assert!(units.iter().filter(|u| u.0 == "once").all(|u| u.1 == 0), "{units:?}");
     let once = &summary["manifest"]["run_once"];
     assert_eq!(once["once"], serde_json::json!({ "ran_seed": 0, "skipped_seeds": [1, 2], "checked_seed": 1 }));
@@ -325,7 +325,7 @@ fn a_deterministic_planner_runs_at_its_first_seed_only_and_reports_as_every_seed
     let finished = harness::experiment::read_units(dir.path()).unwrap();
     assert_eq!(finished.rows("once", 2), finished.rows("every", 2));
     // Resumed, nothing runs again and the check is kept.
-    let again = run(&full, &make, |_, _, st| assert_eq!(*st, UnitStatus::Resumed), |_| {}).unwrap().unwrap();
+    let again = json(run(&full, &make, |_, _, st| assert_eq!(*st, UnitStatus::Resumed), |_| {}).unwrap().unwrap());
     assert_eq!(again["manifest"]["run_once"], summary["manifest"]["run_once"]);
     // Shards of the same run merge into the same results.
     let (a, b, merged) = (dir.path().join("a"), dir.path().join("b"), dir.path().join("m"));
@@ -334,7 +334,7 @@ fn a_deterministic_planner_runs_at_its_first_seed_only_and_reports_as_every_seed
         run(&RunSpec { shard, seeds: &[0, 1, 2], scene_block: 2, ..spec(d, &s, &names) }, &make, |_, _, _| {}, |_| {})
             .unwrap();
     }
-    let m = harness::experiment::merge(&[a, b], &merged, vec![]).unwrap();
+    let m = json(harness::experiment::merge(&[a, b], &merged, vec![]).unwrap());
     assert_eq!(m["planners"], summary["planners"]);
     assert_eq!(m["manifest"]["run_once"]["once"]["skipped_seeds"], serde_json::json!([1, 2]));
 }
@@ -355,5 +355,10 @@ fn a_planner_that_says_it_is_deterministic_and_is_not_is_an_error() {
     assert!(!block_files(dir.path(), "liar", 0, Block { first: 0, end: 3 }).0.exists(), "nothing written");
     // With one seed there is nothing to check, and nothing is skipped.
     let one = run(&RunSpec { seeds: &[0], ..two }, &make, |_, _, _| {}, |_| {}).unwrap().unwrap();
-    assert_eq!(one["manifest"]["run_once"], serde_json::json!({}));
+    assert!(one.manifest.run_once.is_empty());
+}
+
+/// A summary as `summary.json` holds it.
+fn json(summary: harness::manifest::RunSummary) -> serde_json::Value {
+    serde_json::to_value(summary).expect("a summary serialises")
 }

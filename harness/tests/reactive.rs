@@ -138,7 +138,7 @@ fn a_run_directory_holds_runs_with_one_kind_of_agents() {
     let logged = spec(dir.path(), &s, &names);
     run(&logged, &make, |_, _, _| {}, |_| {}).unwrap().unwrap();
     let manifest = harness::experiment::read_manifest(dir.path()).unwrap();
-    assert_eq!(manifest["simulator"]["agents"], "log");
+    assert_eq!(manifest.simulator.agents, harness::agents::AgentMode::Log);
     let reactive = harness::experiment::RunSpec { config: REACTIVE, ..spec(dir.path(), &s, &names) };
     match run(&reactive, &make, |_, _, _| {}, |_| {}) {
         Err(RunError::Mismatch { what, .. }) => assert!(what.contains("simulator"), "{what}"),

@@ -206,35 +206,65 @@ fn manifest_problem(dir: &Path, m: &Manifest, method: Method, profile: &Profile)
     }
 }
 
+/// Why a checkpoint cannot serve a run ([`status`]): `bench run` and `bench train` train it
+/// (again), and a planner asked to run from it says why it cannot.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum Unusable {
+    /// There is no checkpoint yet.
+    #[error("no checkpoint yet")]
+    Missing,
+    /// It was trained under another configuration, data or code, or from a BC-perturb
+    /// checkpoint that has changed since (the reason says which).
+    #[error("{0}")]
+    Stale(String),
+    /// Its files cannot be read, or its weights do not match its manifest.
+    #[error("{0}")]
+    Damaged(String),
+}
+
 /// Whether the checkpoint of (`method`, `profile`, `seed`) in `dir` can be used; the reason
 /// when it cannot (missing, stale, damaged).
-pub fn status(dir: &Path, method: Method, profile: &Profile, seed: u64) -> Result<(), String> {
+pub fn status(dir: &Path, method: Method, profile: &Profile, seed: u64) -> Result<(), Unusable> {
     read_checked(dir, method, profile, seed).map(|_| ())
+}
+
+/// The manifest of (`method`, `profile`, `seed`), if there is one and it serves the profile.
+fn usable_manifest(dir: &Path, method: Method, profile: &Profile, seed: u64) -> Result<Manifest, Unusable> {
+    let m = read_manifest(dir, method.name(), &profile.name, seed)
+        .map_err(|e| Unusable::Damaged(e.to_string()))?
+        .ok_or(Unusable::Missing)?;
+    match manifest_problem(dir, &m, method, profile) {
+        Some(why) => Err(Unusable::Stale(why)),
+        None => Ok(m),
+    }
 }
 
 /// The weights file and manifest of (`method`, `profile`, `seed`) if the checkpoint can be used
 /// (as [`status`] says); the weights are hashed here, so read them right after.
-pub fn read_checked(dir: &Path, method: Method, profile: &Profile, seed: u64) -> Result<(PathBuf, Manifest), String> {
-    let m = read_manifest(dir, method.name(), &profile.name, seed)
-        .map_err(|e| e.to_string())?
-        .ok_or_else(|| "no checkpoint yet".to_string())?;
-    if let Some(why) = manifest_problem(dir, &m, method, profile) {
-        return Err(why);
-    }
+pub fn read_checked(dir: &Path, method: Method, profile: &Profile, seed: u64) -> Result<(PathBuf, Manifest), Unusable> {
+    let m = usable_manifest(dir, method, profile, seed)?;
     let (weights, _) = paths(dir, method.name(), &profile.name, seed);
     match sha256_file(&weights) {
         Ok(sha) if sha == m.weights_sha256 => Ok((weights, m)),
-        Ok(_) => Err("its weights file does not match its manifest".into()),
-        Err(e) => Err(e.to_string()),
+        Ok(_) => Err(Unusable::Damaged("its weights file does not match its manifest".into())),
+        Err(e) => Err(Unusable::Damaged(e.to_string())),
     }
 }
 
 /// Loads the checkpoint of (`method`, `profile`, `seed`) if it can be used (as [`status`] says),
 /// reading and hashing its weights once.
-pub fn load_usable(dir: &Path, method: Method, profile: &Profile, seed: u64, device: Device) -> Result<Loaded, String> {
-    let loaded = load(dir, method.name(), &profile.name, seed, device).map_err(|e| e.to_string())?;
+pub fn load_usable(
+    dir: &Path,
+    method: Method,
+    profile: &Profile,
+    seed: u64,
+    device: Device,
+) -> Result<Loaded, Unusable> {
+    usable_manifest(dir, method, profile, seed)?;
+    let loaded = load(dir, method.name(), &profile.name, seed, device).map_err(|e| Unusable::Damaged(e.to_string()))?;
+    // The manifest as loaded (read again with the weights) is the one judged.
     match manifest_problem(dir, &loaded.manifest, method, profile) {
-        Some(why) => Err(why),
+        Some(why) => Err(Unusable::Stale(why)),
         None => Ok(loaded),
     }
 }

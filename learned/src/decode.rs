@@ -47,14 +47,25 @@ pub fn bc_execution(decoded: &Tensor) -> Tensor {
     Tensor::cat(&[first, decoded.narrow(1, 1, rest)], 1)
 }
 
+/// Why a network's output gave no plans.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum DecodeError {
+    /// libtorch could not copy the output out.
+    #[error("libtorch: {0}")]
+    Torch(String),
+    /// The output holds a NaN or an infinity.
+    #[error("the network returned a non-finite value ({0})")]
+    NonFinite(f32),
+}
+
 /// Turns decoded network output `[B, T, 3]` (x, y, yaw in the ego frame) into trajectory plans.
-pub fn trajectories(decoded: &Tensor) -> Result<Vec<Plan>, String> {
+pub fn trajectories(decoded: &Tensor) -> Result<Vec<Plan>, DecodeError> {
     let size = decoded.size();
     let (b, t) = (size[0] as usize, size[1] as usize);
-    let flat: Vec<f32> =
-        Vec::<f32>::try_from(decoded.to_device(Device::Cpu).contiguous().view([-1])).map_err(|e| e.to_string())?;
+    let flat: Vec<f32> = Vec::<f32>::try_from(decoded.to_device(Device::Cpu).contiguous().view([-1]))
+        .map_err(|e| DecodeError::Torch(e.to_string()))?;
     if let Some(bad) = flat.iter().find(|v| !v.is_finite()) {
-        return Err(format!("the network returned a non-finite value ({bad})"));
+        return Err(DecodeError::NonFinite(*bad));
     }
     Ok((0..b)
         .map(|i| {

@@ -10,8 +10,6 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use serde::Serialize;
-
 use crate::checkpoint;
 use crate::profile::{Method, Profile};
 use crate::TrainError;
@@ -46,7 +44,7 @@ pub fn for_run(models: &Path, methods: &[Method], profile: &Profile, seeds: &[u6
     for &method in methods {
         for &seed in seeds {
             if let Err(why) = checkpoint::status(models, method, profile, seed) {
-                jobs.push(Job { method, seed, why });
+                jobs.push(Job { method, seed, why: why.to_string() });
             }
         }
     }
@@ -81,7 +79,7 @@ pub fn for_train(
             match checkpoint::status(models, method, profile, seed) {
                 Ok(()) if !force => skipped.push((method, seed)),
                 Ok(()) => jobs.push(Job { method, seed, why: "--force".into() }),
-                Err(why) => jobs.push(Job { method, seed, why }),
+                Err(why) => jobs.push(Job { method, seed, why: why.to_string() }),
             }
         }
     }
@@ -117,31 +115,9 @@ pub fn time_left_s(done: &[(Method, f64)], remaining: &[Job]) -> Option<f64> {
     Some(remaining.iter().map(|j| mean(&|d| *d == j.method).unwrap_or(overall)).sum())
 }
 
-/// What a run's manifest records of one planner's model at one seed.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-#[serde(untagged)]
-pub enum CheckpointRecord {
-    /// A checkpoint of `bench train`.
-    Trained {
-        /// Its profile.
-        profile: String,
-        /// Optimiser steps.
-        steps: usize,
-        /// [`Profile::config_hash`].
-        config_hash: String,
-        /// SHA-256 of the weights.
-        weights_sha256: String,
-    },
-    /// A TorchScript module file: results of a file changed under the same name are refused
-    /// rather than mixed.
-    Module {
-        /// SHA-256 of the file.
-        module_sha256: String,
-    },
-}
-
-/// The checkpoints a run ran, by planner and then seed (as text).
-pub type CheckpointRecords = BTreeMap<String, BTreeMap<String, CheckpointRecord>>;
+/// What a run records of the checkpoints its learned planners ran (kept in the run's manifest,
+/// so the harness can refuse to mix results of two checkpoints).
+pub use harness::manifest::{CheckpointRecord, CheckpointRecords};
 
 /// The records of `methods` at `seeds`, their checkpoints all ready; each manifest (loss curves)
 /// is copied into `training` for the report.
@@ -168,9 +144,9 @@ pub fn record(
             per_seed.insert(
                 seed.to_string(),
                 CheckpointRecord::Trained {
+                    config_hash: manifest.config_hash,
                     profile: manifest.profile,
                     steps: manifest.steps,
-                    config_hash: manifest.config_hash,
                     weights_sha256: manifest.weights_sha256,
                 },
             );

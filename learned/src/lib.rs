@@ -76,22 +76,30 @@ impl TrainError {
     }
 }
 
+/// A `--device` libtorch cannot use.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum DeviceError {
+    /// `cuda`, but libtorch sees no GPU.
+    #[error("--device cuda: libtorch sees no GPU (install the full torch wheel with CUDA, and set LIBTORCH)")]
+    NoGpu,
+    /// `cuda:N` for a GPU libtorch does not see.
+    #[error("--device {0}: no such GPU visible to libtorch")]
+    NoSuchGpu(String),
+    /// Neither `cpu`, `cuda` nor `cuda:N`.
+    #[error("--device {0}: expected cpu, cuda or cuda:N")]
+    Unknown(String),
+}
+
 /// Parses a `--device` value: `cpu`, `cuda` or `cuda:N`.
-pub fn parse_device(s: &str) -> Result<tch::Device, String> {
+pub fn parse_device(s: &str) -> Result<tch::Device, DeviceError> {
     match s {
         "cpu" => Ok(tch::Device::Cpu),
-        "cuda" => {
-            if tch::Cuda::is_available() {
-                Ok(tch::Device::Cuda(0))
-            } else {
-                Err("--device cuda: libtorch sees no GPU (install the full torch wheel with CUDA, and set LIBTORCH)"
-                    .into())
-            }
-        }
+        "cuda" if tch::Cuda::is_available() => Ok(tch::Device::Cuda(0)),
+        "cuda" => Err(DeviceError::NoGpu),
         s => match s.strip_prefix("cuda:").and_then(|n| n.parse::<usize>().ok()) {
             Some(n) if tch::Cuda::is_available() && (n as i64) < tch::Cuda::device_count() => Ok(tch::Device::Cuda(n)),
-            Some(_) => Err(format!("--device {s}: no such GPU visible to libtorch")),
-            None => Err(format!("--device {s}: expected cpu, cuda or cuda:N")),
+            Some(_) => Err(DeviceError::NoSuchGpu(s.into())),
+            None => Err(DeviceError::Unknown(s.into())),
         },
     }
 }

@@ -127,7 +127,7 @@ pub fn plan_imitation(
     batch: &mut ObservationBatch,
     device: Device,
     views: &[EgoView<'_>],
-) -> Result<Vec<Plan>, String> {
+) -> Result<Vec<Plan>, crate::decode::DecodeError> {
     let inputs: Vec<ObsInput<'_>> = views.iter().map(ObsInput::from_view).collect();
     batch.rebuild(&inputs);
     let (p, a, t) = observation_tensors(batch, device);
@@ -182,6 +182,6 @@ impl Planner for TrainingPlanner {
 
     fn plan(&mut self, views: &[EgoView<'_>]) -> Result<Vec<Plan>, PlannerError> {
         plan_imitation(&self.net, self.method, &mut self.batch, self.device, views)
-            .map_err(|reason| PlannerError::Failed { name: self.method.name().into(), reason })
+            .map_err(|e| PlannerError::Failed { name: self.method.name().into(), reason: e.to_string() })
     }
 }

@@ -91,7 +91,7 @@ fn each_rl_planner_trains_from_bc_perturb_saves_and_drives_heldout_scenes() {
     let mut longer = profile.clone();
     longer.bc.steps += 1;
     jobs::train_and_save(Method::BcPerturb, &longer, 0, &data, dir.path(), Device::Cpu, |_| {}).unwrap();
-    let why = checkpoint::status(dir.path(), Method::SacImkl, &profile, 0).unwrap_err();
+    let why = checkpoint::status(dir.path(), Method::SacImkl, &profile, 0).unwrap_err().to_string();
     assert!(why.contains("bc-perturb checkpoint it started from"), "{why}");
 }
 

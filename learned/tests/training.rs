@@ -52,7 +52,8 @@ fn train_checks(method: Method, dir: &Path) {
     longer.bc.steps += 1;
     longer.bptt.steps += 1;
     let why = checkpoint::status(dir, method, &longer, 0).unwrap_err();
-    assert!(why.contains("config hash"), "{why}");
+    assert!(matches!(&why, checkpoint::Unusable::Stale(w) if w.contains("config hash")), "{why}");
+    assert_eq!(checkpoint::status(dir, method, &profile, 1), Err(checkpoint::Unusable::Missing));
 }
 
 #[test]

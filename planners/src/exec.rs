@@ -33,11 +33,31 @@ pub const TIMEOUT_ENV: &str = "BENCH_EXEC_TIMEOUT_S";
 /// Longest wait accepted for one answer, s (a day: anything longer is a mistake in the value).
 pub const MAX_WAIT_S: f64 = 86_400.0;
 
+/// What went wrong in setting up or talking to a planner in another process.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum ExecError {
+    /// A wait (the step budget, [`TIMEOUT_ENV`]) that is no number of seconds in range.
+    #[error("{what} = {value}: expected a number of seconds above 0 and at most {MAX_WAIT_S}")]
+    BadWait {
+        /// The setting: a flag or an environment variable.
+        what: String,
+        /// The value given, as given.
+        value: String,
+    },
+    /// The child could not be started, or its handshake was missing or broke the protocol
+    /// (the reason says which, in the protocol's words).
+    #[error("{0}")]
+    Handshake(String),
+    /// A message of the child that is not the one the protocol asks for at that point.
+    #[error("{0}")]
+    Message(String),
+}
+
 /// A wait in seconds as a duration: finite, above 0 and at most [`MAX_WAIT_S`], else an error
 /// that says which value of what was wrong.
-pub fn wait_from_secs(what: &str, secs: f64) -> Result<Duration, String> {
+pub fn wait_from_secs(what: &str, secs: f64) -> Result<Duration, ExecError> {
     if !(secs.is_finite() && secs > 0.0 && secs <= MAX_WAIT_S) {
-        return Err(format!("{what} = {secs}: expected a number of seconds above 0 and at most {MAX_WAIT_S}"));
+        return Err(ExecError::BadWait { what: what.into(), value: secs.to_string() });
     }
     Ok(Duration::from_secs_f64(secs))
 }
@@ -45,12 +65,13 @@ pub fn wait_from_secs(what: &str, secs: f64) -> Result<Duration, String> {
 /// Longest wait for one answer of a child: `BENCH_EXEC_TIMEOUT_S` seconds where it is set, else
 /// `step_budget` (the runner fails a slower answer anyway). An unreadable or out-of-range value
 /// is an error, never a silent fallback.
-pub fn answer_wait(step_budget: Duration) -> Result<Duration, String> {
+pub fn answer_wait(step_budget: Duration) -> Result<Duration, ExecError> {
+    let bad = |value: String| ExecError::BadWait { what: TIMEOUT_ENV.into(), value };
     match std::env::var(TIMEOUT_ENV) {
         Err(std::env::VarError::NotPresent) => Ok(step_budget),
-        Err(std::env::VarError::NotUnicode(v)) => Err(format!("{TIMEOUT_ENV} = {v:?}: not a number")),
+        Err(std::env::VarError::NotUnicode(v)) => Err(bad(format!("{v:?}"))),
         Ok(v) => {
-            let secs = v.trim().parse::<f64>().map_err(|_| format!("{TIMEOUT_ENV} = {v:?}: not a number"))?;
+            let secs = v.trim().parse::<f64>().map_err(|_| bad(format!("{v:?}")))?;
             wait_from_secs(TIMEOUT_ENV, secs)
         }
     }
@@ -58,6 +79,7 @@ pub fn answer_wait(step_budget: Duration) -> Result<Duration, String> {
 
 /// How messages after the handshake are framed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "lowercase")]
 pub enum Framing {
     /// u32 little-endian length, then a MessagePack map.
@@ -66,22 +88,39 @@ pub enum Framing {
     Jsonl,
 }
 
+/// bench's `hello`: the protocol version and what it offers.
 #[derive(Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[cfg_attr(feature = "schema", schemars(rename = "hello_bench"))]
 struct HelloOut<'a> {
+    #[cfg_attr(feature = "schema", schemars(extend("const" = "hello")))]
     r#type: &'a str,
+    #[cfg_attr(feature = "schema", schemars(extend("const" = PROTOCOL)))]
     protocol: u32,
+    /// The framings the planner may choose from.
     framings: [Framing; 2],
+    /// The observations offered (`state`: the simulated world as it is).
+    #[cfg_attr(feature = "schema", schemars(extend("items" = {"enum": ["state"]})))]
     observations: [&'a str; 1],
 }
 
+/// The planner's `hello`: its name (the one the tables show) and its choices.
 #[derive(Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[cfg_attr(feature = "schema", schemars(rename = "hello_planner"))]
 struct HelloIn {
+    #[cfg_attr(feature = "schema", schemars(extend("const" = "hello")))]
     r#type: String,
+    #[cfg_attr(feature = "schema", schemars(extend("const" = PROTOCOL)))]
     protocol: u32,
+    /// Free text; the tables name the planner by it.
     #[serde(default)]
     name: String,
+    /// One of the framings bench offered.
     framing: Framing,
+    /// One of the observations bench offered.
     #[serde(default = "state")]
+    #[cfg_attr(feature = "schema", schemars(extend("enum" = ["state"])))]
     observation: String,
 }
 
@@ -91,6 +130,7 @@ fn state() -> String {
 
 /// A lane of a scene's map, as sent in `reset`.
 #[derive(Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct LaneMsg {
     id: u32,
     centerline: Vec<[f64; 2]>,
@@ -103,6 +143,7 @@ pub struct LaneMsg {
 }
 
 #[derive(Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 struct SceneMsg<'a> {
     slot: usize,
     id: &'a str,
@@ -118,6 +159,7 @@ struct SceneMsg<'a> {
 }
 
 #[derive(Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 struct PoseMsg {
     x: f64,
     y: f64,
@@ -125,14 +167,19 @@ struct PoseMsg {
     speed: f64,
 }
 
+/// A new batch of scenes: their maps, routes and goals.
 #[derive(Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[cfg_attr(feature = "schema", schemars(rename = "reset"))]
 struct ResetMsg<'a> {
+    #[cfg_attr(feature = "schema", schemars(extend("const" = "reset")))]
     r#type: &'a str,
     seed: u64,
     scenes: Vec<SceneMsg<'a>>,
 }
 
 #[derive(Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 struct EgoMsg {
     x: f64,
     y: f64,
@@ -141,6 +188,7 @@ struct EgoMsg {
 }
 
 #[derive(Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 struct AgentMsg {
     id: u64,
     kind: scenarios::AgentKind,
@@ -154,12 +202,14 @@ struct AgentMsg {
 }
 
 #[derive(Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 struct LightMsg {
     lane: u32,
     state: scenarios::LightState,
 }
 
 #[derive(Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 struct ViewMsg {
     slot: usize,
     frame: usize,
@@ -168,8 +218,12 @@ struct ViewMsg {
     lights: Vec<LightMsg>,
 }
 
+/// One lockstep frame: the view of each scene still running.
 #[derive(Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[cfg_attr(feature = "schema", schemars(rename = "step"))]
 struct StepMsg<'a> {
+    #[cfg_attr(feature = "schema", schemars(extend("const" = "step")))]
     r#type: &'a str,
     frame: usize,
     views: Vec<ViewMsg>,
@@ -177,17 +231,58 @@ struct StepMsg<'a> {
 
 /// One plan as a child writes it.
 #[derive(Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(tag = "kind", rename_all = "snake_case")]
 enum PlanMsg {
     Action { accel_mps2: f64, yaw_rate_radps: f64 },
     Trajectory { poses: Vec<[f64; 3]> },
 }
 
+/// The planner's answers after the handshake: `ready` to a `reset`, `plans` to a `step` (one
+/// plan per view, in order).
 #[derive(Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[cfg_attr(feature = "schema", schemars(rename = "ready_or_plans"))]
 struct Reply {
+    #[cfg_attr(feature = "schema", schemars(extend("enum" = ["ready", "plans"])))]
     r#type: String,
     #[serde(default)]
     plans: Vec<PlanMsg>,
+}
+
+/// The end of a session: the planner exits.
+#[derive(Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[cfg_attr(feature = "schema", schemars(rename = "bye"))]
+struct ByeMsg {
+    #[cfg_attr(feature = "schema", schemars(extend("const" = "bye")))]
+    r#type: &'static str,
+}
+
+/// The JSON Schema (draft 2020-12) of every message of the protocol, generated from the types
+/// bench writes and reads; `docs/protocol.schema.json` is this, and a test fails when the file
+/// differs (`BENCH_WRITE_SCHEMA=1 cargo test --test protocol_schema` writes it anew). Needs the
+/// `schema` feature.
+#[cfg(feature = "schema")]
+pub fn protocol_schema() -> serde_json::Value {
+    let mut g = schemars::SchemaGenerator::new(schemars::generate::SchemaSettings::draft2020_12());
+    let messages = [
+        g.subschema_for::<HelloOut<'static>>(),
+        g.subschema_for::<HelloIn>(),
+        g.subschema_for::<ResetMsg<'static>>(),
+        g.subschema_for::<Reply>(),
+        g.subschema_for::<StepMsg<'static>>(),
+        g.subschema_for::<ByeMsg>(),
+    ];
+    serde_json::json!({
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "$id": format!("https://bench.invalid/protocol/{PROTOCOL}"),
+        "title": format!("bench planner protocol, version {PROTOCOL}"),
+        "description": "Every message bench and an exec planner exchange, generated from bench's types \
+                        (planners::exec::protocol_schema); docs/protocol.md gives their order and framing.",
+        "oneOf": messages.into_iter().map(schemars::Schema::to_value).collect::<Vec<_>>(),
+        "$defs": g.take_definitions(true),
+    })
 }
 
 /// A running child with its reader, writer and stderr threads.
@@ -322,7 +417,7 @@ impl Session {
     /// Asks the child to stop, kills it if it does not, reaps it, and ends whatever else is left
     /// in its process group.
     fn stop(mut self) {
-        let _ = self.send(&serde_json::json!({ "type": "bye" }));
+        let _ = self.send(&ByeMsg { r#type: "bye" });
         self.to_child = None;
         for _ in 0..20 {
             if let Ok(Some(_)) = self.child.try_wait() {
@@ -407,8 +502,9 @@ pub fn encode_step(views: &[EgoView<'_>], framing: Framing) -> Vec<u8> {
 }
 
 /// Decodes a `plans` message body into plans (the harness side of an answer's cost).
-pub fn decode_plans(bytes: &[u8], framing: Framing) -> Result<Vec<Plan>, String> {
-    Ok(parse_reply(bytes, framing, "plans")?.plans.into_iter().map(PlanMsg::into_plan).collect())
+pub fn decode_plans(bytes: &[u8], framing: Framing) -> Result<Vec<Plan>, ExecError> {
+    let reply = parse_reply(bytes, framing, "plans").map_err(ExecError::Message)?;
+    Ok(reply.plans.into_iter().map(PlanMsg::into_plan).collect())
 }
 
 impl PlanMsg {
@@ -533,8 +629,8 @@ fn read_loop(stdout: std::process::ChildStdout, tx: Sender<Result<Vec<u8>, Strin
 /// The name the planner `command` gives in its handshake: it is started, greeted and sent `bye`
 /// (each work unit starts it afresh). `bench run` tabulates an `exec:` planner under this name
 /// ([`crate::Registry::name_exec_planners`]).
-pub fn handshake_name(command: &str, wait: Duration) -> Result<String, String> {
-    let (session, name) = Session::start(command, wait)?;
+pub fn handshake_name(command: &str, wait: Duration) -> Result<String, ExecError> {
+    let (session, name) = Session::start(command, wait).map_err(ExecError::Handshake)?;
     session.stop();
     Ok(name)
 }
@@ -706,7 +802,7 @@ mod tests {
                 }
             }
             let outcome = std::panic::catch_unwind(|| match framing {
-                Some(f) => decode_plans(&bytes, *f).map(|_| ()),
+                Some(f) => decode_plans(&bytes, *f).map(|_| ()).map_err(|e| e.to_string()),
                 None => serde_json::from_slice::<HelloIn>(&bytes).map(|_| ()).map_err(|e| e.to_string()),
             });
             match outcome {
@@ -723,7 +819,7 @@ mod tests {
     fn waits_must_be_finite_positive_and_sane() {
         assert_eq!(wait_from_secs("x", 2.5).unwrap(), Duration::from_millis(2500));
         for bad in [-1.0, 0.0, f64::NAN, f64::INFINITY, 1e30] {
-            let err = wait_from_secs("--step-budget-s", bad).unwrap_err();
+            let err = wait_from_secs("--step-budget-s", bad).unwrap_err().to_string();
             assert!(err.starts_with("--step-budget-s = "), "{err}");
         }
     }

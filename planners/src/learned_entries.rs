@@ -23,7 +23,7 @@ fn description(m: Method) -> &'static str {
 /// The rows, checked against `settings` (a known profile and device).
 pub(crate) fn entries(settings: &Settings) -> Result<Vec<Entry>, SettingsError> {
     learned::Profile::named(&settings.profile).map_err(|e| SettingsError::Profile(e.to_string()))?;
-    let device = learned::parse_device(&settings.device).map_err(SettingsError::Device)?;
+    let device = learned::parse_device(&settings.device).map_err(|e| SettingsError::Device(e.to_string()))?;
     let mut rows = Vec::new();
     for m in learned::METHODS {
         let (models, profile) = (settings.models.clone(), settings.profile.clone());

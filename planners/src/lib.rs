@@ -144,7 +144,7 @@ impl Registry {
         let step_budget = settings.step_budget;
         r = r.with_prefix(exec::PREFIX, "a planner in another process (docs/protocol.md)", move |name| {
             let wait = exec::answer_wait(step_budget)
-                .map_err(|reason| PlannerError::Unavailable { name: name.to_string(), reason })?;
+                .map_err(|e| PlannerError::Unavailable { name: name.to_string(), reason: e.to_string() })?;
             Ok(Box::new(exec::ExecPlanner::new(name, &name[exec::PREFIX.len()..], wait)))
         });
         r.add_learned(settings)?;

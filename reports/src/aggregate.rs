@@ -92,22 +92,19 @@ impl Aggregate {
 
     /// Copies the intervals of `summary` (a `summary.json` of the same run) into the metrics
     /// that have them.
-    pub fn attach_intervals(&mut self, summary: &serde_json::Value) {
-        self.deterministic = summary["deterministic_planners"]
-            .as_array()
-            .map(|a| a.iter().filter_map(|v| v.as_str().map(str::to_string)).collect())
-            .unwrap_or_default();
-        let interval = |v: &serde_json::Value| -> Option<stats::Interval> {
-            Some(stats::Interval { lo: v.get(0)?.as_f64()?, hi: v.get(1)?.as_f64()? })
-        };
+    pub fn attach_intervals(&mut self, summary: &harness::manifest::RunSummary) {
+        self.deterministic = summary.deterministic_planners.clone();
+        let interval = |v: Option<[f64; 2]>| v.map(|[lo, hi]| stats::Interval { lo, hi });
         for (planner, metrics) in &mut self.planners {
             for (key, stat) in metrics.iter_mut() {
-                let e = &summary["planners"][planner.as_str()][key.as_str()];
-                stat.intervals = Intervals {
-                    t95: interval(&e["t95"]),
-                    boot95: interval(&e["boot95"]),
-                    iqm: e["iqm"].as_f64(),
-                    iqm95: interval(&e["iqm95"]),
+                stat.intervals = match summary.metric(planner, key) {
+                    Some(e) => Intervals {
+                        t95: interval(e.t95),
+                        boot95: interval(e.boot95),
+                        iqm: e.iqm,
+                        iqm95: interval(e.iqm95),
+                    },
+                    None => Intervals::default(),
                 };
             }
         }
@@ -121,7 +118,7 @@ fn polars_err(path: &Path) -> impl Fn(PolarsError) -> ReportError + '_ {
 /// The per-scene frame of every unit, with `planner` and `seed` columns.
 fn units_frame(
     dir: &Path,
-    manifest: &serde_json::Value,
+    manifest: &harness::manifest::RunManifest,
     planners: &[String],
     seeds: &[u64],
 ) -> Result<LazyFrame, ReportError> {
@@ -202,8 +199,7 @@ fn seed_exprs() -> Vec<Expr> {
 /// Reads the manifest and the unit files of the finished run in `dir` and aggregates them.
 pub fn aggregate(dir: &Path) -> Result<Aggregate, ReportError> {
     let manifest = harness::experiment::read_manifest(dir).map_err(|e| ReportError::Run(e.to_string()))?;
-    let (planners, seeds) =
-        harness::experiment::manifest_units(&manifest, dir).map_err(|e| ReportError::Run(e.to_string()))?;
+    let (planners, seeds) = (manifest.planners.clone(), manifest.seeds.clone());
     // Stable groups, in the order the unit files are read (planner, then seed): the sums over
     // seeds then always run in one order, so the same run gives the same bytes (an unstable
     // group_by gave the last digit of a std a different value from one report to the next).
@@ -242,8 +238,8 @@ pub fn aggregate(dir: &Path) -> Result<Aggregate, ReportError> {
         })
         .collect::<Result<_, _>>()?;
     Ok(Aggregate {
-        set: manifest["scenes"]["set"].as_str().unwrap_or_default().to_string(),
-        scenes: manifest["scenes"]["count"].as_u64().unwrap_or(0) as usize,
+        set: manifest.scenes.set.clone(),
+        scenes: manifest.scenes.count,
         seeds,
         planners: ordered,
         deterministic: Vec::new(),

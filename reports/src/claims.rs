@@ -92,16 +92,40 @@ pub struct Checked {
     pub verdict: ClaimVerdict,
 }
 
+/// What is wrong in a claims file.
+#[derive(Debug, thiserror::Error)]
+pub enum ClaimsError {
+    /// It is not a claims file's JSON.
+    #[error("claims file: {0}")]
+    Json(#[from] serde_json::Error),
+    /// A claim names a metric the comparison does not have.
+    #[error("claim `{claim}`: unknown metric `{metric}` (known: {known:?})")]
+    UnknownMetric {
+        /// The claim's id.
+        claim: String,
+        /// The metric it names.
+        metric: String,
+        /// The metrics there are.
+        known: Vec<&'static str>,
+    },
+    /// A claim's `planners` are empty or not all inside its `among`, or `among` has one planner.
+    #[error("claim `{claim}`: `planners` must be non-empty and inside `among` (of two or more)")]
+    BadPlanners {
+        /// The claim's id.
+        claim: String,
+    },
+}
+
 /// Reads a claims file's text.
-pub fn parse(text: &str) -> Result<ClaimSet, String> {
-    let set: ClaimSet = serde_json::from_str(text).map_err(|e| format!("claims file: {e}"))?;
+pub fn parse(text: &str) -> Result<ClaimSet, ClaimsError> {
+    let set: ClaimSet = serde_json::from_str(text)?;
     for c in &set.claims {
         if !METRICS.iter().any(|m| m.key == c.metric) {
-            let known: Vec<&str> = METRICS.iter().map(|m| m.key).collect();
-            return Err(format!("claim `{}`: unknown metric `{}` (known: {known:?})", c.id, c.metric));
+            let known = METRICS.iter().map(|m| m.key).collect();
+            return Err(ClaimsError::UnknownMetric { claim: c.id.clone(), metric: c.metric.clone(), known });
         }
         if c.planners.is_empty() || c.planners.iter().any(|p| !c.among.contains(p)) || c.among.len() < 2 {
-            return Err(format!("claim `{}`: `planners` must be non-empty and inside `among` (of two or more)", c.id));
+            return Err(ClaimsError::BadPlanners { claim: c.id.clone() });
         }
     }
     Ok(set)

@@ -166,10 +166,29 @@ pub fn verdict(p: &Paired, p_adjusted: f64) -> Verdict {
     }
 }
 
+/// Why a run cannot be compared.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum CompareError {
+    /// The reference planner did not run.
+    #[error("the reference planner `{reference}` is not in the run (it has {planners:?})")]
+    NoReference {
+        /// The planner asked for.
+        reference: String,
+        /// The planners of the run.
+        planners: Vec<String>,
+    },
+    /// A planner has no rows at some seed of the reference.
+    #[error("{planner} has no rows to pair")]
+    NoRows {
+        /// The planner.
+        planner: String,
+    },
+}
+
 /// Every planner of `run` but the reference and `log-replay`, against `reference`.
-pub fn compare(run: &FinishedRun, reference: &str) -> Result<Comparison, String> {
+pub fn compare(run: &FinishedRun, reference: &str) -> Result<Comparison, CompareError> {
     if !run.planners.iter().any(|p| p == reference) {
-        return Err(format!("the reference planner `{reference}` is not in the run (it has {:?})", run.planners));
+        return Err(CompareError::NoReference { reference: reference.into(), planners: run.planners.clone() });
     }
     let scenes = run.units.first().map_or(0, |u| u.2.len());
     let others: Vec<&String> = run.planners.iter().filter(|p| *p != reference && *p != REFERENCE_PLANNER).collect();
@@ -178,11 +197,11 @@ pub fn compare(run: &FinishedRun, reference: &str) -> Result<Comparison, String>
         .par_iter()
         .map(|p| {
             let diffs = METRICS.iter().map(|m| differences(run, p, reference, m.key)).collect::<Option<Vec<_>>>();
-            let diffs = diffs.ok_or_else(|| format!("{p} has no rows to pair"))?;
+            let diffs = diffs.ok_or_else(|| CompareError::NoRows { planner: (*p).clone() })?;
             let cells = compare_all(&diffs, stats::RESAMPLES, stats::PERMUTATIONS, COMPARE_SEED, 1.0 - ALPHA);
             Ok(((*p).clone(), cells))
         })
-        .collect::<Result<_, String>>()?;
+        .collect::<Result<_, CompareError>>()?;
     let all_p: Vec<f64> = raw.iter().flat_map(|(_, c)| c.iter().map(|x| x.p_value)).collect();
     let adjusted = holm(&all_p);
     let mut k = 0;

@@ -89,13 +89,13 @@ pub fn report_with(dir: &Path, options: &ReportOptions) -> Result<Vec<PathBuf>, 
         return Err(ReportError::Run(format!("{}: not a run directory (no manifest.json)", dir.display())));
     }
     let claim_set = match &options.claims {
-        None => claims::parse(claims::SOFTCTRL),
+        None => claims::parse(claims::SOFTCTRL).map_err(|e| ReportError::Run(format!("the built-in claims: {e}")))?,
         Some(path) => std::fs::read_to_string(path)
             .map_err(|source| ReportError::Io { path: path.clone(), source })
-            .and_then(|text| claims::parse(&text).map_err(|what| ReportError::Invalid { path: path.clone(), what }))
-            .map_err(|e| e.to_string()),
-    }
-    .map_err(ReportError::Run)?;
+            .and_then(|text| {
+                claims::parse(&text).map_err(|e| ReportError::Invalid { path: path.clone(), what: e.to_string() })
+            })?,
+    };
     let _lock = harness::experiment::RunLock::acquire(dir).map_err(|e| ReportError::Run(e.to_string()))?;
     let (summary, run) = harness::experiment::summarise_run(dir).map_err(|e| ReportError::Run(e.to_string()))?;
     let mut wrote = vec![dir.join("summary.json")];
@@ -109,7 +109,8 @@ pub fn report_with(dir: &Path, options: &ReportOptions) -> Result<Vec<PathBuf>, 
         Some(r) => Some(r.clone()),
         None => compare::default_reference(&run.planners),
     };
-    let comparison = reference.map(|r| compare::compare(&run, &r)).transpose().map_err(ReportError::Run)?;
+    let comparison =
+        reference.map(|r| compare::compare(&run, &r)).transpose().map_err(|e| ReportError::Run(e.to_string()))?;
     if let Some(c) = comparison.as_ref().filter(|c| !c.rows.is_empty()) {
         write(dir.join("compare.md"), &compare::markdown(c), &mut wrote)?;
         write(dir.join("compare.tex"), &compare::latex(c), &mut wrote)?;

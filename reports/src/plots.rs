@@ -60,9 +60,14 @@ fn find_ttf(dir: &Path, depth: usize) -> Vec<PathBuf> {
     out
 }
 
-/// Registers a system font for plot text once; `Err` says why there is none.
-pub fn ensure_font() -> Result<(), String> {
-    static FONT_STATE: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
+/// No TrueType font for plot text was found: plots are skipped (the tables do not need one).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("no TrueType font under {} (install e.g. fonts-dejavu-core)", FONT_DIRS.join(", "))]
+pub struct NoFont;
+
+/// Registers a system font for plot text once; `Err` where there is none.
+pub fn ensure_font() -> Result<(), NoFont> {
+    static FONT_STATE: std::sync::OnceLock<Result<(), NoFont>> = std::sync::OnceLock::new();
     FONT_STATE
         .get_or_init(|| {
             let mut fonts: Vec<PathBuf> = FONT_DIRS.iter().flat_map(|d| find_ttf(Path::new(d), 4)).collect();
@@ -78,7 +83,7 @@ pub fn ensure_font() -> Result<(), String> {
                     return Ok(());
                 }
             }
-            Err(format!("no TrueType font under {} (install e.g. fonts-dejavu-core)", FONT_DIRS.join(", ")))
+            Err(NoFont)
         })
         .clone()
 }
@@ -643,7 +648,7 @@ pub fn write_plots(
     agg: &Aggregate,
     compare: Option<&crate::compare::Comparison>,
     profiles: &[crate::profiles::Profile],
-) -> Result<Result<Vec<PathBuf>, String>, ReportError> {
+) -> Result<Result<Vec<PathBuf>, NoFont>, ReportError> {
     if let Err(why) = ensure_font() {
         return Ok(Err(why));
     }
@@ -713,7 +718,7 @@ pub fn write_sweep_plot(
     dir: &Path,
     sweep: &crate::sweep::Sweep,
     series: &[crate::sweep::SweepLine],
-) -> Result<Result<Vec<PathBuf>, String>, ReportError> {
+) -> Result<Result<Vec<PathBuf>, NoFont>, ReportError> {
     if let Err(why) = ensure_font() {
         return Ok(Err(why));
     }

@@ -109,7 +109,7 @@ impl SimFrames {
 /// it was recorded replayed the log).
 pub fn run_agent_mode(dir: &Path) -> Result<AgentMode, ReportError> {
     let manifest = harness::experiment::read_manifest(dir).map_err(|e| ReportError::Run(e.to_string()))?;
-    Ok(manifest["simulator"]["agents"].as_str().and_then(AgentMode::parse).unwrap_or_default())
+    Ok(manifest.simulator.agents)
 }
 
 /// Fills `sim.agents` where the run's agents reacted (`mode`): they are a function of the scene
@@ -129,12 +129,11 @@ fn invalid(path: &Path) -> impl Fn(PolarsError) -> ReportError + '_ {
 /// The `k` worst units of the finished run in `dir`.
 pub fn worst_units(dir: &Path, k: usize) -> Result<Vec<WorstUnit>, ReportError> {
     let manifest = harness::experiment::read_manifest(dir).map_err(|e| ReportError::Run(e.to_string()))?;
-    let (planners, seeds) =
-        harness::experiment::manifest_units(&manifest, dir).map_err(|e| ReportError::Run(e.to_string()))?;
+    let (planners, seeds) = (&manifest.planners, &manifest.seeds);
     let sums = harness::experiment::Checksums::of(&manifest);
     let mut all = Vec::new();
     for (p_order, planner) in planners.iter().enumerate() {
-        for &seed in &seeds {
+        for &seed in seeds {
             let (path, _) = harness::experiment::results_files(dir, &manifest, planner, seed);
             sums.verify(dir, &path).map_err(|e| ReportError::Run(e.to_string()))?;
             let rows = harness::results::read_scenes(&path).map_err(|e| ReportError::Run(e.to_string()))?;
@@ -220,10 +219,9 @@ pub fn sim_frames(dir: &Path, planner: &str, seed: u64, scene_index: usize) -> R
 /// The scene set a run was made on, from its manifest (`scenes.set`, `scenes.count`).
 pub fn run_scene_set(dir: &Path) -> Result<SceneSet, ReportError> {
     let manifest = harness::experiment::read_manifest(dir).map_err(|e| ReportError::Run(e.to_string()))?;
-    let name = manifest["scenes"]["set"].as_str().unwrap_or_default();
-    let count = manifest["scenes"]["count"].as_u64().map(|c| c as usize);
+    let (name, count) = (&manifest.scenes.set, manifest.scenes.count);
     Ok(match name.parse::<Split>() {
-        Ok(split) => SceneSet::generated(split, count),
+        Ok(split) => SceneSet::generated(split, Some(count)),
         Err(_) => SceneSet::from_source(name),
     })
 }

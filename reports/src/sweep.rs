@@ -58,16 +58,13 @@ pub fn read(dir: &Path) -> Result<(Sweep, Vec<PointResult>), ReportError> {
     let sweep: Sweep = serde_json::from_str(&text).map_err(|e| bad(&path, format!("not a sweep index: {e}")))?;
     let mut results = Vec::new();
     for p in &sweep.points {
-        let summary = dir.join(&p.run).join("summary.json");
-        let text =
-            std::fs::read_to_string(&summary).map_err(|source| ReportError::Io { path: summary.clone(), source })?;
-        let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(&summary, format!("not JSON: {e}")))?;
-        let row = &v["planners"][&sweep.planner];
+        let run = dir.join(&p.run);
+        let summary = harness::experiment::read_summary(&run).map_err(|e| ReportError::Run(e.to_string()))?;
         let values = SWEEP_METRICS
             .iter()
-            .map(|(k, _)| match (row[k]["mean"].as_f64(), row[k]["std"].as_f64()) {
-                (Some(m), s) => Ok((m, s.unwrap_or(0.0))),
-                _ => Err(bad(&summary, format!("no {k} for {}", sweep.planner))),
+            .map(|(k, _)| match summary.metric(&sweep.planner, k).filter(|o| o.mean.is_finite()) {
+                Some(o) => Ok((o.mean, o.std.unwrap_or(0.0))),
+                None => Err(bad(&run.join("summary.json"), format!("no {k} for {}", sweep.planner))),
             })
             .collect::<Result<Vec<_>, _>>()?;
         results.push((p.params.clone(), values));

@@ -70,5 +70,6 @@ fn golden_compare_and_claims_of_a_small_run() {
     assert_eq!(csv.lines().count(), 1 + 5 * reports::compare::METRICS.len(), "{csv}");
     // An unknown reference is named.
     let err = reports::compare::compare(&run, "nosuch").unwrap_err();
-    assert!(err.contains("nosuch"), "{err}");
+    assert!(matches!(&err, reports::compare::CompareError::NoReference { reference, .. } if reference == "nosuch"));
+    assert!(err.to_string().contains("nosuch"), "{err}");
 }

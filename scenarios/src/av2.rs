@@ -309,7 +309,7 @@ impl<'a> Columns<'a> {
 pub fn read_scenario(parquet: &Path, map_json: &Path) -> Result<Scene, SceneError> {
     let map = Arc::new(Map::new(read_map(map_json)?));
     let file = std::fs::File::open(parquet).map_err(io(parquet))?;
-    let df = crate::parquet::read(file, None).map_err(|e| corrupt(parquet, e))?;
+    let df = crate::parquet::read(file, None).map_err(|e| corrupt(parquet, e.to_string()))?;
     let cols = Columns { df: &df, path: parquet };
     let track = cols.str("track_id")?;
     let object_type = cols.str("object_type")?;

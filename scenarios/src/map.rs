@@ -20,6 +20,7 @@ pub struct LaneId(pub u32);
 
 /// What controls entry at a lane's end.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum TrafficControl {
     /// Nothing: the lane does not end at a controlled junction.

@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use polars::prelude::*;
+use polars_io::prelude::{ParquetReader, ParquetWriter, SerReader};
 use scenarios::av2::{count_scenes, read_scenes};
 use scenarios::{AgentKind, Scene, SceneError};
 

@@ -11,7 +11,7 @@ use scenarios::Scene;
 
 use crate::observation::{ObsInput, WorldPose};
 
-pub use harness::reward::{reward, reward_with, Reward, COLLISION_WEIGHT, DISTANCE_CLIP_M};
+use harness::reward::{reward_with, Reward};
 
 /// An action of the policy, both parts in [-1, 1]: (steer, accel), scaled by the kinematic limits.
 pub type NormalisedAction = [f64; 2];
@@ -76,9 +76,11 @@ impl<'a> TrainingEnv<'a> {
         episode_steps: usize,
         limits: KinematicLimits,
         seed: u64,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, crate::TrainError> {
         if !scenes.iter().any(|s| s.frames.len() > episode_steps + 1) {
-            return Err(format!("no training scene is longer than an episode of {episode_steps} steps"));
+            return Err(crate::TrainError::Data(format!(
+                "no training scene is longer than an episode of {episode_steps} steps"
+            )));
         }
         let off_log = (0.0, crate::samples::Perturbation::NONE);
         let mut env = TrainingEnv {
@@ -112,8 +114,7 @@ impl<'a> TrainingEnv<'a> {
             0 => scenarios::rng::mix_seed(&[seed, 0x656e76]),
             k => scenarios::rng::mix_seed(&[seed, 0x656e76, k as u64]),
         };
-        let mut env = Self::new(scenes, rl.envs, rl.episode_steps, KinematicLimits::DEFAULT, seed)
-            .map_err(crate::TrainError::Data)?;
+        let mut env = Self::new(scenes, rl.envs, rl.episode_steps, KinematicLimits::DEFAULT, seed)?;
         env.route = profile.route;
         env.reactive = rl.reactive_agents;
         if rl.off_log_starts > 0.0 {

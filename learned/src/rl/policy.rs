@@ -25,6 +25,24 @@ pub struct RlPolicy {
     device: Device,
 }
 
+/// Weights that do not fit the networks of a profile.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum WeightsError {
+    /// A parameter the networks have is not in the weights.
+    #[error("the weights lack `{0}`")]
+    Missing(String),
+    /// A parameter has another shape than the profile's networks.
+    #[error("`{name}` has shape {got:?}, the profile wants {want:?}")]
+    Shape {
+        /// The parameter.
+        name: String,
+        /// Its shape in the weights.
+        got: Vec<i64>,
+        /// The networks' shape.
+        want: Vec<i64>,
+    },
+}
+
 impl RlPolicy {
     /// Builds the backbone and actor of `profile` and fills them from `tensors` (names
     /// `backbone.*`, `actor.*`; others are ignored). `name` is the planner's name.
@@ -33,7 +51,7 @@ impl RlPolicy {
         tensors: &[(String, Tensor)],
         profile: &Profile,
         device: Device,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, WeightsError> {
         let mut vs = nn::VarStore::new(device);
         let backbone = Backbone::new(&(vs.root() / "backbone"), profile.backbone_for(Method::BcPerturb));
         let width = backbone.config.d_model + 1;
@@ -47,9 +65,9 @@ impl RlPolicy {
         let given: std::collections::HashMap<&str, &Tensor> = tensors.iter().map(|(k, v)| (k.as_str(), v)).collect();
         tch::no_grad(|| {
             for (var_name, mut var) in vs.variables() {
-                let src = given.get(var_name.as_str()).ok_or_else(|| format!("the weights lack `{var_name}`"))?;
+                let src = given.get(var_name.as_str()).ok_or_else(|| WeightsError::Missing(var_name.clone()))?;
                 if src.size() != var.size() {
-                    return Err(format!("`{var_name}` has shape {:?}, the profile wants {:?}", src.size(), var.size()));
+                    return Err(WeightsError::Shape { name: var_name.clone(), got: src.size(), want: var.size() });
                 }
                 var.copy_(&src.to_device(device));
             }
@@ -67,11 +85,11 @@ impl RlPolicy {
         profile: &Profile,
         seed: u64,
         device: Device,
-    ) -> Result<(Self, Manifest), String> {
+    ) -> Result<(Self, Manifest), checkpoint::Unusable> {
         let (weights, manifest) = checkpoint::read_checked(dir, method, profile, seed)?;
-        let tensors = Tensor::read_safetensors(&weights).map_err(|e| format!("{}: {e}", weights.display()))?;
-        let policy = Self::from_tensors(method.name(), &tensors, &manifest.config, device)
-            .map_err(|e| format!("{}: {e}", weights.display()))?;
+        let damaged = |e: &dyn std::fmt::Display| checkpoint::Unusable::Damaged(format!("{}: {e}", weights.display()));
+        let tensors = Tensor::read_safetensors(&weights).map_err(|e| damaged(&e))?;
+        let policy = Self::from_tensors(method.name(), &tensors, &manifest.config, device).map_err(|e| damaged(&e))?;
         Ok((policy, manifest))
     }
 

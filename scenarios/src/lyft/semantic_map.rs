@@ -329,7 +329,7 @@ pub fn enu_to_ecef(e: f64, n: f64, u: f64, lat_deg: f64, lon_deg: f64) -> [f64; 
 }
 
 /// The inverse of an affine 4×4 `world_to_ecef`, as a function ECEF → world x, y.
-pub fn ecef_to_world(world_to_ecef: &[[f64; 4]; 4]) -> Result<impl Fn([f64; 3]) -> Point, String> {
+pub(crate) fn ecef_to_world(world_to_ecef: &[[f64; 4]; 4]) -> Result<impl Fn([f64; 3]) -> Point, String> {
     let m = world_to_ecef;
     let r = [[m[0][0], m[0][1], m[0][2]], [m[1][0], m[1][1], m[1][2]], [m[2][0], m[2][1], m[2][2]]];
     let det = r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1]) - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0])

@@ -141,7 +141,7 @@ fn kind_of(object_type: i32) -> AgentKind {
 
 /// Converts one decoded scenario; `file` goes into the scene's origin. Errors say what is wrong
 /// and where inside the scenario (track, step, feature).
-pub fn convert(s: &Scenario, file: &str) -> Result<Scene, String> {
+pub(crate) fn convert(s: &Scenario, file: &str) -> Result<Scene, String> {
     let steps = s.timestamps_seconds.len();
     if steps == 0 {
         return Err("no timestamps_seconds".into());
@@ -348,7 +348,7 @@ fn stop_line_across(lane: &Lane, at: Point, lane_id: LaneId) -> StopLine {
 ///   them, with the road on their left;
 /// - crosswalks: the `crosswalk` polygons; stop lines: across each stop-sign lane at the point
 ///   nearest the sign, and across each signalled lane at its first recorded stop point.
-pub fn convert_map(s: &Scenario, id: &str) -> Result<(MapData, HashMap<i64, LaneId>), String> {
+pub(crate) fn convert_map(s: &Scenario, id: &str) -> Result<(MapData, HashMap<i64, LaneId>), String> {
     let mut lines: HashMap<i64, Vec<Point>> = HashMap::new();
     let mut lane_of_feature: HashMap<i64, LaneId> = HashMap::new();
     for (k, f) in s.map_features.iter().enumerate() {
