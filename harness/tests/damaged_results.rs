@@ -66,7 +66,8 @@ fn a_flipped_bit_in_a_result_file_is_caught_never_read_as_numbers() {
     .unwrap()
     .unwrap();
     assert!(ran, "the damaged block ran again");
-    assert_eq!(again["planners"], first["planners"]);
+    let json = |s: &harness::manifest::RunSummary| serde_json::to_string(&s.planners).unwrap();
+    assert_eq!(json(&again), json(&first));
     assert_eq!(std::fs::read(&unit_scenes).unwrap(), clean, "the unit was assembled again, whole");
 }
 

@@ -19,7 +19,7 @@ pub fn run_baselines(dir: &Path, scenes: usize, seeds: &[u64]) -> Value {
 pub fn run_heldout(dir: &Path, scenes: usize, seeds: &[u64], names: &[String], make: PlannerFactory<'_>) -> Value {
     let scenes = SceneSet::generated(Split::Heldout, Some(scenes)).load_all().unwrap();
     let spec = RunSpec { command: vec!["test".into()], ..RunSpec::new(dir, "heldout", &scenes, names, seeds) };
-    run(&spec, make, |_, _, _| {}, |_| {}).unwrap().expect("every unit ran")
+    serde_json::to_value(run(&spec, make, |_, _, _| {}, |_| {}).unwrap().expect("every unit ran")).unwrap()
 }
 
 /// Holds the files `names` of the run in `dir` to `tests/golden/`; `BLESS=1` rewrites them.
