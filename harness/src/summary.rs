@@ -396,23 +396,22 @@ mod tests {
         let out = summary(&units);
         for key in ["ade_m", "failure", "cl_frames"] {
             let e = &out["p"][key];
-            let mean = e["mean"].as_f64().unwrap();
-            for k in ["t95", "boot95"] {
-                let (lo, hi) = (e[k][0].as_f64().unwrap(), e[k][1].as_f64().unwrap());
-                assert!(lo <= mean && mean <= hi, "{key} {k}: {lo} {mean} {hi}");
+            for (k, interval) in [("t95", e.t95), ("boot95", e.boot95)] {
+                let [lo, hi] = interval.unwrap();
+                assert!(lo <= e.mean && e.mean <= hi, "{key} {k}: {lo} {} {hi}", e.mean);
                 assert!(key != "ade_m" || lo < hi, "ade_m differs between seeds: {lo} {hi}");
             }
         }
-        assert!(out["p"]["ade_m"]["iqm"].as_f64().is_some() && out["p"]["failure"].get("iqm").is_none());
+        assert!(out["p"]["ade_m"].iqm.is_some() && out["p"]["failure"].iqm.is_none());
         // One seed: no t interval, a bootstrap one over scenes.
         let one = summary(&units[..1]);
-        assert!(one["p"]["ade_m"]["t95"].is_null() && one["p"]["ade_m"]["boot95"].is_array());
+        assert!(one["p"]["ade_m"].t95.is_none() && one["p"]["ade_m"].boot95.is_some());
         // Three identical seeds are one measurement: the intervals of one seed, no t interval.
         let same: Vec<(String, u64, Vec<SceneRow>)> =
             (0..3).map(|s| ("p".to_string(), s, units[0].2.clone())).collect();
         let copies = summary(&same);
-        assert!(copies["p"]["ade_m"]["t95"].is_null());
-        assert_eq!(copies["p"]["ade_m"]["boot95"], one["p"]["ade_m"]["boot95"]);
+        assert!(copies["p"]["ade_m"].t95.is_none());
+        assert_eq!(copies["p"]["ade_m"].boot95, one["p"]["ade_m"].boot95);
         assert_eq!(deterministic_planners(&["p".to_string()], &same), vec!["p".to_string()]);
         assert!(deterministic_planners(&["p".to_string()], &units).is_empty());
         assert!(deterministic_planners(&["p".to_string()], &units[..1]).is_empty(), "one seed decides nothing");

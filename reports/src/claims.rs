@@ -254,6 +254,11 @@ mod tests {
         assert_eq!(set.claims.len(), 6);
         let bad = SOFTCTRL.replacen("\"metric\": \"failure\"", "\"metric\": \"speed\"", 1);
         let err = parse(&bad).unwrap_err();
-        assert!(err.contains("imkl-fewest-failures") && err.contains("speed"), "{err}");
+        assert!(
+            matches!(&err, ClaimsError::UnknownMetric { claim, metric, .. }
+                if claim == "imkl-fewest-failures" && metric == "speed"),
+            "{err}"
+        );
+        assert!(err.to_string().contains("imkl-fewest-failures"), "{err}");
     }
 }
