@@ -18,8 +18,9 @@ use crate::summary::OverSeeds;
 
 /// `DIR/manifest.json`: the scene set and its hash, the simulator settings, the scenes per work
 /// unit, planners, seeds, shard, what the learned planners ran from, the checksums of every
-/// result file, the version and the command.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// result file, the version and the command. (`Default` is an empty manifest, for tests and
+/// benchmarks that put a `FinishedRun` together by hand.)
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct RunManifest {
     /// The version of bench that wrote it.
     pub bench_version: String,
@@ -69,7 +70,7 @@ impl RunManifest {
 }
 
 /// The scene set of a run.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct SceneSetRecord {
     /// Number of scenes.
     pub count: usize,
@@ -81,7 +82,7 @@ pub struct SceneSetRecord {
 
 /// The simulator's settings as a manifest records them: two runs share a directory only when
 /// these agree.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct SimulatorRecord {
     /// Whether the other agents replay their log or react (a manifest written before this was
     /// recorded replayed the log).

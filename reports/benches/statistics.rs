@@ -45,7 +45,7 @@ fn run() -> FinishedRun {
     }
     let planners: Vec<String> = PLANNERS.iter().map(|p| p.to_string()).collect();
     FinishedRun {
-        manifest: serde_json::Value::Null,
+        manifest: Default::default(),
         planners: planners.clone(),
         seeds: vec![0, 1, 2],
         deterministic: harness::summary::deterministic_planners(&planners, &units),
