@@ -677,12 +677,17 @@ fn summary_of(run: &FinishedRun, failures: Vec<String>) -> RunSummary {
     }
 }
 
-/// Reads a manifest file; an error names the file and what is wrong in it.
-fn read_manifest_file(path: &Path) -> Result<RunManifest, RunError> {
+/// Reads one of a run directory's JSON documents (`what`: `manifest`, `summary`); an error names
+/// the file and what is wrong in it.
+fn read_document<T: serde::de::DeserializeOwned>(path: &Path, what: &str) -> Result<T, RunError> {
     let text = std::fs::read_to_string(path)
         .map_err(|source| RunError::Results(ResultsError::Io { path: path.to_path_buf(), source }))?;
     serde_json::from_str(&text)
-        .map_err(|e| RunError::Mismatch { path: path.to_path_buf(), what: format!("unreadable manifest: {e}") })
+        .map_err(|e| RunError::Mismatch { path: path.to_path_buf(), what: format!("unreadable {what}: {e}") })
+}
+
+fn read_manifest_file(path: &Path) -> Result<RunManifest, RunError> {
+    read_document(path, "manifest")
 }
 
 /// The manifest of the run in `dir`.
@@ -692,10 +697,7 @@ pub fn read_manifest(dir: &Path) -> Result<RunManifest, RunError> {
 
 /// The `summary.json` of the run in `dir` (as the last `bench run` or `bench report` wrote it).
 pub fn read_summary(dir: &Path) -> Result<RunSummary, RunError> {
-    let path = dir.join("summary.json");
-    let text = std::fs::read_to_string(&path)
-        .map_err(|source| RunError::Results(ResultsError::Io { path: path.clone(), source }))?;
-    serde_json::from_str(&text).map_err(|e| RunError::Mismatch { path, what: format!("unreadable summary: {e}") })
+    read_document(&dir.join("summary.json"), "summary")
 }
 
 /// The unit rows of a finished run in `dir`, checked against the manifest's checksums: the

@@ -260,9 +260,13 @@ pub fn load_usable(
     seed: u64,
     device: Device,
 ) -> Result<Loaded, Unusable> {
-    usable_manifest(dir, method, profile, seed)?;
-    let loaded = load(dir, method.name(), &profile.name, seed, device).map_err(|e| Unusable::Damaged(e.to_string()))?;
-    // The manifest as loaded (read again with the weights) is the one judged.
+    // Read first only to tell a missing checkpoint from a damaged one; the manifest judged is the
+    // one `load` reads with the weights, judged once.
+    let damaged = |e: TrainError| Unusable::Damaged(e.to_string());
+    if read_manifest(dir, method.name(), &profile.name, seed).map_err(damaged)?.is_none() {
+        return Err(Unusable::Missing);
+    }
+    let loaded = load(dir, method.name(), &profile.name, seed, device).map_err(damaged)?;
     match manifest_problem(dir, &loaded.manifest, method, profile) {
         Some(why) => Err(Unusable::Stale(why)),
         None => Ok(loaded),
