@@ -3,7 +3,7 @@
 //! error. Argoverse 2 tables and bench's own result files are read through it.
 
 use polars::prelude::*;
-use polars_io::prelude::{ParquetReader, SerReader};
+use polars_io::prelude::{ParallelStrategy, ParquetReader, SerReader};
 
 /// Why a parquet file could not be read.
 #[derive(Debug, thiserror::Error)]
@@ -20,7 +20,7 @@ pub enum ParquetError {
 pub fn read(file: std::fs::File, columns: Option<&[&str]>) -> Result<DataFrame, ParquetError> {
     let columns = columns.map(|c| c.iter().map(|n| n.to_string()).collect());
     match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        ParquetReader::new(file).with_columns(columns).finish()
+        ParquetReader::new(file).with_columns(columns).read_parallel(ParallelStrategy::None).finish()
     })) {
         Ok(result) => Ok(result?),
         Err(_) => Err(ParquetError::DamagedMetadata),
