@@ -16,7 +16,7 @@
 //! poses alone: the metrics and the playback of a run need nothing stored beyond the ego.
 
 use scenarios::columns::FrameColumns;
-use scenarios::geometry::Point;
+use scenarios::geometry::{box_union, Point};
 use scenarios::tracks::LoggedPath;
 use scenarios::{AgentState, OrientedBox, Scene};
 use serde::{Deserialize, Serialize};
@@ -122,11 +122,50 @@ const MIN_CATCH_UP_MPS: f64 = 0.5;
 #[derive(Clone, Debug)]
 struct Track<'s> {
     path: &'s LoggedPath,
-    /// Simulated arc length and speed along the path.
+    /// Simulated arc length and speed along the path (set through [`Track::move_to`]).
     s_m: f64,
     v_mps: f64,
     /// Where the agent is on the log to the bit (so it is given the logged row).
     on_log: bool,
+    /// The end of the last stretch ahead ([`Track::window`]), where the next one's end is looked
+    /// for first: it moves by a chord or two from frame to frame.
+    window_end: usize,
+    /// Where `s_m` lies on the path, kept with it: `s_m` never decreases, so each is found by
+    /// scanning on from the last instead of searching the whole path every frame.
+    at: PathIndex,
+}
+
+/// Where an arc length lies on a track's path: the last frame whose logged arc length is at
+/// most it (0 where none is), and the number of coarse chords that end at or before it.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct PathIndex {
+    point: usize,
+    coarse_done: usize,
+}
+
+impl PathIndex {
+    /// The index of arc length `s` on `path`, scanning on from `self`, an index of an arc
+    /// length at most `s` (or the start).
+    fn advanced(self, path: &LoggedPath, s: f64) -> PathIndex {
+        let PathIndex { mut point, mut coarse_done } = self;
+        while point + 1 < path.arc.len() && path.arc[point + 1] <= s {
+            point += 1;
+        }
+        while coarse_done < path.coarse.len() && path.coarse[coarse_done].arc1 <= s {
+            coarse_done += 1;
+        }
+        let found = PathIndex { point, coarse_done };
+        debug_assert_eq!(found, PathIndex::searched(path, s), "the scan finds what a search finds");
+        found
+    }
+
+    /// The index of arc length `s` on `path`, by binary search.
+    fn searched(path: &LoggedPath, s: f64) -> PathIndex {
+        PathIndex {
+            point: path.arc.partition_point(|a| *a <= s).saturating_sub(1),
+            coarse_done: path.coarse.partition_point(|c| c.arc1 <= s),
+        }
+    }
 }
 
 impl Track<'_> {
@@ -141,9 +180,15 @@ impl Track<'_> {
 
     /// Puts the agent on its log at frame `t`, at the log's speed onward.
     fn start_at(&mut self, t: usize, dt: f64) {
-        self.s_m = self.log_arc(t);
+        self.move_to(self.log_arc(t));
         self.v_mps = self.log_speed(t, dt);
         self.on_log = true;
+    }
+
+    /// Moves the agent to arc length `s` along its path.
+    fn move_to(&mut self, s: f64) {
+        self.at = if s >= self.s_m { self.at.advanced(self.path, s) } else { PathIndex::searched(self.path, s) };
+        self.s_m = s;
     }
 
     /// Arc length of the log at frame `t` (clamped to the track's frames).
@@ -156,14 +201,14 @@ impl Track<'_> {
         (self.log_arc(t + 1) - self.log_arc(t)) / dt
     }
 
-    /// The segment holding arc length `s`: the last `k` with `arc[k] <= s` and a segment of
-    /// positive length after it where there is one.
-    fn segment(&self, s: f64) -> usize {
+    /// The segment holding the agent: the last frame `k` whose logged arc length is at most
+    /// `s_m`, and a segment of positive length after it where there is one.
+    fn segment(&self) -> usize {
         let n = self.path.arc.len();
         if n < 2 {
             return 0;
         }
-        let mut k = self.path.arc.partition_point(|a| *a <= s).saturating_sub(1).min(n - 2);
+        let mut k = self.at.point.min(n - 2);
         // Skip forward over standstill segments to the one that moves on from here.
         while k + 2 < n && self.path.arc[k + 1] - self.path.arc[k] <= 0.0 {
             k += 1;
@@ -171,48 +216,60 @@ impl Track<'_> {
         k
     }
 
-    /// Position at arc length `s`, the frame `k` whose segment holds it, and whether that
-    /// segment has length (else the path stands still there, or has one point).
-    fn locate(&self, s: f64) -> (Point, usize, bool) {
+    /// The agent's position, the frame `k` whose segment holds it, and whether that segment
+    /// has length (else the path stands still there, or has one point).
+    fn locate(&self) -> (Point, usize, bool) {
         if self.path.points.len() < 2 {
             return (self.path.points[0], 0, false);
         }
-        let k = self.segment(s);
+        let k = self.segment();
         let (a, b) = (self.path.points[k], self.path.points[k + 1]);
         let len = self.path.arc[k + 1] - self.path.arc[k];
         if len <= 1e-6 {
             return (a, k, false);
         }
-        let t = ((s - self.path.arc[k]) / len).clamp(0.0, 1.0);
+        let t = ((self.s_m - self.path.arc[k]) / len).clamp(0.0, 1.0);
         (a + (b - a) * t, k, true)
     }
 
-    /// Position at arc length `s` (that of [`Track::pose_at`], without its heading).
-    fn position_at(&self, s: f64) -> Point {
-        self.locate(s).0
+    /// The agent's position (that of [`Track::pose`], without its heading).
+    fn position(&self) -> Point {
+        self.locate().0
     }
 
-    /// Position and heading at arc length `s`: the segment's heading, or the logged yaw where
-    /// the path stands still.
-    fn pose_at(&self, s: f64) -> (Point, f64) {
-        let (position, k, moving) = self.locate(s);
+    /// The agent's position and heading: its segment's heading, or the logged yaw where the
+    /// path stands still.
+    fn pose(&self) -> (Point, f64) {
+        let (position, k, moving) = self.locate();
         let yaw = if moving { (self.path.points[k + 1] - self.path.points[k]).heading() } else { self.path.yaws[k] };
         (position, yaw)
     }
 
-    /// The stretch of path from arc length `from_m` (where the agent is at `origin`) to `to_m`:
-    /// its coarse segments, the path's direction at its start, and the box of its points.
-    fn window(&self, from_m: f64, to_m: f64, origin: Point) -> Window {
-        let first =
-            self.path.coarse.partition_point(|c| c.arc1 <= from_m).min(self.path.coarse.len().saturating_sub(1));
-        let mut bounds = [origin.x, origin.y, origin.x, origin.y];
-        let mut end = first;
-        while end < self.path.coarse.len() && self.path.coarse[end].arc0 <= to_m {
-            let b = &self.path.coarse[end].bounds;
-            bounds = [bounds[0].min(b[0]), bounds[1].min(b[1]), bounds[2].max(b[2]), bounds[3].max(b[3])];
+    /// The stretch of path from the agent (at `origin`) to arc length `to_m`: its coarse
+    /// segments, the path's direction at its start, and the box of its points.
+    fn window(&mut self, to_m: f64, origin: Point) -> Window {
+        let from_m = self.s_m;
+        let coarse = &self.path.coarse;
+        let first = self.at.coarse_done.min(coarse.len().saturating_sub(1));
+        // The chords from `first` that start by `to_m` (their starts' arc lengths increase), from
+        // where the last stretch ended.
+        let mut end = self.window_end.clamp(first, coarse.len());
+        while end < coarse.len() && coarse[end].arc0 <= to_m {
             end += 1;
         }
-        Window { first, end, from_m, to_m, dir: self.path.coarse[first].dir, bounds }
+        while end > first && coarse[end - 1].arc0 > to_m {
+            end -= 1;
+        }
+        debug_assert_eq!(end, first + coarse[first..].partition_point(|c| c.arc0 <= to_m));
+        self.window_end = end;
+        let at = [origin.x, origin.y, origin.x, origin.y];
+        let bounds = self.path.coarse_boxes.of(first..end).map_or(at, |run| box_union(&[at, run]));
+        debug_assert_eq!(
+            bounds,
+            coarse[first..end].iter().fold(at, |u, c| box_union(&[u, c.bounds])),
+            "the table's box is the scan's"
+        );
+        Window { first, end, from_m, to_m, dir: coarse[first].dir, bounds }
     }
 
     /// Where each of `points` lies along the window: its distance along the path beyond the
@@ -223,11 +280,10 @@ impl Track<'_> {
         for k in w.first..w.end {
             let c = &self.path.coarse[k];
             let (first_segment, last_segment) = (k == w.first, k + 1 == self.path.coarse.len());
-            let per_m = (c.arc1 - c.arc0) / c.chord;
             for (p, best) in points.iter().zip(best.iter_mut()) {
                 let rel = *p - c.start;
                 let along = rel.dot(c.dir);
-                let s = c.arc0 + along * per_m;
+                let s = c.arc0 + along * c.arc_per_m;
                 let inside = (along >= 0.0 || first_segment) && (along <= c.chord || last_segment);
                 if inside && s > w.from_m && s <= w.to_m {
                     let lateral = c.dir.cross(rel);
@@ -266,7 +322,7 @@ impl Window {
 /// The agents of every frame of one scene's closed loop: frames up to the last simulated one are
 /// simulated, the others are still the log's (and never shown).
 ///
-/// Only the frames where some row left its log are stored (their rows and centroid columns);
+/// Only the frames where some row left its log are stored (their rows, and their centroid and velocity columns);
 /// every other frame is the scene's own, borrowed: a closed loop over a whole set holds one
 /// world per scene at once, and most frames of most scenes are the log.
 #[derive(Clone, Debug)]
@@ -286,12 +342,14 @@ pub struct SimulatedAgents<'s> {
     moved: Vec<(u32, Point, f64, f64)>,
 }
 
-/// A simulated frame with rows off their log: all its rows, and their centroids as columns.
+/// A simulated frame with rows off their log: all its rows, and their centroids and velocities as columns.
 #[derive(Clone, Debug)]
 struct ChangedFrame {
     rows: Vec<AgentState>,
     x: Vec<f64>,
     y: Vec<f64>,
+    vx: Vec<f64>,
+    vy: Vec<f64>,
 }
 
 impl<'s> SimulatedAgents<'s> {
@@ -390,18 +448,20 @@ impl<'s> SimulatedAgents<'s> {
             let before = t.checked_sub(1).map(|k| scene.frames[k].ego.position);
             Point::from_heading(e.yaw_rad) * step_speed(e.position, before, self.dt, e.speed_mps)
         });
-        let ahead = |b: &OrientedBox, v: Point| OrientedBox { center: b.center + v * idm.anticipation_s, ..*b };
+        let ahead =
+            |b: &OrientedBox, v: Point| Outline::of(&OrientedBox { center: b.center + v * idm.anticipation_s, ..*b });
+        let ego_outline = Outline::of(&ego_box);
         let around = Around {
             current,
             columns: columns_at(scene, &self.changed, t),
             logged: &scene.frames[t].agents,
             off_log_rows: &off_log,
-            ego: &ego_box,
+            ego: &ego_outline,
             ego_heading,
             ego_velocity,
             ego_ahead: ahead(&ego_box, ego_velocity),
             logged_ego_ahead: ahead(&logged_ego.0, logged_ego.1),
-            logged_ego,
+            logged_ego: (Outline::of(&logged_ego.0), logged_ego.1),
         };
         for track in &mut self.tracks {
             if !track.spans(t + 1) {
@@ -414,7 +474,7 @@ impl<'s> SimulatedAgents<'s> {
             }
             if let Some(row_index) = track.path.rows[t + 1 - track.path.first] {
                 if !track.on_log {
-                    let (position, yaw) = track.pose_at(track.s_m);
+                    let (position, yaw) = track.pose();
                     moved.push((row_index, position, yaw, track.v_mps));
                 }
             }
@@ -423,14 +483,20 @@ impl<'s> SimulatedAgents<'s> {
         // The frame is the log's unless a row left it: then its rows are copied and those change.
         self.changed[t + 1] = (!moved.is_empty()).then(|| {
             let logged = scene.frame_columns(t + 1);
-            let mut c =
-                ChangedFrame { rows: scene.frames[t + 1].agents.clone(), x: logged.x.to_vec(), y: logged.y.to_vec() };
+            let mut c = ChangedFrame {
+                rows: scene.frames[t + 1].agents.clone(),
+                x: logged.x.to_vec(),
+                y: logged.y.to_vec(),
+                vx: logged.vx.to_vec(),
+                vy: logged.vy.to_vec(),
+            };
             for &(r, position, yaw, v_mps) in &moved {
                 let (r, row) = (r as usize, &mut c.rows[r as usize]);
                 row.centroid = position;
                 row.yaw_rad = yaw;
                 row.velocity_mps = Point::from_heading(yaw) * v_mps;
                 (c.x[r], c.y[r]) = (position.x, position.y);
+                (c.vx[r], c.vy[r]) = (row.velocity_mps.x, row.velocity_mps.y);
             }
             Box::new(c)
         });
@@ -447,12 +513,12 @@ fn rows_at<'a>(scene: &'a Scene, changed: &'a [Option<Box<ChangedFrame>>], t: us
     }
 }
 
-/// The columns of frame `t`: extents and tracks never change, so only the centroids are the
-/// simulation's where rows changed.
+/// The columns of frame `t`: extents and tracks never change, so only the centroids and
+/// velocities are the simulation's where rows changed.
 fn columns_at<'a>(scene: &'a Scene, changed: &'a [Option<Box<ChangedFrame>>], t: usize) -> FrameColumns<'a> {
     let logged = scene.frame_columns(t);
     match &changed[t] {
-        Some(c) => FrameColumns { x: &c.x, y: &c.y, ..logged },
+        Some(c) => FrameColumns { x: &c.x, y: &c.y, vx: &c.vx, vy: &c.vy, ..logged },
         None => logged,
     }
 }
@@ -472,16 +538,41 @@ struct Around<'a> {
     logged: &'a [AgentState],
     /// Rows of reactive agents off their log, ascending.
     off_log_rows: &'a [u32],
-    ego: &'a OrientedBox,
+    ego: &'a Outline,
     /// The logged ego's box at this frame and its velocity.
-    logged_ego: (OrientedBox, Point),
+    logged_ego: (Outline, Point),
     /// The ego's unit heading and velocity.
     ego_heading: Point,
     ego_velocity: Point,
     /// The ego's box and the logged ego's where they will be [`ReactiveIdm::anticipation_s`]
     /// later at their velocities.
-    ego_ahead: OrientedBox,
-    logged_ego_ahead: OrientedBox,
+    ego_ahead: Outline,
+    logged_ego_ahead: Outline,
+}
+
+/// What the corridor test reads of a box, worked out once: the ego's boxes are tested by every
+/// track that looks at them in a frame.
+#[derive(Clone, Copy, Debug)]
+struct Outline {
+    center: Point,
+    /// [`OrientedBox::bounding_radius`].
+    radius: f64,
+    /// [`OrientedBox::corners`].
+    corners: [Point; 4],
+}
+
+impl Outline {
+    fn of(b: &OrientedBox) -> Self {
+        Outline { center: b.center, radius: b.bounding_radius(), corners: b.corners() }
+    }
+}
+
+/// A box in the corridor test: one outlined already, or one whose outline is worked out only if
+/// it comes near.
+#[derive(Clone, Copy)]
+enum Shape<'b> {
+    Outline(&'b Outline),
+    Box(&'b OrientedBox),
 }
 
 /// One step of a reactive track from frame `t` to `t + 1`.
@@ -504,11 +595,11 @@ fn advance(track: &mut Track, t: usize, dt: f64, idm: &ReactiveIdm, around: &Aro
     let s_next = s + v_next * dt;
     // Never ahead of the log: a gap closed lands on it again.
     if s_next >= log_next - 1e-9 {
-        track.s_m = log_next;
+        track.move_to(log_next);
         track.v_mps = track.log_speed(t + 1, dt).max(0.0);
         track.on_log = true;
     } else {
-        track.s_m = s_next;
+        track.move_to(s_next);
         track.v_mps = v_next;
         track.on_log = false;
     }
@@ -521,7 +612,7 @@ fn advance(track: &mut Track, t: usize, dt: f64, idm: &ReactiveIdm, around: &Aro
 /// nearer on its path than it was in the log (the log already settled how it passes the rest):
 /// the ego or another agent that is off the log in its way. Two tracks whose logged boxes overlap
 /// now never block each other (one vehicle tracked twice, or tracking noise).
-fn obstacle_ahead(track: &Track, t: usize, idm: &ReactiveIdm, around: &Around<'_>) -> Option<(f64, f64)> {
+fn obstacle_ahead(track: &mut Track, t: usize, idm: &ReactiveIdm, around: &Around<'_>) -> Option<(f64, f64)> {
     let Around {
         current,
         columns,
@@ -535,7 +626,7 @@ fn obstacle_ahead(track: &Track, t: usize, idm: &ReactiveIdm, around: &Around<'_
         logged_ego_ahead,
     } = *around;
     let own_row = track.path.rows.get(t.wrapping_sub(track.path.first)).copied().flatten();
-    let position = track.position_at(track.s_m);
+    let position = track.position();
     let reach = idm.lookahead_m(track.v_mps);
     let half_length = 0.5 * track.path.extent.length_m;
     let half_width = 0.5 * track.path.extent.width_m;
@@ -546,8 +637,8 @@ fn obstacle_ahead(track: &Track, t: usize, idm: &ReactiveIdm, around: &Around<'_
     // be in its corridor, and the stretch is not even built.
     let within = |c: Point, r: f64| (c - position).norm2() <= (length + half_width + r).powi(2);
     if track.on_log
-        && !within(ego.center, ego.bounding_radius())
-        && !within(ego_ahead.center, ego.bounding_radius())
+        && !within(ego.center, ego.radius)
+        && !within(ego_ahead.center, ego.radius)
         && !off_log_rows.iter().any(|&r| {
             let r = r as usize;
             within(Point::new(columns.x[r], columns.y[r]), columns.half_sides[r])
@@ -555,18 +646,25 @@ fn obstacle_ahead(track: &Track, t: usize, idm: &ReactiveIdm, around: &Around<'_
     {
         return None;
     }
-    let window = track.window(track.s_m, track.s_m + length, position);
+    let window = track.window(track.s_m + length, position);
     let dir = window.dir;
     let same_way = idm.same_way_rad.cos();
     // The gap along the path from the agent's front to a box in its corridor.
-    let gap_to = |bx: &OrientedBox| -> Option<f64> {
-        if !window.may_reach(bx.center, bx.bounding_radius() + half_width) {
+    let gap_to = |shape: Shape<'_>| -> Option<f64> {
+        let (center, radius) = match shape {
+            Shape::Outline(o) => (o.center, o.radius),
+            Shape::Box(b) => (b.center, b.bounding_radius()),
+        };
+        if !window.may_reach(center, radius + half_width) {
             return None;
         }
-        let [c0, c1, c2, c3] = bx.corners();
+        let [c0, c1, c2, c3] = match shape {
+            Shape::Outline(o) => o.corners,
+            Shape::Box(b) => b.corners(),
+        };
         let mut along_min = f64::INFINITY;
         let (mut left, mut right, mut in_corridor) = (false, false, false);
-        for (along, lateral) in track.along(&window, &[c0, c1, c2, c3, bx.center]).into_iter().flatten() {
+        for (along, lateral) in track.along(&window, &[c0, c1, c2, c3, center]).into_iter().flatten() {
             along_min = along_min.min(along);
             in_corridor |= lateral.abs() <= half_width;
             left |= lateral > 0.0;
@@ -578,7 +676,7 @@ fn obstacle_ahead(track: &Track, t: usize, idm: &ReactiveIdm, around: &Around<'_
     let mut nearest: Option<(f64, f64)> = None;
     // `heading` is the unit vector of the obstacle's heading, `velocity` its velocity, `was` its
     // box in the log at this frame.
-    let mut consider = |bx: &OrientedBox, velocity: Point, heading: Point, any_heading: bool, was: &OrientedBox| {
+    let mut consider = |bx: Shape<'_>, velocity: Point, heading: Point, any_heading: bool, was: Shape<'_>| {
         if !any_heading && heading.dot(dir) < same_way {
             return;
         }
@@ -591,10 +689,10 @@ fn obstacle_ahead(track: &Track, t: usize, idm: &ReactiveIdm, around: &Around<'_
         }
         nearest = Some((gap, velocity.dot(dir)));
     };
-    consider(ego, ego_velocity, ego_heading, true, &logged_ego.0);
+    consider(Shape::Outline(ego), ego_velocity, ego_heading, true, Shape::Outline(&logged_ego.0));
     // Where the ego will be at its velocity a little later: a cut-in is braked for before the
     // ego is in the corridor, not once it is.
-    consider(&ego_ahead, ego_velocity, ego_heading, true, &logged_ego_ahead);
+    consider(Shape::Outline(&ego_ahead), ego_velocity, ego_heading, true, Shape::Outline(&logged_ego_ahead));
     // On the log, an agent on its log too is where the log has it: nothing to react to, so only
     // the rows off their log are looked at.
     let (listed, all): (&[u32], usize) = if track.on_log { (off_log_rows, 0) } else { (&[], columns.len()) };
@@ -613,7 +711,7 @@ fn obstacle_ahead(track: &Track, t: usize, idm: &ReactiveIdm, around: &Around<'_
         }
         let v = a.velocity_mps;
         let heading = if v.norm2() > 1e-6 { v * (1.0 / v.norm()) } else { Point::from_heading(a.yaw_rad) };
-        consider(&a.footprint(), v, heading, false, &was);
+        consider(Shape::Box(&a.footprint()), v, heading, false, Shape::Box(&was));
     }
     nearest
 }
@@ -621,7 +719,11 @@ fn obstacle_ahead(track: &Track, t: usize, idm: &ReactiveIdm, around: &Around<'_
 /// The tracks of `scene` that react, on their log from their first frame: the scene's moving
 /// tracks ([`Scene::moving_paths`], found once per scene).
 fn reactive_tracks(scene: &Scene) -> Vec<Track<'_>> {
-    scene.moving_paths().iter().map(|path| Track { path, s_m: 0.0, v_mps: 0.0, on_log: true }).collect()
+    scene
+        .moving_paths()
+        .iter()
+        .map(|path| Track { path, s_m: 0.0, v_mps: 0.0, on_log: true, window_end: 0, at: PathIndex::default() })
+        .collect()
 }
 
 /// Mean distance of the reactive agents to their logged positions over the first `frames`
@@ -743,6 +845,7 @@ mod tests {
         // Columns hold the simulated rows.
         let c = agents.frame_columns(99);
         assert_eq!(c.x[1], agents.frame(99)[1].centroid.x);
+        assert_eq!((c.vx[1], c.vy[1]), (agents.frame(99)[1].velocity_mps.x, agents.frame(99)[1].velocity_mps.y));
         // The IDM's own braking: never harder than its bound.
         for t in 1..FRAMES - 1 {
             let (v0, v1) = (agents.frame(t)[1].speed_mps(), agents.frame(t + 1)[1].speed_mps());

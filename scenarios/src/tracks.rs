@@ -3,7 +3,7 @@
 //! Reactive agents follow these paths (the harness's `agents`); they depend on the scene alone,
 //! so a scene finds them once ([`Scene::moving_paths`]) for every closed loop run on it.
 
-use crate::geometry::{bounding_box, Point};
+use crate::geometry::{bounding_box, box_union, Point};
 use crate::{AgentKind, Extent, Scene};
 
 /// One moving track's logged path.
@@ -25,6 +25,45 @@ pub struct LoggedPath {
     pub arc: Vec<f64>,
     /// The path in chords of a few metres, for corridor tests.
     pub coarse: Vec<Coarse>,
+    /// The boxes of runs of `coarse` chords, for the box of a stretch of path ahead of an agent
+    /// in two look-ups instead of a scan of its chords every frame.
+    pub coarse_boxes: RunBoxes,
+}
+
+/// The boxes (`[min x, min y, max x, max y]`) of every run of a sequence of boxes whose length
+/// is a power of two (a sparse table): the box of any run `a..b` is the union of two of them
+/// that overlap, so it is found in constant time. The union is exact (minima and maxima), so the
+/// box is the same, to the bit, as that of a scan of the run.
+#[derive(Clone, Debug, Default)]
+pub struct RunBoxes {
+    /// `levels[j][k]`: the box of the boxes `k..k + 2^j`.
+    levels: Vec<Vec<[f64; 4]>>,
+}
+
+impl RunBoxes {
+    /// The table of `boxes`.
+    pub fn new(boxes: &[[f64; 4]]) -> Self {
+        let mut levels = vec![boxes.to_vec()];
+        let mut width = 1;
+        while 2 * width <= boxes.len() {
+            let below = levels.last().expect("level 0 is there");
+            let level = (0..=boxes.len() - 2 * width).map(|k| box_union(&[below[k], below[k + width]])).collect();
+            levels.push(level);
+            width *= 2;
+        }
+        RunBoxes { levels }
+    }
+
+    /// The box of the boxes `run` (`None` for an empty run).
+    ///
+    /// # Panics
+    /// Where `run` reaches beyond the boxes.
+    pub fn of(&self, run: std::ops::Range<usize>) -> Option<[f64; 4]> {
+        let n = run.end.checked_sub(run.start).filter(|n| *n > 0)?;
+        let j = n.ilog2() as usize;
+        let level = &self.levels[j];
+        Some(box_union(&[level[run.start], level[run.end - (1 << j)]]))
+    }
 }
 
 /// A scene's moving paths, found on first use ([`crate::model::Derived`]).
@@ -56,6 +95,8 @@ pub struct Coarse {
     /// The logged arc lengths at its ends, m.
     pub arc0: f64,
     pub arc1: f64,
+    /// Logged arc length per metre of chord, `(arc1 - arc0) / chord`.
+    pub arc_per_m: f64,
     /// Its box, `[min x, min y, max x, max y]`.
     pub bounds: [f64; 4],
 }
@@ -72,7 +113,8 @@ fn coarse_path(points: &[Point], arc: &[f64]) -> Vec<Coarse> {
             let dir = (points[k] - points[from]) * (1.0 / chord);
             let (a, b) = (points[from], points[k]);
             let bounds = bounding_box([a, b].into_iter());
-            out.push(Coarse { start: a, dir, chord, arc0: arc[from], arc1: arc[k], bounds });
+            let (arc0, arc1) = (arc[from], arc[k]);
+            out.push(Coarse { start: a, dir, chord, arc0, arc1, arc_per_m: (arc1 - arc0) / chord, bounds });
             from = k;
         }
     }
@@ -145,7 +187,42 @@ pub fn moving_paths(scene: &Scene) -> Vec<LoggedPath> {
         if coarse.is_empty() {
             continue;
         }
-        tracks.push(LoggedPath { coarse, track_id: id, extent: row(first, r0).extent, first, rows, points, yaws, arc });
+        let coarse_boxes = RunBoxes::new(&coarse.iter().map(|c| c.bounds).collect::<Vec<_>>());
+        tracks.push(LoggedPath {
+            coarse,
+            coarse_boxes,
+            track_id: id,
+            extent: row(first, r0).extent,
+            first,
+            rows,
+            points,
+            yaws,
+            arc,
+        });
     }
     tracks
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_box_of_every_run_is_that_of_a_scan() {
+        // Boxes of uneven sizes along a wandering line, 37 of them (not a power of two).
+        let boxes: Vec<[f64; 4]> = (0..37)
+            .map(|k| {
+                let (x, y) = ((k as f64 * 1.7).sin() * 10.0, k as f64 * 0.9 - (k % 5) as f64);
+                [x, y, x + 1.0 + (k % 3) as f64, y + 0.5 * (k % 4) as f64]
+            })
+            .collect();
+        let table = RunBoxes::new(&boxes);
+        for a in 0..=boxes.len() {
+            for b in a..=boxes.len() {
+                let scanned = (a < b).then(|| box_union(&boxes[a..b]));
+                assert_eq!(table.of(a..b), scanned, "run {a}..{b}");
+            }
+        }
+        assert_eq!(RunBoxes::new(&[]).of(0..0), None);
+    }
 }
