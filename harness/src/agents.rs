@@ -322,15 +322,15 @@ impl Window {
 /// The agents of every frame of one scene's closed loop: frames up to the last simulated one are
 /// simulated, the others are still the log's (and never shown).
 ///
-/// Only the frames where some row left its log are stored (their rows, and their centroid and velocity columns);
-/// every other frame is the scene's own, borrowed: a closed loop over a whole set holds one
-/// world per scene at once, and most frames of most scenes are the log.
+/// Only the frames where some row left its log are stored (their rows and centroid columns, one
+/// after the other in one store, so a frame costs no allocation of its own); every other frame is
+/// the scene's own, borrowed: a closed loop over a whole set holds one world per scene at once,
+/// and most frames of most scenes are the log.
 #[derive(Clone, Debug)]
 pub struct SimulatedAgents<'s> {
     scene: &'s Scene,
-    /// Per frame, the simulated rows where they differ from the log; `None` where every row is
-    /// the logged one.
-    changed: Vec<Option<Box<ChangedFrame>>>,
+    /// The simulated frames that differ from the log.
+    changed: ChangedFrames,
     tracks: Vec<Track<'s>>,
     /// The last simulated frame.
     now: usize,
@@ -342,14 +342,58 @@ pub struct SimulatedAgents<'s> {
     moved: Vec<(u32, Point, f64, f64)>,
 }
 
-/// A simulated frame with rows off their log: all its rows, and their centroids and velocities as columns.
+/// The simulated frames with rows off their log: all the rows of each such frame, and their
+/// centroids as columns, stored one frame after the other.
 #[derive(Clone, Debug)]
-struct ChangedFrame {
+struct ChangedFrames {
+    /// Per frame, where its rows start in `rows` (and `x`, `y`); `None` where every row is the
+    /// logged one.
+    start: Vec<Option<usize>>,
     rows: Vec<AgentState>,
     x: Vec<f64>,
     y: Vec<f64>,
-    vx: Vec<f64>,
-    vy: Vec<f64>,
+}
+
+impl ChangedFrames {
+    /// No frame changed, of a scene of `frames` frames.
+    fn new(frames: usize) -> Self {
+        ChangedFrames { start: vec![None; frames], rows: Vec::new(), x: Vec::new(), y: Vec::new() }
+    }
+
+    /// The rows of frame `t`: the simulated ones where they changed, else the log's.
+    fn rows<'a>(&'a self, scene: &'a Scene, t: usize) -> &'a [AgentState] {
+        match self.start[t] {
+            Some(k) => &self.rows[k..k + scene.frames[t].agents.len()],
+            None => &scene.frames[t].agents,
+        }
+    }
+
+    /// The columns of frame `t`: extents and tracks never change, so only the centroids are the
+    /// simulation's where rows changed.
+    fn columns<'a>(&'a self, scene: &'a Scene, t: usize) -> FrameColumns<'a> {
+        let logged = scene.frame_columns(t);
+        match self.start[t] {
+            Some(k) => FrameColumns { x: &self.x[k..k + logged.len()], y: &self.y[k..k + logged.len()], ..logged },
+            None => logged,
+        }
+    }
+
+    /// Stores frame `t` as the log's rows with `moved` (row, position, yaw, speed) changed.
+    fn store(&mut self, scene: &Scene, t: usize, moved: &[(u32, Point, f64, f64)]) {
+        let k = self.rows.len();
+        let logged = scene.frame_columns(t);
+        self.rows.extend_from_slice(&scene.frames[t].agents);
+        self.x.extend_from_slice(logged.x);
+        self.y.extend_from_slice(logged.y);
+        for &(r, position, yaw, v_mps) in moved {
+            let (r, row) = (k + r as usize, &mut self.rows[k + r as usize]);
+            row.centroid = position;
+            row.yaw_rad = yaw;
+            row.velocity_mps = Point::from_heading(yaw) * v_mps;
+            (self.x[r], self.y[r]) = (position.x, position.y);
+        }
+        self.start[t] = Some(k);
+    }
 }
 
 impl<'s> SimulatedAgents<'s> {
@@ -380,7 +424,7 @@ impl<'s> SimulatedAgents<'s> {
         SimulatedAgents {
             scene,
             tracks,
-            changed: vec![None; scene.frames.len()],
+            changed: ChangedFrames::new(scene.frames.len()),
             now: frame,
             dt: scene.dt_s,
             idm,
@@ -402,13 +446,13 @@ impl<'s> SimulatedAgents<'s> {
     /// The agents at frame `t`, a simulated frame.
     pub fn frame(&self, t: usize) -> &[AgentState] {
         assert!(t <= self.now, "frame {t} is not simulated yet (now {})", self.now);
-        rows_at(self.scene, &self.changed, t)
+        self.changed.rows(self.scene, t)
     }
 
     /// The agents at frame `t` in columns.
     pub fn frame_columns(&self, t: usize) -> FrameColumns<'_> {
         assert!(t <= self.now, "frame {t} is not simulated yet (now {})", self.now);
-        columns_at(self.scene, &self.changed, t)
+        self.changed.columns(self.scene, t)
     }
 
     /// Simulates the next frame from the current one and the ego at the current frame (`ego`,
@@ -424,7 +468,7 @@ impl<'s> SimulatedAgents<'s> {
         let speed_mps = step_speed(ego.position, previous.map(|p| p.position), self.dt, scene.frames[t].ego.speed_mps);
         let ego_extent = scene.ego_extent;
         let ego_box = ego_extent.at(ego.position, ego.yaw_rad);
-        let current = rows_at(scene, &self.changed, t);
+        let current = self.changed.rows(scene, t);
         let (dt, idm) = (self.dt, self.idm);
         // Which rows of frame t are reactive agents off their log (the others are where the log
         // has them).
@@ -453,7 +497,7 @@ impl<'s> SimulatedAgents<'s> {
         let ego_outline = Outline::of(&ego_box);
         let around = Around {
             current,
-            columns: columns_at(scene, &self.changed, t),
+            columns: self.changed.columns(scene, t),
             logged: &scene.frames[t].agents,
             off_log_rows: &off_log,
             ego: &ego_outline,
@@ -481,45 +525,11 @@ impl<'s> SimulatedAgents<'s> {
         }
         self.off_log = off_log;
         // The frame is the log's unless a row left it: then its rows are copied and those change.
-        self.changed[t + 1] = (!moved.is_empty()).then(|| {
-            let logged = scene.frame_columns(t + 1);
-            let mut c = ChangedFrame {
-                rows: scene.frames[t + 1].agents.clone(),
-                x: logged.x.to_vec(),
-                y: logged.y.to_vec(),
-                vx: logged.vx.to_vec(),
-                vy: logged.vy.to_vec(),
-            };
-            for &(r, position, yaw, v_mps) in &moved {
-                let (r, row) = (r as usize, &mut c.rows[r as usize]);
-                row.centroid = position;
-                row.yaw_rad = yaw;
-                row.velocity_mps = Point::from_heading(yaw) * v_mps;
-                (c.x[r], c.y[r]) = (position.x, position.y);
-                (c.vx[r], c.vy[r]) = (row.velocity_mps.x, row.velocity_mps.y);
-            }
-            Box::new(c)
-        });
+        if !moved.is_empty() {
+            self.changed.store(scene, t + 1, &moved);
+        }
         self.moved = moved;
         self.now = t + 1;
-    }
-}
-
-/// The rows of frame `t`: the simulated ones where they changed, else the log's.
-fn rows_at<'a>(scene: &'a Scene, changed: &'a [Option<Box<ChangedFrame>>], t: usize) -> &'a [AgentState] {
-    match &changed[t] {
-        Some(c) => &c.rows,
-        None => &scene.frames[t].agents,
-    }
-}
-
-/// The columns of frame `t`: extents and tracks never change, so only the centroids and
-/// velocities are the simulation's where rows changed.
-fn columns_at<'a>(scene: &'a Scene, changed: &'a [Option<Box<ChangedFrame>>], t: usize) -> FrameColumns<'a> {
-    let logged = scene.frame_columns(t);
-    match &changed[t] {
-        Some(c) => FrameColumns { x: &c.x, y: &c.y, vx: &c.vx, vy: &c.vy, ..logged },
-        None => logged,
     }
 }
 
@@ -845,7 +855,6 @@ mod tests {
         // Columns hold the simulated rows.
         let c = agents.frame_columns(99);
         assert_eq!(c.x[1], agents.frame(99)[1].centroid.x);
-        assert_eq!((c.vx[1], c.vy[1]), (agents.frame(99)[1].velocity_mps.x, agents.frame(99)[1].velocity_mps.y));
         // The IDM's own braking: never harder than its bound.
         for t in 1..FRAMES - 1 {
             let (v0, v1) = (agents.frame(t)[1].speed_mps(), agents.frame(t + 1)[1].speed_mps());

@@ -29,7 +29,6 @@
 //!   below 0.95 s counts;
 //! - progress: arc length gained along the logged path, and its ratio to the log's.
 
-use scenarios::columns::FrameColumns;
 use scenarios::geometry::{wrap_angle, Path, PathProjector, SweepAxis};
 use scenarios::{AgentState, OrientedBox, Scene};
 use serde::{Deserialize, Serialize};
@@ -286,141 +285,70 @@ pub fn off_road_from(map: &scenarios::Map, ego: &OrientedBox, hint: &mut Option<
 /// up to [`TTC_HORIZON_S`] at which the ego meets an agent ahead of it that it does not touch
 /// now. `None` where none is met, or the ego is stopped.
 pub fn time_to_collision(ego: &OrientedBox, speed_mps: f64, agents: &[AgentState]) -> Option<f64> {
-    let mut ttc = Ttc::new(ego, speed_mps)?;
-    for a in agents {
-        ttc.consider(a.centroid, a.velocity_mps, a.extent.length_m, a.extent.width_m, || a.footprint());
+    if speed_mps.abs() <= STOPPED_MPS {
+        return None;
     }
-    ttc.found()
-}
-
-/// [`time_to_collision`] with the frame's rows `agents` and their `columns`: the agents behind
-/// the ego or apart and not closing are ruled out on the columns, and only the others' rows are
-/// read. The same answer, bit for bit (a test holds them together).
-pub fn time_to_collision_in(
-    ego: &OrientedBox,
-    speed_mps: f64,
-    agents: &[AgentState],
-    columns: FrameColumns<'_>,
-) -> Option<f64> {
-    let mut ttc = Ttc::new(ego, speed_mps)?;
-    for r in 0..columns.len() {
-        let (centre, velocity) =
-            (scenarios::Point::new(columns.x[r], columns.y[r]), scenarios::Point::new(columns.vx[r], columns.vy[r]));
-        if ttc.rules_out(centre, velocity, columns.half_sides[r]) {
+    let steps = (TTC_HORIZON_S / TTC_STEP_S).round() as usize;
+    let velocity = scenarios::Point::from_heading(ego.yaw) * speed_mps;
+    let ego_radius = ego.bounding_radius();
+    let behind = crate::collision::Behind::of(ego);
+    let mut best: Option<usize> = None;
+    for a in agents {
+        // Only what is not behind the ego counts (checked first: it is the cheapest test).
+        if behind.holds(a.centroid) {
             continue;
         }
-        let a = &agents[r];
-        ttc.consider(a.centroid, a.velocity_mps, a.extent.length_m, a.extent.width_m, || a.footprint());
-    }
-    ttc.found()
-}
-
-/// The search of [`time_to_collision`], one agent at a time.
-struct Ttc<'e> {
-    ego: &'e OrientedBox,
-    steps: usize,
-    velocity: scenarios::Point,
-    ego_radius: f64,
-    behind: crate::collision::Behind,
-    /// The first step met so far.
-    best: Option<usize>,
-}
-
-impl<'e> Ttc<'e> {
-    /// The search for `ego` at `speed_mps`; `None` for an ego that is stopped.
-    fn new(ego: &'e OrientedBox, speed_mps: f64) -> Option<Self> {
-        if speed_mps.abs() <= STOPPED_MPS {
-            return None;
-        }
-        Some(Ttc {
-            ego,
-            steps: (TTC_HORIZON_S / TTC_STEP_S).round() as usize,
-            velocity: scenarios::Point::from_heading(ego.yaw) * speed_mps,
-            ego_radius: ego.bounding_radius(),
-            behind: crate::collision::Behind::of(ego),
-            best: None,
-        })
-    }
-
-    /// Whether the agent at `centre` with `velocity` and half the sum of its sides `half_sides`
-    /// is ruled out by the first tests of [`Ttc::consider`] (behind the ego, or apart and not
-    /// closing), which need nothing else of it.
-    fn rules_out(&self, centre: scenarios::Point, velocity: scenarios::Point, half_sides: f64) -> bool {
-        if self.behind.holds(centre) {
-            return true;
-        }
-        let (d, w) = (centre - self.ego.center, velocity - self.velocity);
-        let reach_bound = self.ego_radius + half_sides;
-        2.0 * d.dot(w) >= 0.0 && d.norm2() >= reach_bound * reach_bound
-    }
-
-    /// Tests one agent (its centre, velocity and sides, and its footprint when needed).
-    fn consider(
-        &mut self,
-        centre: scenarios::Point,
-        velocity: scenarios::Point,
-        l: f64,
-        wd: f64,
-        footprint: impl FnOnce() -> OrientedBox,
-    ) {
-        let ego = self.ego;
-        // Only what is not behind the ego counts (checked first: it is the cheapest test).
-        if self.behind.holds(centre) {
-            return;
-        }
-        let last = self.best.map_or(self.steps, |k| k - 1);
+        let last = best.map_or(steps, |k| k - 1);
         let horizon = last as f64 * TTC_STEP_S;
         // The boxes can only meet while their bounding circles do: |d + w·τ| < R, a quadratic
         // in τ, so only the steps inside its roots are tested.
-        let (d, w) = (centre - ego.center, velocity - self.velocity);
+        let (d, w) = (a.centroid - ego.center, a.velocity_mps - velocity);
+        let (l, wd) = (a.extent.length_m, a.extent.width_m);
         let qb = 2.0 * d.dot(w);
         // Apart and not closing: never met. Half the sum of the sides bounds the half-diagonal,
         // so most agents are ruled out before its square root.
-        let reach_bound = self.ego_radius + 0.5 * (l.abs() + wd.abs());
+        let reach_bound = ego_radius + 0.5 * (l.abs() + wd.abs());
         if qb >= 0.0 && d.norm2() >= reach_bound * reach_bound {
-            return;
+            continue;
         }
-        let reach = self.ego_radius + 0.5 * (l * l + wd * wd).sqrt();
+        let reach = ego_radius + 0.5 * (l * l + wd * wd).sqrt();
         let (qa, qc) = (w.norm2(), d.norm2() - reach * reach);
         if qc >= 0.0 && qb >= 0.0 {
-            return;
+            continue;
         }
         let (from, to) = if qa < 1e-12 {
             if qc >= 0.0 {
-                return;
+                continue;
             }
             (0.0, horizon)
         } else {
             let disc = qb * qb - 4.0 * qa * qc;
             if disc < 0.0 {
-                return;
+                continue;
             }
             let root = disc.sqrt();
             ((-qb - root) / (2.0 * qa), (-qb + root) / (2.0 * qa))
         };
         if to < TTC_STEP_S * 0.5 || from > horizon {
-            return;
+            continue;
         }
-        let b = footprint();
+        let b = a.footprint();
         // An agent the ego touches now is a collision, not a time to one.
         if qc < 0.0 && ego.overlaps(&b) {
-            return;
+            continue;
         }
         let first = ((from / TTC_STEP_S).floor().max(1.0)) as usize;
         let end = ((to / TTC_STEP_S).ceil() as usize).min(last);
         let pair = scenarios::geometry::MovingPair::new(ego, &b);
         for k in first..=end {
             let tau = k as f64 * TTC_STEP_S;
-            if pair.overlaps_at(ego.center + self.velocity * tau, b.center + velocity * tau) {
-                self.best = Some(k);
-                return;
+            if pair.overlaps_at(ego.center + velocity * tau, b.center + a.velocity_mps * tau) {
+                best = Some(k);
+                break;
             }
         }
     }
-
-    fn found(&self) -> Option<f64> {
-        self.best.map(|k| k as f64 * TTC_STEP_S)
-    }
+    best.map(|k| k as f64 * TTC_STEP_S)
 }
 
 /// The Savitzky–Golay estimate of the `deriv`-th derivative of `y` (samples `dt` apart) at every
@@ -592,7 +520,7 @@ pub fn score_with(
             collision_track_id: hit.map(|h| h.1),
             collision_class: class.map(|c| c.0),
             at_fault: class.is_some_and(|c| c.1),
-            ttc_s: time_to_collision_in(&ego, v[t], rows, columns),
+            ttc_s: time_to_collision(&ego, v[t], rows),
             off_road: off_road_from(&log.map, &ego, &mut road_hint),
             speed_mps: v[t],
             accel_mps2: acc[t],
@@ -784,29 +712,6 @@ mod tests {
             extent: Extent { length_m: 4.5, width_m: 1.8 },
             velocity_mps: Point::new(vx, 0.0),
         }
-    }
-
-    #[test]
-    fn time_to_collision_on_the_columns_is_the_plain_one() {
-        let scene = scenarios::generated::generate(scenarios::generated::Split::Heldout, 3).unwrap();
-        let mut met = 0;
-        for (t, f) in scene.frames.iter().enumerate().step_by(3) {
-            // The logged ego, and egos turned and faster or slower, ahead of the agents and among them.
-            for (k, (turn, speed)) in
-                [(0.0, f.ego.speed_mps), (0.4, 12.0), (-0.9, 6.0), (3.1, 15.0)].into_iter().enumerate()
-            {
-                let centre = f.ego.position + scenarios::Point::new(k as f64 * 1.5, -(k as f64));
-                let ego = scene.ego_extent.at(centre, f.ego.yaw_rad + turn);
-                let plain = time_to_collision(&ego, speed, &f.agents);
-                assert_eq!(
-                    time_to_collision_in(&ego, speed, &f.agents, scene.frame_columns(t)),
-                    plain,
-                    "frame {t}, ego {k}"
-                );
-                met += usize::from(plain.is_some());
-            }
-        }
-        assert!(met > 5, "some of the cases meet an agent ({met})");
     }
 
     #[test]

@@ -3,7 +3,7 @@
 //! choice of the nearest agents.
 //!
 //! A frame's [`AgentState`] rows are 72 bytes each; those queries only need the centre, a size
-//! bound, the velocity and the track, 44 bytes, read contiguously. Tracks are numbered densely (in the order
+//! bound and the track, 28 bytes, read contiguously. Tracks are numbered densely (in the order
 //! of their ids), so per-track bookkeeping is an array index instead of a search. The columns
 //! are derived from the frames and built once per scene, on first use ([`crate::Scene::agent_columns`]).
 
@@ -18,8 +18,6 @@ pub struct AgentColumns {
     x: Vec<f64>,
     y: Vec<f64>,
     half_sides: Vec<f64>,
-    vx: Vec<f64>,
-    vy: Vec<f64>,
     track: Vec<u32>,
     /// The track ids, ascending: dense track `k` is `track_ids[k]`.
     track_ids: Vec<u64>,
@@ -35,9 +33,6 @@ pub struct FrameColumns<'a> {
     /// Half the sum of the box's sides, `0.5·(|length| + |width|)`, m: at least its
     /// half-diagonal, a bound for range tests that needs no square root.
     pub half_sides: &'a [f64],
-    /// Velocity x and y, m/s (time to collision rules most agents out on these and the centre).
-    pub vx: &'a [f64],
-    pub vy: &'a [f64],
     /// Dense track index (see [`AgentColumns::track_id`]).
     pub track: &'a [u32],
 }
@@ -71,8 +66,6 @@ impl AgentColumns {
             x: Vec::with_capacity(rows),
             y: Vec::with_capacity(rows),
             half_sides: Vec::with_capacity(rows),
-            vx: Vec::with_capacity(rows),
-            vy: Vec::with_capacity(rows),
             track: Vec::with_capacity(rows),
             track_ids,
         };
@@ -81,8 +74,6 @@ impl AgentColumns {
                 c.x.push(a.centroid.x);
                 c.y.push(a.centroid.y);
                 c.half_sides.push(half_sides(a));
-                c.vx.push(a.velocity_mps.x);
-                c.vy.push(a.velocity_mps.y);
                 let dense = c.track_ids.binary_search(&a.track_id).expect("every track id was collected");
                 c.track.push(dense as u32);
             }
@@ -103,8 +94,6 @@ impl AgentColumns {
             x: &self.x[r.clone()],
             y: &self.y[r.clone()],
             half_sides: &self.half_sides[r.clone()],
-            vx: &self.vx[r.clone()],
-            vy: &self.vy[r.clone()],
             track: &self.track[r],
         }
     }
@@ -118,8 +107,6 @@ impl AgentColumns {
         self.x[i] = a.centroid.x;
         self.y[i] = a.centroid.y;
         self.half_sides[i] = half_sides(a);
-        self.vx[i] = a.velocity_mps.x;
-        self.vy[i] = a.velocity_mps.y;
     }
 
     /// Distinct tracks in the scene.
@@ -169,7 +156,6 @@ mod tests {
             for (r, a) in f.agents.iter().enumerate() {
                 assert_eq!((cols.x[r], cols.y[r]), (a.centroid.x, a.centroid.y));
                 assert_eq!(cols.half_sides[r], half_sides(a));
-                assert_eq!((cols.vx[r], cols.vy[r]), (a.velocity_mps.x, a.velocity_mps.y));
                 assert_eq!(c.track_id(cols.track[r]), a.track_id);
                 ids.push(a.track_id);
             }
