@@ -380,6 +380,15 @@ impl ChangedFrames {
 
     /// Stores frame `t` as the log's rows with `moved` (row, position, yaw, speed) changed.
     fn store(&mut self, scene: &Scene, t: usize, moved: &[(u32, Point, f64, f64)]) {
+        if self.rows.capacity() == 0 {
+            // Room for every frame from here on, reserved once: the store never moves, and the
+            // pages of frames that stay the log's are never written (nor, on most systems, made
+            // resident).
+            let most: usize = scene.frames[t..].iter().map(|f| f.agents.len()).sum();
+            self.rows.reserve_exact(most);
+            self.x.reserve_exact(most);
+            self.y.reserve_exact(most);
+        }
         let k = self.rows.len();
         let logged = scene.frame_columns(t);
         self.rows.extend_from_slice(&scene.frames[t].agents);
