@@ -38,7 +38,19 @@ fn max_abs(a: &Tensor) -> f64 {
     a.abs().max().double_value(&[])
 }
 
+/// Held by each check from its seed to its last comparison: libtorch's random generator and its
+/// thread count are the process's, and the tests of this file run side by side.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn check(config: BackboneConfig) {
+    let _alone = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    // The same weights and one libtorch thread, so the comparison below is the same every run.
+    // With the two checks drawing their weights from the one generator at once, and libtorch
+    // splitting its reductions over threads, the gradients' rounding changed from run to run and
+    // about one run in six went past the tolerance (1.1e-3 and 1.7e-3 of the scale at the paper
+    // size, on an idle 2-core machine); alone on one thread the largest difference is 6.8e-4 of
+    // its scale, every run.
+    tch::set_num_threads(1);
     tch::manual_seed(7);
     let vs = nn::VarStore::new(Device::Cpu);
     let net = Backbone::new(&vs.root(), config);
@@ -93,10 +105,9 @@ fn check(config: BackboneConfig) {
         // A weight whose gradient is zero but for rounding (a key bias under the softmax) is
         // judged against the gradients' overall scale.
         let s = max_abs(y).max(1e-2 * overall);
-        // Gradients are sums over the whole batch, rounded in an order that also depends on how
-        // libtorch splits them over threads (tests and other work run side by side; seen up to
-        // 2.5e-4 of the scale on a loaded machine): 1e-3 of their scale. A wrong gradient path is
-        // off by the order of the scale itself.
+        // Gradients are sums over the whole batch, which the two passes round in different
+        // orders: 1e-3 of their scale. A wrong gradient path is off by the order of the scale
+        // itself.
         assert!(d <= 1e-3 * s, "{config:?}: gradient of weight {i} differs by {d} (scale {s})");
     }
 }
