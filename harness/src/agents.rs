@@ -395,7 +395,8 @@ impl ChangedFrames {
         self.x.extend_from_slice(logged.x);
         self.y.extend_from_slice(logged.y);
         for &(r, position, yaw, v_mps) in moved {
-            let (r, row) = (k + r as usize, &mut self.rows[k + r as usize]);
+            let r = k + r as usize;
+            let row = &mut self.rows[r];
             row.centroid = position;
             row.yaw_rad = yaw;
             row.velocity_mps = Point::from_heading(yaw) * v_mps;
@@ -594,6 +595,23 @@ enum Shape<'b> {
     Box(&'b OrientedBox),
 }
 
+impl Shape<'_> {
+    /// The centre and the radius of the disc that holds the box.
+    fn disc(self) -> (Point, f64) {
+        match self {
+            Shape::Outline(o) => (o.center, o.radius),
+            Shape::Box(b) => (b.center, b.bounding_radius()),
+        }
+    }
+
+    fn corners(self) -> [Point; 4] {
+        match self {
+            Shape::Outline(o) => o.corners,
+            Shape::Box(b) => b.corners(),
+        }
+    }
+}
+
 /// One step of a reactive track from frame `t` to `t + 1`.
 fn advance(track: &mut Track, t: usize, dt: f64, idm: &ReactiveIdm, around: &Around<'_>) {
     let (s, v) = (track.s_m, track.v_mps);
@@ -670,17 +688,11 @@ fn obstacle_ahead(track: &mut Track, t: usize, idm: &ReactiveIdm, around: &Aroun
     let same_way = idm.same_way_rad.cos();
     // The gap along the path from the agent's front to a box in its corridor.
     let gap_to = |shape: Shape<'_>| -> Option<f64> {
-        let (center, radius) = match shape {
-            Shape::Outline(o) => (o.center, o.radius),
-            Shape::Box(b) => (b.center, b.bounding_radius()),
-        };
+        let (center, radius) = shape.disc();
         if !window.may_reach(center, radius + half_width) {
             return None;
         }
-        let [c0, c1, c2, c3] = match shape {
-            Shape::Outline(o) => o.corners,
-            Shape::Box(b) => b.corners(),
-        };
+        let [c0, c1, c2, c3] = shape.corners();
         let mut along_min = f64::INFINITY;
         let (mut left, mut right, mut in_corridor) = (false, false, false);
         for (along, lateral) in track.along(&window, &[c0, c1, c2, c3, center]).into_iter().flatten() {
