@@ -322,10 +322,13 @@ impl Window {
 /// The agents of every frame of one scene's closed loop: frames up to the last simulated one are
 /// simulated, the others are still the log's (and never shown).
 ///
-/// Only the frames where some row left its log are stored (their rows and centroid columns, one
-/// after the other in one store, so a frame costs no allocation of its own); every other frame is
-/// the scene's own, borrowed: a closed loop over a whole set holds one world per scene at once,
-/// and most frames of most scenes are the log.
+/// Of the frames where some row left its log only the rows that moved are stored (row, position,
+/// heading and speed, one frame after the other in one store); every other row, and every row of
+/// every other frame, is the scene's own, borrowed: a closed loop over a whole set holds one world
+/// per scene at once, and most rows of most frames are the log. A changed frame's full rows are
+/// built where they are read: once, and kept, for [`SimulatedAgents::frame`] (a planner's view);
+/// in a caller's scratch for [`SimulatedAgents::frame_in`] (the metrics, which read every frame
+/// once).
 #[derive(Clone, Debug)]
 pub struct SimulatedAgents<'s> {
     scene: &'s Scene,
@@ -338,71 +341,113 @@ pub struct SimulatedAgents<'s> {
     idm: ReactiveIdm,
     /// Scratch: the rows of the current frame that are off their log.
     off_log: Vec<u32>,
-    /// Scratch: the rows of the next frame that left their log, with their new state.
-    moved: Vec<(u32, Point, f64, f64)>,
+    /// Scratch: the centroid columns of the current frame where it changed.
+    current_x: Vec<f64>,
+    current_y: Vec<f64>,
+    /// Scratch: per row of the current frame, its entry in the frame's moved rows (or `NOT_MOVED`).
+    moved_at: Vec<u32>,
+    /// Scratch: the rows of the next frame that left their log.
+    next_moved: Vec<Moved>,
 }
 
-/// The simulated frames with rows off their log: all the rows of each such frame, and their
-/// centroids as columns, stored one frame after the other.
-#[derive(Clone, Debug)]
-struct ChangedFrames {
-    /// Per frame, where its rows start in `rows` (and `x`, `y`); `None` where every row is the
-    /// logged one.
-    start: Vec<Option<usize>>,
+/// A row that left its log in a simulated frame: its new centroid, heading and speed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Moved {
+    row: u32,
+    position: Point,
+    yaw_rad: f64,
+    v_mps: f64,
+}
+
+impl Moved {
+    /// The logged row `logged` moved here.
+    fn apply(&self, logged: &AgentState) -> AgentState {
+        AgentState {
+            centroid: self.position,
+            yaw_rad: self.yaw_rad,
+            velocity_mps: Point::from_heading(self.yaw_rad) * self.v_mps,
+            ..*logged
+        }
+    }
+}
+
+/// `moved_at` of a row that is where the log has it.
+const NOT_MOVED: u32 = u32::MAX;
+
+/// A changed frame's rows and centroid columns in full: the log's, with the moved rows applied.
+#[derive(Clone, Debug, Default)]
+pub struct FrameScratch {
     rows: Vec<AgentState>,
     x: Vec<f64>,
     y: Vec<f64>,
 }
 
+impl FrameScratch {
+    /// Frame `t` of `scene` with `moved` applied, built here (its old content dropped).
+    fn build(&mut self, scene: &Scene, t: usize, moved: &[Moved]) {
+        let logged = scene.frame_columns(t);
+        self.rows.clear();
+        self.rows.extend_from_slice(&scene.frames[t].agents);
+        self.x.clear();
+        self.x.extend_from_slice(logged.x);
+        self.y.clear();
+        self.y.extend_from_slice(logged.y);
+        for m in moved {
+            let r = m.row as usize;
+            self.rows[r] = m.apply(&self.rows[r]);
+            (self.x[r], self.y[r]) = (m.position.x, m.position.y);
+        }
+    }
+
+    /// The rows and columns built here (`logged`: the frame's logged columns, whose extents and
+    /// tracks never change).
+    fn view<'a>(&'a self, logged: FrameColumns<'a>) -> (&'a [AgentState], FrameColumns<'a>) {
+        (&self.rows, FrameColumns { x: &self.x, y: &self.y, ..logged })
+    }
+}
+
+/// The simulated frames' rows that left their log, one frame after the other, and the full
+/// rows of the changed frames that were asked for.
+#[derive(Clone, Debug)]
+struct ChangedFrames {
+    /// Per frame, the range of its rows in `moved` (empty where every row is the logged one).
+    span: Vec<(u32, u32)>,
+    moved: Vec<Moved>,
+    /// Per frame, its full rows once [`SimulatedAgents::frame`] or
+    /// [`SimulatedAgents::frame_columns`] asked for them (the slots made on the first ask).
+    full: std::sync::OnceLock<Box<[std::sync::OnceLock<FrameScratch>]>>,
+}
+
 impl ChangedFrames {
     /// No frame changed, of a scene of `frames` frames.
     fn new(frames: usize) -> Self {
-        ChangedFrames { start: vec![None; frames], rows: Vec::new(), x: Vec::new(), y: Vec::new() }
+        ChangedFrames { span: vec![(0, 0); frames], moved: Vec::new(), full: std::sync::OnceLock::new() }
     }
 
-    /// The rows of frame `t`: the simulated ones where they changed, else the log's.
-    fn rows<'a>(&'a self, scene: &'a Scene, t: usize) -> &'a [AgentState] {
-        match self.start[t] {
-            Some(k) => &self.rows[k..k + scene.frames[t].agents.len()],
-            None => &scene.frames[t].agents,
-        }
+    /// The rows of frame `t` that left their log (none where the frame is the log's).
+    fn moved(&self, t: usize) -> &[Moved] {
+        let (start, len) = self.span[t];
+        &self.moved[start as usize..(start + len) as usize]
     }
 
-    /// The columns of frame `t`: extents and tracks never change, so only the centroids are the
-    /// simulation's where rows changed.
-    fn columns<'a>(&'a self, scene: &'a Scene, t: usize) -> FrameColumns<'a> {
-        let logged = scene.frame_columns(t);
-        match self.start[t] {
-            Some(k) => FrameColumns { x: &self.x[k..k + logged.len()], y: &self.y[k..k + logged.len()], ..logged },
-            None => logged,
+    /// Frame `t` in full (`None` where it is the log's), built on the first ask and kept.
+    fn full(&self, scene: &Scene, t: usize) -> Option<&FrameScratch> {
+        let moved = self.moved(t);
+        if moved.is_empty() {
+            return None;
         }
+        let slots = self.full.get_or_init(|| (0..self.span.len()).map(|_| std::sync::OnceLock::new()).collect());
+        Some(slots[t].get_or_init(|| {
+            let mut frame = FrameScratch::default();
+            frame.build(scene, t, moved);
+            frame
+        }))
     }
 
-    /// Stores frame `t` as the log's rows with `moved` (row, position, yaw, speed) changed.
-    fn store(&mut self, scene: &Scene, t: usize, moved: &[(u32, Point, f64, f64)]) {
-        if self.rows.capacity() == 0 {
-            // Room for every frame from here on, reserved once: the store never moves, and the
-            // pages of frames that stay the log's are never written (nor, on most systems, made
-            // resident).
-            let most: usize = scene.frames[t..].iter().map(|f| f.agents.len()).sum();
-            self.rows.reserve_exact(most);
-            self.x.reserve_exact(most);
-            self.y.reserve_exact(most);
-        }
-        let k = self.rows.len();
-        let logged = scene.frame_columns(t);
-        self.rows.extend_from_slice(&scene.frames[t].agents);
-        self.x.extend_from_slice(logged.x);
-        self.y.extend_from_slice(logged.y);
-        for &(r, position, yaw, v_mps) in moved {
-            let r = k + r as usize;
-            let row = &mut self.rows[r];
-            row.centroid = position;
-            row.yaw_rad = yaw;
-            row.velocity_mps = Point::from_heading(yaw) * v_mps;
-            (self.x[r], self.y[r]) = (position.x, position.y);
-        }
-        self.start[t] = Some(k);
+    /// Stores the rows of frame `t` that left their log (`t` after every frame stored before).
+    fn store(&mut self, t: usize, moved: &[Moved]) {
+        self.span[t] = (self.moved.len() as u32, moved.len() as u32);
+        self.moved.extend_from_slice(moved);
     }
 }
 
@@ -439,7 +484,10 @@ impl<'s> SimulatedAgents<'s> {
             dt: scene.dt_s,
             idm,
             off_log: Vec::new(),
-            moved: Vec::new(),
+            current_x: Vec::new(),
+            current_y: Vec::new(),
+            moved_at: Vec::new(),
+            next_moved: Vec::new(),
         }
     }
 
@@ -456,13 +504,35 @@ impl<'s> SimulatedAgents<'s> {
     /// The agents at frame `t`, a simulated frame.
     pub fn frame(&self, t: usize) -> &[AgentState] {
         assert!(t <= self.now, "frame {t} is not simulated yet (now {})", self.now);
-        self.changed.rows(self.scene, t)
+        match self.changed.full(self.scene, t) {
+            Some(full) => &full.rows,
+            None => &self.scene.frames[t].agents,
+        }
     }
 
     /// The agents at frame `t` in columns.
     pub fn frame_columns(&self, t: usize) -> FrameColumns<'_> {
         assert!(t <= self.now, "frame {t} is not simulated yet (now {})", self.now);
-        self.changed.columns(self.scene, t)
+        let logged = self.scene.frame_columns(t);
+        match self.changed.full(self.scene, t) {
+            Some(full) => full.view(logged).1,
+            None => logged,
+        }
+    }
+
+    /// The agents at frame `t` as rows and columns ([`SimulatedAgents::frame`] and
+    /// [`SimulatedAgents::frame_columns`]), a changed frame built in `scratch` and not kept: for
+    /// a reader of every frame once (the metrics), which then holds no second copy of the
+    /// scene's rows.
+    pub fn frame_in<'a>(&'a self, t: usize, scratch: &'a mut FrameScratch) -> (&'a [AgentState], FrameColumns<'a>) {
+        assert!(t <= self.now, "frame {t} is not simulated yet (now {})", self.now);
+        let logged = self.scene.frame_columns(t);
+        let moved = self.changed.moved(t);
+        if moved.is_empty() {
+            return (&self.scene.frames[t].agents, logged);
+        }
+        scratch.build(self.scene, t, moved);
+        scratch.view(logged)
     }
 
     /// Simulates the next frame from the current one and the ego at the current frame (`ego`,
@@ -478,11 +548,32 @@ impl<'s> SimulatedAgents<'s> {
         let speed_mps = step_speed(ego.position, previous.map(|p| p.position), self.dt, scene.frames[t].ego.speed_mps);
         let ego_extent = scene.ego_extent;
         let ego_box = ego_extent.at(ego.position, ego.yaw_rad);
-        let current = self.changed.rows(scene, t);
         let (dt, idm) = (self.dt, self.idm);
+        // Frame t: the log's rows, with those that moved looked up through `moved_at`, and the
+        // centroid columns with theirs written in.
+        let logged_columns = scene.frame_columns(t);
+        let moved_now = self.changed.moved(t);
+        let (moved_at, current_x, current_y) = (&mut self.moved_at, &mut self.current_x, &mut self.current_y);
+        moved_at.clear();
+        let columns = if moved_now.is_empty() {
+            logged_columns
+        } else {
+            moved_at.resize(logged_columns.len(), NOT_MOVED);
+            current_x.clear();
+            current_x.extend_from_slice(logged_columns.x);
+            current_y.clear();
+            current_y.extend_from_slice(logged_columns.y);
+            for (k, m) in moved_now.iter().enumerate() {
+                let r = m.row as usize;
+                moved_at[r] = k as u32;
+                (current_x[r], current_y[r]) = (m.position.x, m.position.y);
+            }
+            FrameColumns { x: current_x, y: current_y, ..logged_columns }
+        };
+        let current = CurrentRows { logged: &scene.frames[t].agents, moved: moved_now, moved_at };
         // Which rows of frame t are reactive agents off their log (the others are where the log
         // has them).
-        let mut moved = std::mem::take(&mut self.moved);
+        let mut moved = std::mem::take(&mut self.next_moved);
         moved.clear();
         let mut off_log = std::mem::take(&mut self.off_log);
         off_log.clear();
@@ -497,25 +588,29 @@ impl<'s> SimulatedAgents<'s> {
         let ego_heading = Point::from_heading(ego_box.yaw);
         let ego_velocity = ego_heading * speed_mps;
         // The logged ego's speed measured as the simulated ego's is.
-        let logged_ego = (scene.ego_footprint(t), {
+        let logged_ego_box = scene.ego_footprint(t);
+        let logged_ego_heading = Point::from_heading(logged_ego_box.yaw);
+        let logged_ego = (logged_ego_box, {
             let e = &scene.frames[t].ego;
             let before = t.checked_sub(1).map(|k| scene.frames[k].ego.position);
-            Point::from_heading(e.yaw_rad) * step_speed(e.position, before, self.dt, e.speed_mps)
+            logged_ego_heading * step_speed(e.position, before, self.dt, e.speed_mps)
         });
-        let ahead =
-            |b: &OrientedBox, v: Point| Outline::of(&OrientedBox { center: b.center + v * idm.anticipation_s, ..*b });
-        let ego_outline = Outline::of(&ego_box);
+        // Each box's heading worked out once for its outlines now and ahead.
+        let ahead = |b: &OrientedBox, heading: Point, v: Point| {
+            Outline::along(&OrientedBox { center: b.center + v * idm.anticipation_s, ..*b }, heading)
+        };
+        let ego_outline = Outline::along(&ego_box, ego_heading);
         let around = Around {
             current,
-            columns: self.changed.columns(scene, t),
+            columns,
             logged: &scene.frames[t].agents,
             off_log_rows: &off_log,
             ego: &ego_outline,
             ego_heading,
             ego_velocity,
-            ego_ahead: ahead(&ego_box, ego_velocity),
-            logged_ego_ahead: ahead(&logged_ego.0, logged_ego.1),
-            logged_ego: (Outline::of(&logged_ego.0), logged_ego.1),
+            ego_ahead: ahead(&ego_box, ego_heading, ego_velocity),
+            logged_ego_ahead: ahead(&logged_ego.0, logged_ego_heading, logged_ego.1),
+            logged_ego: (Outline::along(&logged_ego.0, logged_ego_heading), logged_ego.1),
         };
         for track in &mut self.tracks {
             if !track.spans(t + 1) {
@@ -528,17 +623,17 @@ impl<'s> SimulatedAgents<'s> {
             }
             if let Some(row_index) = track.path.rows[t + 1 - track.path.first] {
                 if !track.on_log {
-                    let (position, yaw) = track.pose();
-                    moved.push((row_index, position, yaw, track.v_mps));
+                    let (position, yaw_rad) = track.pose();
+                    moved.push(Moved { row: row_index, position, yaw_rad, v_mps: track.v_mps });
                 }
             }
         }
         self.off_log = off_log;
-        // The frame is the log's unless a row left it: then its rows are copied and those change.
+        // The frame is the log's unless a row left it: then those rows are stored.
         if !moved.is_empty() {
-            self.changed.store(scene, t + 1, &moved);
+            self.changed.store(t + 1, &moved);
         }
-        self.moved = moved;
+        self.next_moved = moved;
         self.now = t + 1;
     }
 }
@@ -549,10 +644,29 @@ fn step_speed(now: Point, before: Option<Point>, dt: f64, fallback: f64) -> f64 
     before.map_or(fallback, |b| now.distance(b) / dt)
 }
 
+/// The simulated rows of a frame: the log's, but for those that moved.
+#[derive(Clone, Copy)]
+struct CurrentRows<'a> {
+    logged: &'a [AgentState],
+    moved: &'a [Moved],
+    /// Per row, its entry in `moved` (`NOT_MOVED` where it is the log's); empty where none moved.
+    moved_at: &'a [u32],
+}
+
+impl CurrentRows<'_> {
+    /// Row `r` as simulated.
+    fn row(&self, r: usize) -> std::borrow::Cow<'_, AgentState> {
+        match self.moved_at.get(r) {
+            Some(&k) if k != NOT_MOVED => std::borrow::Cow::Owned(self.moved[k as usize].apply(&self.logged[r])),
+            _ => std::borrow::Cow::Borrowed(&self.logged[r]),
+        }
+    }
+}
+
 /// What a reactive track looks at in frame t.
 struct Around<'a> {
     /// The simulated rows, and their columns.
-    current: &'a [AgentState],
+    current: CurrentRows<'a>,
     columns: FrameColumns<'a>,
     /// The logged rows (the same tracks in the same order).
     logged: &'a [AgentState],
@@ -582,8 +696,9 @@ struct Outline {
 }
 
 impl Outline {
-    fn of(b: &OrientedBox) -> Self {
-        Outline { center: b.center, radius: b.bounding_radius(), corners: b.corners() }
+    /// The outline of `b`, whose yaw has the unit vector `heading`.
+    fn along(b: &OrientedBox, heading: Point) -> Self {
+        Outline { center: b.center, radius: b.bounding_radius(), corners: b.corners_along(heading) }
     }
 }
 
@@ -732,7 +847,7 @@ fn obstacle_ahead(track: &mut Track, t: usize, idm: &ReactiveIdm, around: &Aroun
         if !window.may_reach(Point::new(columns.x[r], columns.y[r]), columns.half_sides[r] + half_width) {
             continue;
         }
-        let a = &current[r];
+        let a = current.row(r);
         if a.track_id == track.path.track_id {
             continue;
         }
@@ -769,10 +884,12 @@ pub fn mean_log_deviation_m(scene: &Scene, agents: &SimulatedAgents<'_>, frames:
             if t > agents.now || t >= frames {
                 break;
             }
-            if let Some(r) = cell {
-                let (sim, log) = (&agents.frame(t)[*r as usize], &scene.frames[t].agents[*r as usize]);
-                total += sim.centroid.distance(log.centroid);
-                rows += 1;
+            let Some(r) = cell else { continue };
+            rows += 1;
+            // A row where the log has it adds a distance of 0 (which leaves the sum as it is),
+            // so only the rows that moved are measured.
+            if let Some(m) = agents.changed.moved(t).iter().find(|m| m.row == *r) {
+                total += m.position.distance(scene.frames[t].agents[*r as usize].centroid);
             }
         }
     }
@@ -873,9 +990,20 @@ mod tests {
         assert!(agents.frame(FRAMES - 1)[1].centroid.x > agents.frame(100)[1].centroid.x + 3.0);
         assert_eq!(agents.frame(80)[0], scene.frames[80].agents[0]);
         assert_eq!(agents.frame(80)[2], scene.frames[80].agents[2]);
-        // Columns hold the simulated rows.
+        // Columns hold the simulated rows, and a frame built in a scratch is the kept one.
         let c = agents.frame_columns(99);
         assert_eq!(c.x[1], agents.frame(99)[1].centroid.x);
+        let mut scratch = FrameScratch::default();
+        let mut changed = 0;
+        for t in 0..FRAMES {
+            let (rows, columns) = agents.frame_in(t, &mut scratch);
+            assert_eq!(rows, agents.frame(t), "frame {t}");
+            let kept = agents.frame_columns(t);
+            assert_eq!((columns.x, columns.y, columns.half_sides), (kept.x, kept.y, kept.half_sides), "frame {t}");
+            assert!(rows.iter().zip(columns.x).all(|(r, x)| r.centroid.x == *x), "frame {t}");
+            changed += usize::from(rows != scene.frames[t].agents.as_slice());
+        }
+        assert!(changed > 50, "the agent is off its log in most frames ({changed})");
         // The IDM's own braking: never harder than its bound.
         for t in 1..FRAMES - 1 {
             let (v0, v1) = (agents.frame(t)[1].speed_mps(), agents.frame(t + 1)[1].speed_mps());

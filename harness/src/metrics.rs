@@ -271,12 +271,12 @@ pub fn within_one_lane(map: &scenarios::Map, ego: &OrientedBox) -> bool {
 /// ([`scenarios::Map::all_on_drivable_area`]).
 /// A map without lanes (a log without its map) has no drivable area to leave: never off-road.
 pub fn off_road(map: &scenarios::Map, ego: &OrientedBox) -> bool {
-    off_road_from(map, ego, &mut None)
+    off_road_from(map, ego, &mut scenarios::DrivableHint::default())
 }
 
-/// [`off_road`] along a trajectory: `hint` carries the lane the ego was on from one frame to
-/// the next ([`scenarios::Map::all_on_drivable_area_from`]); the answer is the same.
-pub fn off_road_from(map: &scenarios::Map, ego: &OrientedBox, hint: &mut Option<scenarios::LaneId>) -> bool {
+/// [`off_road`] along a trajectory: `hint` carries the lane the ego was on and the lanes near it
+/// from one frame to the next ([`scenarios::DrivableHint`]); the answer is the same.
+pub fn off_road_from(map: &scenarios::Map, ego: &OrientedBox, hint: &mut scenarios::DrivableHint) -> bool {
     !map.lanes().is_empty() && !map.all_on_drivable_area_from(&ego.corners(), DRIVABLE_TOLERANCE_M, hint)
 }
 
@@ -497,12 +497,14 @@ pub fn score_with(
     let nearest = NearestPoint::new(&logged);
     let projector = PathProjector::new(&path);
     let mut frames = Vec::with_capacity(n);
-    let mut road_hint = None;
+    let mut road_hint = scenarios::DrivableHint::default();
+    let mut progress_hint = None;
+    let mut scratch = crate::agents::FrameScratch::default();
     for t in 0..n {
         let s = simulated[t];
         let ego = log.ego_extent.at(s, sim[t].yaw_rad);
         let (rows, columns) = match agents {
-            Some(a) => (a.frame(t), a.frame_columns(t)),
+            Some(a) => a.frame_in(t, &mut scratch),
             None => (log.frames[t].agents.as_slice(), log.frame_columns(t)),
         };
         let hit = first_collision_in(&ego, rows, columns);
@@ -527,7 +529,7 @@ pub fn score_with(
             jerk_mps3: jerk[t],
             yaw_rate_radps: yaw_rate[t],
             lat_accel_mps2: v[t] * yaw_rate[t],
-            progress_m: projector.project(s).0,
+            progress_m: projector.project_from(s, &mut progress_hint).0,
         });
     }
     let count = |c: CollisionType| frames.iter().filter(|f| f.collision == Some(c)).count();

@@ -445,6 +445,14 @@ impl<'a> PathProjector<'a> {
 
     /// What [`Path::project`] gives for `p`.
     pub fn project(&self, p: Point) -> (f64, f64) {
+        self.project_from(p, &mut None)
+    }
+
+    /// [`PathProjector::project`] along a trajectory: `hint` carries the segment of the last
+    /// answer, which is measured first, so its distance bounds the search from the start (a
+    /// trajectory's next point is mostly nearest to the same segment or the next), and it is
+    /// left there with this answer's. The answer is the same whatever the hint.
+    pub fn project_from(&self, p: Point, hint: &mut Option<usize>) -> (f64, f64) {
         let path = self.path;
         // The reach of the nearest distance so far, squared, with slack for rounding (of the
         // distances and of the bounds): a box beyond it holds only segments farther than the
@@ -464,23 +472,38 @@ impl<'a> PathProjector<'a> {
                 }
             }
         };
-        let closest_run =
-            (0..self.runs.len()).min_by(|a, b| box_gap2(&self.runs[*a], p).total_cmp(&box_gap2(&self.runs[*b], p)));
-        if let Some(start) = closest_run {
-            measure_run(start, &mut nearest);
-            for k in (0..self.runs.len()).filter(|k| *k != start) {
-                if box_gap2(&self.runs[k], p) <= rounding_reach2(nearest.0) {
-                    measure_run(k, &mut nearest);
-                }
+        // The hinted segment first (a real one: the last answer is never an empty box); measured
+        // again with its run, it changes nothing there.
+        if let Some(i) = hint.filter(|&i| i < self.segments.len() && self.segments[i] != EMPTY_BOX) {
+            let (d, t) = point_segment_distance(p, path.points[i], path.points[i + 1]);
+            if d < nearest.0 {
+                nearest = (d, Some((i, t)));
             }
         }
-        match nearest.1 {
+        let hinted = nearest.1.is_some();
+        let start = if hinted {
+            None
+        } else {
+            (0..self.runs.len()).min_by(|a, b| box_gap2(&self.runs[*a], p).total_cmp(&box_gap2(&self.runs[*b], p)))
+        };
+        if let Some(start) = start {
+            measure_run(start, &mut nearest);
+        }
+        for k in (0..self.runs.len()).filter(|k| Some(*k) != start) {
+            if box_gap2(&self.runs[k], p) <= rounding_reach2(nearest.0) {
+                measure_run(k, &mut nearest);
+            }
+        }
+        *hint = nearest.1.map(|(i, _)| i);
+        let found = match nearest.1 {
             Some((i, t)) => {
                 let seg = path.cumulative[i + 1] - path.cumulative[i];
                 (path.cumulative[i] + t * seg, nearest.0)
             }
             None => (0.0, f64::INFINITY),
-        }
+        };
+        debug_assert!(!hinted || found == self.project_from(p, &mut None), "the hint changes no answer");
+        found
     }
 }
 
@@ -505,8 +528,15 @@ impl OrientedBox {
 
     /// The four corners, counter-clockwise from front-left.
     pub fn corners(&self) -> [Point; 4] {
-        let f = Point::from_heading(self.yaw) * (0.5 * self.length);
-        let l = Point::from_heading(self.yaw).perp_left() * (0.5 * self.width);
+        self.corners_along(Point::from_heading(self.yaw))
+    }
+
+    /// [`OrientedBox::corners`] given `heading`, the unit vector of the yaw
+    /// (`Point::from_heading(self.yaw)`), for a caller that has it already: the same corners,
+    /// without the sine and cosine.
+    pub fn corners_along(&self, heading: Point) -> [Point; 4] {
+        let f = heading * (0.5 * self.length);
+        let l = heading.perp_left() * (0.5 * self.width);
         let c = self.center;
         [c + f + l, c - f + l, c - f - l, c + f - l]
     }
@@ -728,10 +758,17 @@ mod tests {
                 pts.push(q);
             }
             let path = Path::new(pts);
+            let projector = PathProjector::new(&path);
+            // One hint carried over all the points (far apart or a step apart): any hint gives
+            // the plain answer.
+            let (mut hint, mut walker) = (None, origin);
             for _ in 0..30 {
                 let p = origin + Point::new(rng.uniform(-60.0, 60.0), rng.uniform(-60.0, 60.0));
                 assert_eq!(path.project(p), plain(&path, p), "case {case}");
-                assert_eq!(PathProjector::new(&path).project(p), plain(&path, p), "case {case}, projector");
+                assert_eq!(projector.project(p), plain(&path, p), "case {case}, projector");
+                assert_eq!(projector.project_from(p, &mut hint), plain(&path, p), "case {case}, hinted");
+                walker = walker + Point::new(rng.uniform(-1.5, 2.0), rng.uniform(-1.5, 2.0));
+                assert_eq!(projector.project_from(walker, &mut hint), plain(&path, walker), "case {case}, walked");
             }
         }
     }

@@ -41,7 +41,9 @@ pub mod waymo;
 use std::path::PathBuf;
 
 pub use geometry::{OrientedBox, Point};
-pub use map::{Crosswalk, Lane, LaneId, LanePoint, Map, MapData, Neighbourhood, StopLine, TrafficControl};
+pub use map::{
+    Crosswalk, DrivableHint, Lane, LaneId, LanePoint, Map, MapData, Neighbourhood, StopLine, TrafficControl,
+};
 pub use model::{AgentKind, AgentState, EgoState, Extent, Frame, LaneLight, LightState, Scene, SceneOrigin};
 pub use set::SceneSet;
 

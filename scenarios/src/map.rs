@@ -343,25 +343,43 @@ impl Map {
     /// reaches at most a few metres beyond its centerline's box), and the lane that held the
     /// previous point is tried first.
     pub fn all_on_drivable_area(&self, points: &[Point], tolerance_m: f64) -> bool {
-        self.all_on_drivable_area_from(points, tolerance_m, &mut None)
+        self.all_on_drivable_area_from(points, tolerance_m, &mut DrivableHint::default())
     }
 
-    /// [`Map::all_on_drivable_area`] that tries the lane in `hint` first and leaves there the
-    /// lane that held the first point (a trajectory's frames pass it on: the ego is mostly on
-    /// the lane it was on a frame before, and all its corners on one lane need no other lane).
-    /// The answer is the same whatever the hint.
-    pub fn all_on_drivable_area_from(&self, points: &[Point], tolerance_m: f64, hint: &mut Option<LaneId>) -> bool {
+    /// [`Map::all_on_drivable_area`] along a trajectory, with what `hint` carries from the
+    /// frame before ([`DrivableHint`]): the lane that held the first point is tried first (the
+    /// ego is mostly on the lane it was on a frame before, and all its corners on one lane need
+    /// no other lane), and the lanes and areas near the points are taken from its Verlet list
+    /// instead of a walk down the box trees. The answer is the same whatever the hint.
+    pub fn all_on_drivable_area_from(&self, points: &[Point], tolerance_m: f64, hint: &mut DrivableHint) -> bool {
         let Some(first) = points.first() else { return true };
-        if let Some(id) = *hint {
+        // The lane is one of this map's where the list was gathered on it.
+        if let Some(id) = hint.lane.filter(|_| hint.map == self.uid) {
             if points.iter().all(|&p| self.inside_lane(id, p)) {
                 return true;
             }
         }
         let spread = points.iter().map(|p| p.distance(*first)).fold(0.0, f64::max);
-        let mut near: Vec<LaneId> = Vec::with_capacity(32);
-        self.lane_index.for_each_within(*first, 8.0 + tolerance_m + spread, |i, _| near.push(LaneId(i)));
-        let mut areas: Vec<u32> = Vec::with_capacity(8);
-        self.area_index.for_each_within(*first, tolerance_m + spread, |i, _| areas.push(i));
+        let (lane_reach, area_reach) = (8.0 + tolerance_m + spread, tolerance_m + spread);
+        self.gather_drivable(hint, *first, lane_reach, area_reach);
+        let DrivableHint { lane: hint_lane, lanes, areas: area_boxes, near, near_areas, .. } = hint;
+        // The candidates within reach of this point, in the trees' order: exactly what a walk
+        // down the trees from here finds (`box_within` with the same reach).
+        near.clear();
+        near.extend(lanes.iter().filter(|(_, b)| box_within(b, *first, lane_reach)).map(|(i, _)| LaneId(*i)));
+        near_areas.clear();
+        near_areas.extend(area_boxes.iter().filter(|(_, b)| box_within(b, *first, area_reach)).map(|(i, _)| *i));
+        debug_assert_eq!(*near, {
+            let mut walked = Vec::new();
+            self.lane_index.for_each_within(*first, lane_reach, |i, _| walked.push(LaneId(i)));
+            walked
+        });
+        debug_assert_eq!(*near_areas, {
+            let mut walked = Vec::new();
+            self.area_index.for_each_within(*first, area_reach, |i, _| walked.push(i));
+            walked
+        });
+        let (near, areas) = (&*near, &*near_areas);
         let mut last = 0;
         let mut first_lane = None;
         let on = points.iter().all(|&p| {
@@ -380,9 +398,35 @@ impl Map {
                 || areas.iter().any(|&i| self.areas[i as usize].near_outline(p, tolerance_m))
         });
         if first_lane.is_some() {
-            *hint = first_lane;
+            *hint_lane = first_lane;
         }
         on
+    }
+
+    /// Makes `hint`'s Verlet list cover queries of `lane_reach` and `area_reach` from `p`: kept
+    /// where it was gathered for the same map and reaches within [`NEIGHBOURHOOD_REUSE_M`] of
+    /// `p`, else gathered again from `p` with [`NEIGHBOURHOOD_MARGIN_M`] more reach. A box
+    /// within reach r of p is within r + |p − c| of the centre c (the triangle inequality); the
+    /// metre between the margin and the reuse distance is far more than rounding moves a gap.
+    fn gather_drivable(&self, hint: &mut DrivableHint, p: Point, lane_reach: f64, area_reach: f64) {
+        let (dx, dy) = (p.x - hint.centre.x, p.y - hint.centre.y);
+        // NaN anywhere fails a comparison, so it gathers again.
+        let covered = hint.map == self.uid
+            && hint.lane_reach == lane_reach
+            && hint.area_reach == area_reach
+            && dx * dx + dy * dy <= NEIGHBOURHOOD_REUSE_M * NEIGHBOURHOOD_REUSE_M;
+        if covered {
+            return;
+        }
+        if hint.map != self.uid {
+            hint.lane = None;
+        }
+        (hint.map, hint.centre, hint.lane_reach, hint.area_reach) = (self.uid, p, lane_reach, area_reach);
+        let (lanes, areas) = (&mut hint.lanes, &mut hint.areas);
+        lanes.clear();
+        areas.clear();
+        self.lane_index.for_each_within(p, lane_reach + NEIGHBOURHOOD_MARGIN_M, |i, b| lanes.push((i, *b)));
+        self.area_index.for_each_within(p, area_reach + NEIGHBOURHOOD_MARGIN_M, |i, b| areas.push((i, *b)));
     }
 
     /// The signed distance of `p` to the nearest road edge within [`ROAD_EDGE_REACH_M`] (negative
@@ -683,6 +727,30 @@ pub struct Neighbourhood {
     found_crosswalks: Vec<(usize, f64)>,
 }
 
+/// What [`Map::all_on_drivable_area_from`] carries from one frame of a trajectory to the next:
+/// the lane that held the last first point, and the lanes and drivable areas whose boxes come
+/// within the last query's reaches plus [`NEIGHBOURHOOD_MARGIN_M`] of where they were gathered
+/// (a Verlet list, as [`Neighbourhood`]). What it holds changes no answer, only how fast one is
+/// found; a fresh one (`default`) knows nothing.
+#[derive(Clone, Debug, Default)]
+pub struct DrivableHint {
+    /// The lane that held the first point of the last query that found one.
+    lane: Option<LaneId>,
+    /// The map's `uid`; 0, which no map has, before the first gathering.
+    map: u64,
+    /// Where the candidates were gathered.
+    centre: Point,
+    /// The lane and area reaches they were gathered for, m.
+    lane_reach: f64,
+    area_reach: f64,
+    /// Candidate lanes and areas with their boxes, in their trees' order.
+    lanes: Vec<(u32, [f64; 4])>,
+    areas: Vec<(u32, [f64; 4])>,
+    /// Scratch: the candidates within reach of the current query.
+    near: Vec<LaneId>,
+    near_areas: Vec<u32>,
+}
+
 /// Where a point falls on a lane ([`Map::nearest_on_lane`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LanePoint {
@@ -957,6 +1025,62 @@ mod tests {
         let on = |x: f64, y: f64| map.all_on_drivable_area(&[Point::new(x, y)], 0.3);
         assert!(on(10.0, 10.0) && on(10.0, -0.2) && !on(10.0, -0.5), "the block, with the tolerance");
         assert!(on(45.0, 5.0) && on(50.2, 5.0) && !on(51.0, 5.0), "the area, with the tolerance");
+    }
+
+    #[test]
+    fn a_carried_drivable_hint_gives_the_answers_of_a_fresh_one() {
+        // Crossing strips of road 3.5 m wide and a drivable area, and boxes walked over and off
+        // them with one hint carried from step to step (and from one map to the other).
+        let strip = |id: u32, a: Point, b: Point| {
+            let side = (b - a).perp_left() * (1.75 / a.distance(b));
+            let mut l = test_lane(id, vec![a, b], TrafficControl::None, false);
+            (l.left_boundary, l.right_boundary) = (vec![a + side, b + side], vec![a - side, b - side]);
+            l
+        };
+        let lanes: Vec<Lane> = (0..12)
+            .map(|i| {
+                let k = i as f64 * 9.0 - 50.0;
+                if i % 2 == 0 {
+                    strip(i, Point::new(-60.0, k), Point::new(60.0, k + 4.0))
+                } else {
+                    strip(i, Point::new(k, -60.0), Point::new(k - 3.0, 60.0))
+                }
+            })
+            .collect();
+        let area = vec![Point::new(70.0, 0.0), Point::new(90.0, 0.0), Point::new(90.0, 20.0), Point::new(70.0, 20.0)];
+        let maps: Vec<Map> = (0..2)
+            .map(|m| {
+                Map::new(MapData {
+                    id: format!("d{m}"),
+                    lanes: lanes[m..].to_vec(),
+                    drivable_areas: vec![area.clone()],
+                    ..Default::default()
+                })
+            })
+            .collect();
+        let mut rng = crate::rng::Rng::new(17);
+        let mut hint = DrivableHint::default();
+        let (mut on, mut off) = (0, 0);
+        for walk in 0..40 {
+            let map = &maps[walk % 2];
+            // From a point on a lane, along it, drifting off now and then.
+            let lane = &map.lanes()[rng.below(map.lanes().len())].centerline;
+            let mut c = lane[0] + (lane[1] - lane[0]) * rng.uniform(0.0, 0.5);
+            let mut yaw = (lane[1] - lane[0]).heading() + rng.uniform(-0.1, 0.1);
+            for _ in 0..60 {
+                let corners = crate::geometry::OrientedBox { center: c, yaw, length: 4.5, width: 1.9 }.corners();
+                let fresh = map.all_on_drivable_area(&corners, 0.3);
+                assert_eq!(map.all_on_drivable_area_from(&corners, 0.3, &mut hint), fresh, "walk {walk} at {c:?}");
+                if fresh {
+                    on += 1
+                } else {
+                    off += 1
+                }
+                yaw += rng.uniform(-0.06, 0.06);
+                c = c + Point::from_heading(yaw) * rng.uniform(0.0, 2.5);
+            }
+        }
+        assert!(on > 300 && off > 300, "both answers are tested: {on} on, {off} off");
     }
 
     #[test]
