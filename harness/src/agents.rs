@@ -588,18 +588,14 @@ impl<'s> SimulatedAgents<'s> {
         let ego_heading = Point::from_heading(ego_box.yaw);
         let ego_velocity = ego_heading * speed_mps;
         // The logged ego's speed measured as the simulated ego's is.
-        let logged_ego_box = scene.ego_footprint(t);
-        let logged_ego_heading = Point::from_heading(logged_ego_box.yaw);
-        let logged_ego = (logged_ego_box, {
+        let logged_ego = (scene.ego_footprint(t), {
             let e = &scene.frames[t].ego;
             let before = t.checked_sub(1).map(|k| scene.frames[k].ego.position);
-            logged_ego_heading * step_speed(e.position, before, self.dt, e.speed_mps)
+            Point::from_heading(e.yaw_rad) * step_speed(e.position, before, self.dt, e.speed_mps)
         });
-        // Each box's heading worked out once for its outlines now and ahead.
-        let ahead = |b: &OrientedBox, heading: Point, v: Point| {
-            Outline::along(&OrientedBox { center: b.center + v * idm.anticipation_s, ..*b }, heading)
-        };
-        let ego_outline = Outline::along(&ego_box, ego_heading);
+        let ahead =
+            |b: &OrientedBox, v: Point| Outline::of(&OrientedBox { center: b.center + v * idm.anticipation_s, ..*b });
+        let ego_outline = Outline::of(&ego_box);
         let around = Around {
             current,
             columns,
@@ -608,9 +604,9 @@ impl<'s> SimulatedAgents<'s> {
             ego: &ego_outline,
             ego_heading,
             ego_velocity,
-            ego_ahead: ahead(&ego_box, ego_heading, ego_velocity),
-            logged_ego_ahead: ahead(&logged_ego.0, logged_ego_heading, logged_ego.1),
-            logged_ego: (Outline::along(&logged_ego.0, logged_ego_heading), logged_ego.1),
+            ego_ahead: ahead(&ego_box, ego_velocity),
+            logged_ego_ahead: ahead(&logged_ego.0, logged_ego.1),
+            logged_ego: (Outline::of(&logged_ego.0), logged_ego.1),
         };
         for track in &mut self.tracks {
             if !track.spans(t + 1) {
@@ -696,9 +692,8 @@ struct Outline {
 }
 
 impl Outline {
-    /// The outline of `b`, whose yaw has the unit vector `heading`.
-    fn along(b: &OrientedBox, heading: Point) -> Self {
-        Outline { center: b.center, radius: b.bounding_radius(), corners: b.corners_along(heading) }
+    fn of(b: &OrientedBox) -> Self {
+        Outline { center: b.center, radius: b.bounding_radius(), corners: b.corners() }
     }
 }
 

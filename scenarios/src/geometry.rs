@@ -528,15 +528,8 @@ impl OrientedBox {
 
     /// The four corners, counter-clockwise from front-left.
     pub fn corners(&self) -> [Point; 4] {
-        self.corners_along(Point::from_heading(self.yaw))
-    }
-
-    /// [`OrientedBox::corners`] given `heading`, the unit vector of the yaw
-    /// (`Point::from_heading(self.yaw)`), for a caller that has it already: the same corners,
-    /// without the sine and cosine.
-    pub fn corners_along(&self, heading: Point) -> [Point; 4] {
-        let f = heading * (0.5 * self.length);
-        let l = heading.perp_left() * (0.5 * self.width);
+        let f = Point::from_heading(self.yaw) * (0.5 * self.length);
+        let l = Point::from_heading(self.yaw).perp_left() * (0.5 * self.width);
         let c = self.center;
         [c + f + l, c - f + l, c - f - l, c + f - l]
     }
