@@ -385,24 +385,30 @@ pub struct FrameScratch {
 impl FrameScratch {
     /// Frame `t` of `scene` with `moved` applied, built here (its old content dropped).
     fn build(&mut self, scene: &Scene, t: usize, moved: &[Moved]) {
-        let logged = scene.frame_columns(t);
         self.rows.clear();
         self.rows.extend_from_slice(&scene.frames[t].agents);
-        self.x.clear();
-        self.x.extend_from_slice(logged.x);
-        self.y.clear();
-        self.y.extend_from_slice(logged.y);
         for m in moved {
             let r = m.row as usize;
             self.rows[r] = m.apply(&self.rows[r]);
-            (self.x[r], self.y[r]) = (m.position.x, m.position.y);
         }
+        moved_centroids(&mut self.x, &mut self.y, scene.frame_columns(t), moved);
     }
 
     /// The rows and columns built here (`logged`: the frame's logged columns, whose extents and
     /// tracks never change).
     fn view<'a>(&'a self, logged: FrameColumns<'a>) -> (&'a [AgentState], FrameColumns<'a>) {
         (&self.rows, FrameColumns { x: &self.x, y: &self.y, ..logged })
+    }
+}
+
+/// Writes into `x` and `y` the centroid columns `logged` with the `moved` rows' positions.
+fn moved_centroids(x: &mut Vec<f64>, y: &mut Vec<f64>, logged: FrameColumns<'_>, moved: &[Moved]) {
+    x.clear();
+    x.extend_from_slice(logged.x);
+    y.clear();
+    y.extend_from_slice(logged.y);
+    for m in moved {
+        (x[m.row as usize], y[m.row as usize]) = (m.position.x, m.position.y);
     }
 }
 
@@ -559,15 +565,10 @@ impl<'s> SimulatedAgents<'s> {
             logged_columns
         } else {
             moved_at.resize(logged_columns.len(), NOT_MOVED);
-            current_x.clear();
-            current_x.extend_from_slice(logged_columns.x);
-            current_y.clear();
-            current_y.extend_from_slice(logged_columns.y);
             for (k, m) in moved_now.iter().enumerate() {
-                let r = m.row as usize;
-                moved_at[r] = k as u32;
-                (current_x[r], current_y[r]) = (m.position.x, m.position.y);
+                moved_at[m.row as usize] = k as u32;
             }
+            moved_centroids(current_x, current_y, logged_columns, moved_now);
             FrameColumns { x: current_x, y: current_y, ..logged_columns }
         };
         let current = CurrentRows { logged: &scene.frames[t].agents, moved: moved_now, moved_at };

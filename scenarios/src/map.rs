@@ -409,13 +409,7 @@ impl Map {
     /// within reach r of p is within r + |p − c| of the centre c (the triangle inequality); the
     /// metre between the margin and the reuse distance is far more than rounding moves a gap.
     fn gather_drivable(&self, hint: &mut DrivableHint, p: Point, lane_reach: f64, area_reach: f64) {
-        let (dx, dy) = (p.x - hint.centre.x, p.y - hint.centre.y);
-        // NaN anywhere fails a comparison, so it gathers again.
-        let covered = hint.map == self.uid
-            && hint.lane_reach == lane_reach
-            && hint.area_reach == area_reach
-            && dx * dx + dy * dy <= NEIGHBOURHOOD_REUSE_M * NEIGHBOURHOOD_REUSE_M;
-        if covered {
+        if hint.lane_reach == lane_reach && hint.area_reach == area_reach && self.reuses(hint.map, hint.centre, p) {
             return;
         }
         if hint.map != self.uid {
@@ -609,13 +603,16 @@ impl Map {
     /// Makes `near` hold every lane and crosswalk whose box the tree would find within
     /// `rounding_reach(radius_m)` of `p`, unless it already does: it belongs to this map, was
     /// gathered for `radius_m`, and `p` is within [`NEIGHBOURHOOD_REUSE_M`] of its centre.
+    /// Whether a Verlet list gathered on the map numbered `map` around `centre` serves a query
+    /// from `p`: this map's, and `p` within [`NEIGHBOURHOOD_REUSE_M`] of the centre (NaN anywhere
+    /// fails a comparison, so it is gathered again).
+    fn reuses(&self, map: u64, centre: Point, p: Point) -> bool {
+        let (dx, dy) = (p.x - centre.x, p.y - centre.y);
+        map == self.uid && dx * dx + dy * dy <= NEIGHBOURHOOD_REUSE_M * NEIGHBOURHOOD_REUSE_M
+    }
+
     fn gather(&self, near: &mut Neighbourhood, p: Point, radius_m: f64) {
-        let (dx, dy) = (p.x - near.centre.x, p.y - near.centre.y);
-        // NaN anywhere fails a comparison, so it gathers again.
-        let covered = near.map == self.uid
-            && near.radius_m == radius_m
-            && dx * dx + dy * dy <= NEIGHBOURHOOD_REUSE_M * NEIGHBOURHOOD_REUSE_M;
-        if covered {
+        if near.radius_m == radius_m && self.reuses(near.map, near.centre, p) {
             return;
         }
         // A box within reach r of p is within r + |p − c| of the centre c (the triangle
