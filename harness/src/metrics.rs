@@ -372,6 +372,18 @@ pub fn savitzky_golay(y: &[f64], window: usize, order: usize, deriv: usize, dt: 
         }
     };
     let scale = dt.powi(deriv as i32);
+    match window {
+        7 => sg_apply::<7>(weights, y, scale),
+        15 => sg_apply::<15>(weights, y, scale),
+        _ => sg_apply_any(weights, y, window, scale),
+    }
+}
+
+/// The filter's outputs: at each sample, the dot product of the window around it (held inside
+/// the signal at the edges) with the weights of its position in the window, summed in window
+/// order, over `scale`.
+fn sg_apply_any(weights: &[Vec<f64>], y: &[f64], window: usize, scale: f64) -> Vec<f64> {
+    let n = y.len();
     let half = window / 2;
     (0..n)
         .map(|i| {
@@ -380,6 +392,33 @@ pub fn savitzky_golay(y: &[f64], window: usize, order: usize, deriv: usize, dt: 
             w.iter().zip(&y[start..start + window]).map(|(a, b)| a * b).sum::<f64>() / scale
         })
         .collect()
+}
+
+/// [`sg_apply_any`] for a window of `W` samples known when compiling (the comfort filters' 7
+/// and 15): the same sums in the same order, unrolled.
+fn sg_apply<const W: usize>(weights: &[Vec<f64>], y: &[f64], scale: f64) -> Vec<f64> {
+    let n = y.len();
+    let half = W / 2;
+    if n < W {
+        return sg_apply_any(weights, y, W, scale);
+    }
+    let dot = |w: &[f64; W], ys: &[f64; W]| {
+        // From −0.0, as `Sum` for f64 starts: the same bits for a sum of zeros too.
+        let mut acc = -0.0;
+        for k in 0..W {
+            acc += w[k] * ys[k];
+        }
+        acc / scale
+    };
+    let row = |at: usize| -> &[f64; W] { weights[at].as_slice().try_into().expect("a row per window position") };
+    let window = |start: usize| -> &[f64; W] { y[start..start + W].try_into().expect("the window is inside") };
+    let mut out = Vec::with_capacity(n);
+    // The first and last `half` samples use the edge windows, the rest the middle row.
+    out.extend((0..half).map(|i| dot(row(i), window(0))));
+    let middle = row(half);
+    out.extend((half..n - half).map(|i| dot(middle, window(i - half))));
+    out.extend((n - half..n).map(|i| dot(row(i - (n - W)), window(n - W))));
+    out
 }
 
 /// The (window, order, derivative) kernels of nuPlan's comfort filters, made once.
@@ -679,6 +718,32 @@ mod tests {
         sim[20].position = Point::new(52.0, -4.0);
         let (frames, _) = score(&s, &sim);
         assert!((frames[20].d2r_m.unwrap() - 5.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_unrolled_filters_give_the_general_ones_bits() {
+        let mut rng = scenarios::rng::Rng::new(7);
+        for n in [7, 8, 15, 16, 40, 248] {
+            let mut y: Vec<f64> = (0..n).map(|_| rng.uniform(-3.0, 3.0)).collect();
+            y[n / 2] = -0.0;
+            for &(w, o, d) in &SG_KEPT {
+                if w > n {
+                    continue;
+                }
+                let weights = sg_kernel(w, o, d).unwrap();
+                let unrolled = match w {
+                    7 => sg_apply::<7>(weights, &y, 0.1),
+                    _ => sg_apply::<15>(weights, &y, 0.1),
+                };
+                let general = sg_apply_any(weights, &y, w, 0.1);
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&unrolled), bits(&general), "n {n}, window {w}");
+            }
+        }
+        // All zeros, negative ones among them: the sums' zeros keep their signs as `Sum` does.
+        let zeros = [-0.0; 7];
+        let kernel = sg_kernel(7, 2, 0).unwrap();
+        assert_eq!(sg_apply::<7>(kernel, &zeros, 1.0)[3].to_bits(), sg_apply_any(kernel, &zeros, 7, 1.0)[3].to_bits());
     }
 
     #[test]
