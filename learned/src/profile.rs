@@ -83,42 +83,6 @@ impl Method {
     }
 }
 
-/// BC-perturb's closed-loop data aggregation (DAgger, Ross et al. 2011, with the recovery
-/// targets of `samples.rs` as the expert): every `every` steps the averaged weights drive
-/// `scenes` training scenes whole in the harness (log-replayed agents, as validation), and each
-/// frame's ego state that is within the bounds of its logged pose becomes a training sample at
-/// that frame, perturbed by exactly where the network had driven, its target the recovery to the
-/// log. The Gaussian perturbation teaches a return from offsets of a metre or two drawn at
-/// random; the aggregated states are the offsets the network itself drifts into over a whole
-/// scene (mostly along the path: too slow or too fast for seconds), where its failures happen.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Aggregation {
-    /// Steps between rounds (0: off).
-    pub every: usize,
-    /// Training scenes driven per round (drawn from the seed, each round anew).
-    pub scenes: usize,
-    /// Share of each batch drawn from the states aggregated so far (once there are any).
-    pub share: f64,
-    /// Largest along-track offset from the logged pose that is kept, m.
-    pub max_longitudinal_m: f64,
-    /// Largest offset across the logged heading that is kept, m.
-    pub max_lateral_m: f64,
-    /// Largest heading offset that is kept, rad.
-    pub max_yaw_rad: f64,
-}
-
-impl Aggregation {
-    /// No aggregation.
-    pub const OFF: Aggregation =
-        Aggregation { every: 0, scenes: 0, share: 0.0, max_longitudinal_m: 0.0, max_lateral_m: 0.0, max_yaw_rad: 0.0 };
-
-    /// Whether a step that has just finished (`done` of `steps`) starts a round: a multiple of
-    /// `every` before the last step.
-    pub fn round_at(&self, done: usize, steps: usize) -> bool {
-        self.every > 0 && self.scenes > 0 && done.is_multiple_of(self.every) && done < steps
-    }
-}
-
 /// How one planner is trained.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MethodSettings {
@@ -403,10 +367,6 @@ pub struct Profile {
     /// closed-loop validation drives and the checkpoint keeps (0: the raw weights).
     #[serde(default)]
     pub weight_ema: f64,
-    /// BC-perturb's closed-loop data aggregation (DAgger with the recovery targets as the
-    /// expert): off where `every` is 0.
-    #[serde(default)]
-    pub aggregation: Aggregation,
     /// Steps between validation points of the loss curve.
     pub eval_every: usize,
     /// Closed-loop validation of BC-perturb and BPTT: at step 0 and about this many more points
@@ -500,7 +460,6 @@ impl Profile {
             perturbation: Perturbation::PAPER,
             history_dropout: 0.0,
             weight_ema: 0.0,
-            aggregation: Aggregation::OFF,
             eval_every: 100,
             closed_loop_points: 0,
             route: true,
@@ -528,16 +487,6 @@ impl Profile {
                 );
                 p.val_samples = 64;
                 p.eval_every = 20;
-                // Aggregation as `cpu` does it, two rounds of two scenes, so that the smoke
-                // checkpoints (and the tests that train them) go through it.
-                p.aggregation = Aggregation {
-                    every: 20,
-                    scenes: 2,
-                    share: 0.5,
-                    max_longitudinal_m: 10.0,
-                    max_lateral_m: 3.0,
-                    max_yaw_rad: 0.8,
-                };
                 let rl = &mut p.rl;
                 rl.envs = 4;
                 rl.episode_steps = 8;
@@ -576,14 +525,6 @@ impl Profile {
                 p.perturbation.speed_std_mps = 1.0;
                 p.history_dropout = 0.5;
                 p.weight_ema = 0.999;
-                p.aggregation = Aggregation {
-                    every: 1000,
-                    scenes: 80,
-                    share: 0.5,
-                    max_longitudinal_m: 10.0,
-                    max_lateral_m: 3.0,
-                    max_yaw_rad: 0.8,
-                };
                 Ok(p)
             }
             "paper" => {
@@ -638,9 +579,6 @@ impl Profile {
         });
         if self.weight_ema > 0.0 && !method.is_rl() {
             v["weight_ema"] = self.weight_ema.into();
-        }
-        if self.aggregation.every > 0 && method == Method::BcPerturb {
-            v["aggregation"] = serde_json::to_value(self.aggregation).expect("aggregation settings serialise");
         }
         if !self.route {
             v["route"] = false.into();
@@ -726,13 +664,6 @@ impl Profile {
             format!(
                 "BC-perturb hides the ego history in {:.0} % of its samples (ChauffeurNet's past-motion dropout; Urban Driver: none)",
                 100.0 * self.history_dropout
-            )
-        }))
-        .chain((self.aggregation.every > 0).then(|| {
-            let a = &self.aggregation;
-            format!(
-                "BC-perturb aggregates closed-loop states (DAgger): every {} steps its averaged weights drive {} training scenes, and the states within {} m along, {} m across and {} rad of the log are kept and make up {:.0} % of later batches, their targets the recovery to the log (paper: logged and perturbed frames only)",
-                a.every, a.scenes, a.max_longitudinal_m, a.max_lateral_m, a.max_yaw_rad, 100.0 * a.share
             )
         }))
         .chain((self.weight_ema > 0.0).then(|| {

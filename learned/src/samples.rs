@@ -129,21 +129,6 @@ fn offset_pose(p: WorldPose, o: &Offset) -> WorldPose {
     WorldPose { x: p.x + c * lon - s * lat, y: p.y + s * lon + c * lat, yaw_rad: p.yaw_rad + o.yaw_rad }
 }
 
-/// The offset from the logged ego of `scene` at frame `t` to `pose` (position and heading in the
-/// logged ego's frame, speed against the logged speed): [`offset_pose`] of the logged pose by
-/// it is `pose` again. What a closed-loop state is, as a perturbation of its frame.
-pub fn offset_from_log(scene: &Scene, t: usize, pose: &harness::kinematics::EgoPose) -> Offset {
-    let e = &scene.frames[t].ego;
-    let (s, c) = e.yaw_rad.sin_cos();
-    let (dx, dy) = (pose.position.x - e.position.x, pose.position.y - e.position.y);
-    Offset {
-        longitudinal_m: c * dx + s * dy,
-        lateral_m: c * dy - s * dx,
-        yaw_rad: scenarios::geometry::wrap_angle(pose.yaw_rad - e.yaw_rad),
-        speed_mps: pose.speed_mps - e.speed_mps,
-    }
-}
-
 /// Least distance ahead of the ego's projection on the logged path that the recovery steers
 /// toward, m.
 const RECOVERY_AIM_MIN_M: f64 = 4.0;
@@ -418,34 +403,6 @@ mod tests {
         assert_eq!(on_route(&without.obs.types), 0);
         assert_eq!(with.targets, without.targets, "the route changes the input, not the targets");
         assert_eq!(on_route(&unroll_batch(&scenes, &refs, 12, false).obs.types), 0);
-    }
-
-    #[test]
-    fn a_closed_loop_state_as_an_offset_puts_the_sample_where_the_state_was() {
-        let scenes = scenarios::set::generate_range(scenarios::generated::Split::Train, 0, 1).unwrap();
-        let s = &scenes[0];
-        let t = moving_frame(s);
-        let e = &s.frames[t].ego;
-        // Ahead-left of the logged ego, turned and slower; the heading a turn away as well.
-        for (dx, dy, dyaw, dv) in [(2.0, 1.0, 0.3, -1.5), (-6.0, -0.5, -0.2 + std::f64::consts::TAU, 0.7)] {
-            let state = harness::kinematics::EgoPose {
-                position: Point::new(e.position.x + dx, e.position.y + dy),
-                yaw_rad: e.yaw_rad + dyaw,
-                speed_mps: e.speed_mps + dv,
-            };
-            let off = offset_from_log(s, t, &state);
-            let moved = offset_pose(WorldPose::of_log(s, t), &off);
-            assert!((moved.x - state.position.x).abs() < 1e-9 && (moved.y - state.position.y).abs() < 1e-9);
-            let turned = scenarios::geometry::wrap_angle(moved.yaw_rad - state.yaw_rad);
-            assert!(turned.abs() < 1e-9 && off.yaw_rad.abs() < 0.31, "yaw offset {} wrapped", off.yaw_rad);
-            assert!((off.speed_mps - dv).abs() < 1e-9);
-            assert!((off.longitudinal_m.hypot(off.lateral_m) - dx.hypot(dy)).abs() < 1e-9);
-            // The sample's ego is the state: its observation starts there at its speed.
-            let b = open_loop_batch(&scenes, &[SampleRef { scene: 0, frame: t }], 12, &[off], true);
-            let first = world_targets(&b, 0, moved)[0];
-            let step = (first.x - moved.x).hypot(first.y - moved.y);
-            assert!(step < (state.speed_mps + 0.4) * s.dt_s, "the target starts near the state's speed ({step} m)");
-        }
     }
 
     fn moving_frame(scene: &Scene) -> usize {

@@ -17,7 +17,7 @@ use crate::samples::{
     open_loop_batch, sample_refs, unroll_batch, Offset, SampleRef, UnrollBatch, FIRST_STATIC, STATIC_ELEMENTS,
 };
 use crate::validation::{
-    better_closed_loop, closed_loop_point, closed_loop_states, ClosedLoopPoint, CurvePoint, TrainEvent, TrainingPlanner,
+    better_closed_loop, closed_loop_point, ClosedLoopPoint, CurvePoint, TrainEvent, TrainingPlanner,
 };
 use crate::TrainError;
 
@@ -156,23 +156,7 @@ fn draw_refs(rng: &mut Rng, refs: &[SampleRef], n: usize) -> Vec<SampleRef> {
     (0..n).map(|_| refs[rng.below(refs.len())]).collect()
 }
 
-/// `n` distinct indices below `len` (all of them where `n >= len`), ascending: a partial
-/// Fisher–Yates shuffle.
-fn draw_scenes(rng: &mut Rng, len: usize, n: usize) -> Vec<usize> {
-    let mut all: Vec<usize> = (0..len).collect();
-    let n = n.min(len);
-    for i in 0..n {
-        let j = i + rng.below(len - i);
-        all.swap(i, j);
-    }
-    all.truncate(n);
-    all.sort_unstable();
-    all
-}
-
-/// The loss of `method` on `refs` (offsets for BC-perturb drawn from `rng`, a share of them
-/// closed-loop states from `aggregated`).
-#[allow(clippy::too_many_arguments)]
+/// The loss of `method` on `refs` (offsets for BC-perturb drawn from `rng`).
 fn batch_loss(
     method: Method,
     profile: &Profile,
@@ -180,32 +164,21 @@ fn batch_loss(
     scenes: &[Scene],
     refs: &[SampleRef],
     perturb: Option<&mut Rng>,
-    aggregated: &[(SampleRef, Offset)],
     device: Device,
 ) -> Tensor {
     match method {
         Method::BcPerturb => {
-            let mut refs = refs.to_vec();
             let (offsets, dropped): (Vec<Offset>, Vec<bool>) = match perturb {
                 Some(rng) => refs
-                    .iter_mut()
-                    .map(|r| {
-                        // A share of the batch are closed-loop states (no draw at all while
-                        // there are none, so training without aggregation draws as before).
-                        let offset = if !aggregated.is_empty() && rng.chance(profile.aggregation.share) {
-                            let (state_ref, state) = aggregated[rng.below(aggregated.len())];
-                            *r = state_ref;
-                            state
-                        } else {
-                            profile.perturbation.draw(rng)
-                        };
+                    .iter()
+                    .map(|_| {
+                        let offset = profile.perturbation.draw(rng);
                         let drop = profile.history_dropout > 0.0 && rng.chance(profile.history_dropout);
                         (offset, drop)
                     })
                     .unzip(),
                 None => (vec![Offset::NONE; refs.len()], vec![false; refs.len()]),
             };
-            let refs = &refs;
             let mut b = open_loop_batch(scenes, refs, profile.horizon, &offsets, profile.route);
             for (i, _) in dropped.iter().enumerate().filter(|(_, d)| **d) {
                 b.obs.drop_ego_history(i);
@@ -285,8 +258,8 @@ pub fn train(
             let mut sum = 0.0;
             let mut n = 0;
             for chunk in val_refs.chunks(64) {
-                sum += batch_loss(method, profile, net, val, chunk, None, &[], device).double_value(&[])
-                    * chunk.len() as f64;
+                sum +=
+                    batch_loss(method, profile, net, val, chunk, None, device).double_value(&[]) * chunk.len() as f64;
                 n += chunk.len();
             }
             sum / n as f64
@@ -305,11 +278,6 @@ pub fn train(
         }
         Ok(point)
     };
-    // Closed-loop data aggregation (BC-perturb only): the states so far, and the draw of the
-    // scenes each round drives.
-    let aggregation = Some(profile.aggregation).filter(|a| method == Method::BcPerturb && a.every > 0);
-    let mut aggregated: Vec<(SampleRef, Offset)> = Vec::new();
-    let mut aggregation_rng = Rng::new(mix_seed(&[seed, 0x6461_6767_6572]));
     let started = Instant::now();
     let first = CurvePoint {
         step: 0,
@@ -317,7 +285,6 @@ pub fn train(
         val_loss: validate(&net),
         samples_per_s: 0.0,
         closed_loop: cl_every.map(|_| consider(0, &vs)).transpose()?,
-        aggregated_states: None,
     };
     on_event(TrainEvent::Curve(&first));
     let mut curve = vec![first];
@@ -327,15 +294,13 @@ pub fn train(
         if k != window.0 {
             window = (k, train.window(k)?);
             refs = sample_refs(&window.1, profile.horizon);
-            // The states were of the last window's scenes.
-            aggregated.clear();
             if refs.is_empty() {
                 return Err(TrainError::Data(format!("training window {k} has no frame with a full horizon")));
             }
         }
         opt.set_lr(lr_at(step, settings.steps, settings.lr, settings.lr_end));
         let batch = draw_refs(&mut rng, &refs, settings.batch);
-        let loss = batch_loss(method, profile, &net, &window.1, &batch, Some(&mut rng), &aggregated, device);
+        let loss = batch_loss(method, profile, &net, &window.1, &batch, Some(&mut rng), device);
         opt.backward_step(&loss);
         if let Some(avg) = &ema {
             // Warm-up as usual for Polyak averaging: early weights are forgotten quickly.
@@ -350,16 +315,6 @@ pub fn train(
         since_steps += 1;
         on_event(TrainEvent::Step { done: step + 1, loss: l });
         let done = step + 1;
-        // A round of aggregation: the averaged weights drive training scenes, and the states
-        // they reach join the pool (recorded by the curve point of the same step, if any).
-        let mut aggregated_states = None;
-        if let Some(a) = aggregation.filter(|a| a.round_at(done, settings.steps)) {
-            let scenes = &window.1;
-            let chosen = draw_scenes(&mut aggregation_rng, scenes.len(), a.scenes);
-            let mut planner = TrainingPlanner::copy_of(method, config, ema.as_ref().unwrap_or(&vs))?;
-            aggregated.extend(closed_loop_states(&mut planner, scenes, &chosen, profile.horizon, profile.route, &a));
-            aggregated_states = Some(aggregated.len());
-        }
         if done % profile.eval_every == 0 || done == settings.steps {
             let samples_per_s = (since_steps * settings.batch) as f64 / since.elapsed().as_secs_f64();
             let closed_loop = cl_every
@@ -372,7 +327,6 @@ pub fn train(
                 val_loss: validate(&net),
                 samples_per_s,
                 closed_loop,
-                aggregated_states,
             };
             on_event(TrainEvent::Curve(&p));
             curve.push(p);

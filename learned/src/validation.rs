@@ -29,10 +29,6 @@ pub struct CurvePoint {
     /// (their `val_loss` is minus its mean return).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub closed_loop: Option<ClosedLoopPoint>,
-    /// BC-perturb with closed-loop data aggregation: the states aggregated so far, after the
-    /// round this point started (none where the point started no round).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub aggregated_states: Option<usize>,
 }
 
 /// What a training run reports as it goes.
@@ -123,41 +119,6 @@ pub fn closed_loop_point(planner: &mut dyn Planner, scenes: &[Scene], route: boo
     point
 }
 
-/// Closed-loop data aggregation ([`crate::profile::Aggregation`]): drives the scenes `chosen`
-/// (indices into `scenes`) whole with `planner`, as [`closed_loop_point`] does, and returns each
-/// frame of theirs that has a full `horizon` after it ([`crate::samples::sample_refs`]) with the
-/// driven ego state as an offset from the log, where the state is within `bounds` of the logged
-/// pose (farther, the recovery to the log is no target a planner could follow). In scene order,
-/// then frame order.
-pub fn closed_loop_states(
-    planner: &mut dyn Planner,
-    scenes: &[Scene],
-    chosen: &[usize],
-    horizon: usize,
-    route: bool,
-    bounds: &crate::profile::Aggregation,
-) -> Vec<(crate::samples::SampleRef, crate::samples::Offset)> {
-    let indexed: Vec<(usize, &Scene)> = chosen.iter().map(|&i| (i, &scenes[i])).collect();
-    let config = SimConfig { step_budget: std::time::Duration::MAX, route, ..SimConfig::default() };
-    let mut runs = simulate(planner, &indexed, 0, &config, |_| {});
-    runs.sort_by_key(|r| r.scene_index);
-    let mut out = Vec::new();
-    for run in &runs {
-        let scene = &scenes[run.scene_index];
-        let last = scene.frames.len().saturating_sub(horizon);
-        for (t, pose) in run.poses.iter().enumerate().take(last).skip(1) {
-            let off = crate::samples::offset_from_log(scene, t, pose);
-            if off.longitudinal_m.abs() <= bounds.max_longitudinal_m
-                && off.lateral_m.abs() <= bounds.max_lateral_m
-                && off.yaw_rad.abs() <= bounds.max_yaw_rad
-            {
-                out.push((crate::samples::SampleRef { scene: run.scene_index, frame: t }, off));
-            }
-        }
-    }
-    out
-}
-
 /// One lockstep frame of an imitation network (BC-perturb or BPTT): the observations of `views`
 /// rebuilt into `batch`, one forward pass, the plans.
 pub fn plan_imitation(
@@ -222,41 +183,5 @@ impl Planner for TrainingPlanner {
     fn plan(&mut self, views: &[EgoView<'_>]) -> Result<Vec<Plan>, PlannerError> {
         plan_imitation(&self.net, self.method, &mut self.batch, self.device, views)
             .map_err(|e| PlannerError::Failed { name: self.method.name().into(), reason: e.to_string() })
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::profile::Aggregation;
-
-    #[test]
-    fn closed_loop_states_are_the_driven_poses_within_their_bounds() {
-        let scenes = scenarios::set::generate_range(scenarios::generated::Split::Train, 0, 3).unwrap();
-        let horizon = 12;
-        let wide = Aggregation { max_longitudinal_m: 1e9, max_lateral_m: 1e9, max_yaw_rad: 4.0, ..Aggregation::OFF };
-        // The zero control keeps the first speed and heading: it drifts off the log.
-        let planner = &mut harness::perf::ZeroControl;
-        let all = closed_loop_states(planner, &scenes, &[2, 0], horizon, true, &wide);
-        let frames = |s: usize| scenes[s].frames.len() - horizon - 1;
-        assert_eq!(all.len(), frames(0) + frames(2), "unbounded, every frame with a horizon is a state");
-        assert!(all.windows(2).all(|w| (w[0].0.scene, w[0].0.frame) < (w[1].0.scene, w[1].0.frame)));
-        assert_eq!((all[0].0.scene, all[0].0.frame), (0, 1));
-        // The states are the driven poses: the same run, its poses as offsets.
-        let indexed = [(0, &scenes[0])];
-        let config = SimConfig { step_budget: std::time::Duration::MAX, ..SimConfig::default() };
-        let run = &simulate(planner, &indexed, 0, &config, |_| {})[0];
-        for (r, off) in all.iter().filter(|(r, _)| r.scene == 0) {
-            assert_eq!(*off, crate::samples::offset_from_log(&scenes[0], r.frame, &run.poses[r.frame]));
-        }
-        let far = all.iter().filter(|(_, o)| o.longitudinal_m.abs() > 10.0 || o.lateral_m.abs() > 3.0).count();
-        assert!(far > 0, "the zero control leaves the log by more than the cpu profile keeps");
-        let bounds = Aggregation { max_longitudinal_m: 10.0, max_lateral_m: 3.0, max_yaw_rad: 0.8, ..Aggregation::OFF };
-        let kept = closed_loop_states(planner, &scenes, &[2, 0], horizon, true, &bounds);
-        let within = |o: &crate::samples::Offset| {
-            o.longitudinal_m.abs() <= 10.0 && o.lateral_m.abs() <= 3.0 && o.yaw_rad.abs() <= 0.8
-        };
-        assert_eq!(kept, all.iter().filter(|(_, o)| within(o)).copied().collect::<Vec<_>>());
-        assert!(!kept.is_empty());
     }
 }

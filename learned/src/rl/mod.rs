@@ -153,7 +153,6 @@ impl CurveLog {
             val_loss: -point.mean_return,
             samples_per_s: rate,
             closed_loop: Some(point),
-            aggregated_states: None,
         };
         on_event(TrainEvent::Curve(&p));
         self.curve.push(p);
