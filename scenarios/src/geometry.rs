@@ -528,8 +528,9 @@ impl OrientedBox {
 
     /// The four corners, counter-clockwise from front-left.
     pub fn corners(&self) -> [Point; 4] {
-        let f = Point::from_heading(self.yaw) * (0.5 * self.length);
-        let l = Point::from_heading(self.yaw).perp_left() * (0.5 * self.width);
+        let heading = Point::from_heading(self.yaw);
+        let f = heading * (0.5 * self.length);
+        let l = heading.perp_left() * (0.5 * self.width);
         let c = self.center;
         [c + f + l, c - f + l, c - f - l, c + f - l]
     }

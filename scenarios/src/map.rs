@@ -600,9 +600,6 @@ impl Map {
         }
     }
 
-    /// Makes `near` hold every lane and crosswalk whose box the tree would find within
-    /// `rounding_reach(radius_m)` of `p`, unless it already does: it belongs to this map, was
-    /// gathered for `radius_m`, and `p` is within [`NEIGHBOURHOOD_REUSE_M`] of its centre.
     /// Whether a Verlet list gathered on the map numbered `map` around `centre` serves a query
     /// from `p`: this map's, and `p` within [`NEIGHBOURHOOD_REUSE_M`] of the centre (NaN anywhere
     /// fails a comparison, so it is gathered again).
@@ -611,6 +608,9 @@ impl Map {
         map == self.uid && dx * dx + dy * dy <= NEIGHBOURHOOD_REUSE_M * NEIGHBOURHOOD_REUSE_M
     }
 
+    /// Makes `near` hold every lane and crosswalk whose box the tree would find within
+    /// `rounding_reach(radius_m)` of `p`, unless it already does: it belongs to this map, was
+    /// gathered for `radius_m`, and `p` is within [`NEIGHBOURHOOD_REUSE_M`] of its centre.
     fn gather(&self, near: &mut Neighbourhood, p: Point, radius_m: f64) {
         if near.radius_m == radius_m && self.reuses(near.map, near.centre, p) {
             return;
