@@ -395,13 +395,12 @@ fn sg_apply_any(weights: &[Vec<f64>], y: &[f64], window: usize, scale: f64) -> V
 }
 
 /// [`sg_apply_any`] for a window of `W` samples known when compiling (the comfort filters' 7
-/// and 15): the same sums in the same order, unrolled.
+/// and 15): the same sums in the same order, unrolled. The signal has at least `W` samples
+/// ([`savitzky_golay`] shortens the window to the signal first).
 fn sg_apply<const W: usize>(weights: &[Vec<f64>], y: &[f64], scale: f64) -> Vec<f64> {
     let n = y.len();
     let half = W / 2;
-    if n < W {
-        return sg_apply_any(weights, y, W, scale);
-    }
+    debug_assert!(n >= W, "a signal of {n} samples for a window of {W}");
     let dot = |w: &[f64; W], ys: &[f64; W]| {
         // From −0.0, as `Sum` for f64 starts: the same bits for a sum of zeros too.
         let mut acc = -0.0;
