@@ -17,7 +17,7 @@
 
 use scenarios::columns::FrameColumns;
 use scenarios::geometry::{box_union, Point};
-use scenarios::tracks::LoggedPath;
+use scenarios::tracks::{Coarse, LoggedPath};
 use scenarios::{AgentState, OrientedBox, Scene};
 use serde::{Deserialize, Serialize};
 
@@ -122,6 +122,9 @@ const MIN_CATCH_UP_MPS: f64 = 0.5;
 #[derive(Clone, Debug)]
 struct Track<'s> {
     path: &'s LoggedPath,
+    /// What every step reads of `path`, held here: the tracks of a scene lie side by side, so a
+    /// step finds where its path's arrays are without first loading the path (cold by then).
+    log: LogView<'s>,
     /// Simulated arc length and speed along the path (set through [`Track::move_to`]).
     s_m: f64,
     v_mps: f64,
@@ -133,6 +136,42 @@ struct Track<'s> {
     /// Where `s_m` lies on the path, kept with it: `s_m` never decreases, so each is found by
     /// scanning on from the last instead of searching the whole path every frame.
     at: PathIndex,
+    /// On its log, but `s_m`, `v_mps` and `at` not brought up to the current frame: the frames
+    /// it was clear of everything ([`Track::clear_of`]) were skipped ([`Track::sync`]).
+    stale: bool,
+}
+
+/// What a step reads of a [`LoggedPath`]: its arrays, first frame, track and half-sides.
+#[derive(Clone, Copy, Debug)]
+struct LogView<'s> {
+    track_id: u64,
+    /// Beyond this distance (plus the other's radius) from the track nothing is in reach of
+    /// [`obstacle_ahead`]'s first test at any speed: its longest look-ahead, half the track's
+    /// length and width, its 10 m margin, and 1 cm more.
+    clear_reach_m: f64,
+    half_length_m: f64,
+    half_width_m: f64,
+    first: usize,
+    arc: &'s [f64],
+    points: &'s [Point],
+    rows: &'s [Option<u32>],
+    coarse: &'s [Coarse],
+}
+
+impl<'s> LogView<'s> {
+    fn of(path: &'s LoggedPath, idm: &ReactiveIdm) -> Self {
+        LogView {
+            track_id: path.track_id,
+            clear_reach_m: idm.lookahead_max_m + 0.5 * path.extent.length_m + 10.0 + 0.5 * path.extent.width_m + 0.01,
+            half_length_m: 0.5 * path.extent.length_m,
+            half_width_m: 0.5 * path.extent.width_m,
+            first: path.first,
+            arc: &path.arc,
+            points: &path.points,
+            rows: &path.rows,
+            coarse: &path.coarse,
+        }
+    }
 }
 
 /// Where an arc length lies on a track's path: the last frame whose logged arc length is at
@@ -146,7 +185,7 @@ struct PathIndex {
 impl PathIndex {
     /// The index of arc length `s` on `path`, scanning on from `self`, an index of an arc
     /// length at most `s` (or the start).
-    fn advanced(self, path: &LoggedPath, s: f64) -> PathIndex {
+    fn advanced(self, path: &LogView<'_>, s: f64) -> PathIndex {
         let PathIndex { mut point, mut coarse_done } = self;
         while point + 1 < path.arc.len() && path.arc[point + 1] <= s {
             point += 1;
@@ -160,7 +199,7 @@ impl PathIndex {
     }
 
     /// The index of arc length `s` on `path`, by binary search.
-    fn searched(path: &LoggedPath, s: f64) -> PathIndex {
+    fn searched(path: &LogView<'_>, s: f64) -> PathIndex {
         PathIndex {
             point: path.arc.partition_point(|a| *a <= s).saturating_sub(1),
             coarse_done: path.coarse.partition_point(|c| c.arc1 <= s),
@@ -170,12 +209,40 @@ impl PathIndex {
 
 impl Track<'_> {
     fn last(&self) -> usize {
-        self.path.first + self.path.points.len() - 1
+        self.log.first + self.log.points.len() - 1
     }
 
     /// Whether the log has the track (or a gap of it) at frame `t`.
     fn spans(&self, t: usize) -> bool {
-        (self.path.first..=self.last()).contains(&t)
+        (self.log.first..=self.last()).contains(&t)
+    }
+
+    /// Brings a stale track ([`Track::stale`]) up to frame `t`: on its log, at the log's arc
+    /// length and speed, as stepping it on its log frame by frame would have left it.
+    fn sync(&mut self, t: usize, dt: f64) {
+        if self.stale {
+            self.move_to(self.log_arc(t));
+            self.v_mps = self.log_speed(t, dt).max(0.0);
+            self.stale = false;
+        }
+    }
+
+    /// Whether the track, on its log at frame `t`, is beyond reach of everything an agent on its
+    /// log reacts to (the ego now and a moment ahead, the agents off their log): the test that
+    /// [`obstacle_ahead`] starts with, taken at the longest look-ahead and from the logged point
+    /// (the track's position to rounding), with a centimetre to spare. Where it holds, that test
+    /// would hold too, and the step would leave the track on its log: nothing of its path but
+    /// that point is read.
+    fn clear_of(&self, t: usize, around: &Around<'_>) -> bool {
+        let p = self.log.points[t - self.log.first];
+        let apart = |c: Point, r: f64| (c - p).norm2() > (self.log.clear_reach_m + r).powi(2);
+        let columns = around.columns;
+        apart(around.ego.center, around.ego.radius)
+            && apart(around.ego_ahead.center, around.ego.radius)
+            && around.off_log_rows.iter().all(|&r| {
+                let r = r as usize;
+                apart(Point::new(columns.x[r], columns.y[r]), columns.half_sides[r])
+            })
     }
 
     /// Puts the agent on its log at frame `t`, at the log's speed onward.
@@ -187,13 +254,13 @@ impl Track<'_> {
 
     /// Moves the agent to arc length `s` along its path.
     fn move_to(&mut self, s: f64) {
-        self.at = if s >= self.s_m { self.at.advanced(self.path, s) } else { PathIndex::searched(self.path, s) };
+        self.at = if s >= self.s_m { self.at.advanced(&self.log, s) } else { PathIndex::searched(&self.log, s) };
         self.s_m = s;
     }
 
     /// Arc length of the log at frame `t` (clamped to the track's frames).
     fn log_arc(&self, t: usize) -> f64 {
-        self.path.arc[t.saturating_sub(self.path.first).min(self.path.arc.len() - 1)]
+        self.log.arc[t.saturating_sub(self.log.first).min(self.log.arc.len() - 1)]
     }
 
     /// The logged path's speed from frame `t` to `t + 1`, m/s.
@@ -204,13 +271,13 @@ impl Track<'_> {
     /// The segment holding the agent: the last frame `k` whose logged arc length is at most
     /// `s_m`, and a segment of positive length after it where there is one.
     fn segment(&self) -> usize {
-        let n = self.path.arc.len();
+        let n = self.log.arc.len();
         if n < 2 {
             return 0;
         }
         let mut k = self.at.point.min(n - 2);
         // Skip forward over standstill segments to the one that moves on from here.
-        while k + 2 < n && self.path.arc[k + 1] - self.path.arc[k] <= 0.0 {
+        while k + 2 < n && self.log.arc[k + 1] - self.log.arc[k] <= 0.0 {
             k += 1;
         }
         k
@@ -219,16 +286,16 @@ impl Track<'_> {
     /// The agent's position, the frame `k` whose segment holds it, and whether that segment
     /// has length (else the path stands still there, or has one point).
     fn locate(&self) -> (Point, usize, bool) {
-        if self.path.points.len() < 2 {
-            return (self.path.points[0], 0, false);
+        if self.log.points.len() < 2 {
+            return (self.log.points[0], 0, false);
         }
         let k = self.segment();
-        let (a, b) = (self.path.points[k], self.path.points[k + 1]);
-        let len = self.path.arc[k + 1] - self.path.arc[k];
+        let (a, b) = (self.log.points[k], self.log.points[k + 1]);
+        let len = self.log.arc[k + 1] - self.log.arc[k];
         if len <= 1e-6 {
             return (a, k, false);
         }
-        let t = ((self.s_m - self.path.arc[k]) / len).clamp(0.0, 1.0);
+        let t = ((self.s_m - self.log.arc[k]) / len).clamp(0.0, 1.0);
         (a + (b - a) * t, k, true)
     }
 
@@ -241,7 +308,7 @@ impl Track<'_> {
     /// path stands still.
     fn pose(&self) -> (Point, f64) {
         let (position, k, moving) = self.locate();
-        let yaw = if moving { (self.path.points[k + 1] - self.path.points[k]).heading() } else { self.path.yaws[k] };
+        let yaw = if moving { (self.log.points[k + 1] - self.log.points[k]).heading() } else { self.path.yaws[k] };
         (position, yaw)
     }
 
@@ -249,7 +316,7 @@ impl Track<'_> {
     /// segments, the path's direction at its start, and the box of its points.
     fn window(&mut self, to_m: f64, origin: Point) -> Window {
         let from_m = self.s_m;
-        let coarse = &self.path.coarse;
+        let coarse = &self.log.coarse;
         let first = self.at.coarse_done.min(coarse.len().saturating_sub(1));
         // The chords from `first` that start by `to_m` (their starts' arc lengths increase), from
         // where the last stretch ended.
@@ -278,8 +345,8 @@ impl Track<'_> {
     fn along<const N: usize>(&self, w: &Window, points: &[Point; N]) -> [Option<(f64, f64)>; N] {
         let mut best: [Option<(f64, f64)>; N] = [None; N];
         for k in w.first..w.end {
-            let c = &self.path.coarse[k];
-            let (first_segment, last_segment) = (k == w.first, k + 1 == self.path.coarse.len());
+            let c = &self.log.coarse[k];
+            let (first_segment, last_segment) = (k == w.first, k + 1 == self.log.coarse.len());
             for (p, best) in points.iter().zip(best.iter_mut()) {
                 let rel = *p - c.start;
                 let along = rel.dot(c.dir);
@@ -478,7 +545,7 @@ impl<'s> SimulatedAgents<'s> {
     /// `idm` (an RL episode that starts mid-scene): every reactive agent is on its log.
     pub fn starting_at(scene: &'s Scene, frame: usize, idm: ReactiveIdm) -> Self {
         let frame = frame.min(scene.frames.len().saturating_sub(1));
-        let mut tracks = reactive_tracks(scene);
+        let mut tracks = reactive_tracks(scene, &idm);
         for track in tracks.iter_mut().filter(|t| t.spans(frame)) {
             track.start_at(frame, scene.dt_s);
         }
@@ -580,7 +647,7 @@ impl<'s> SimulatedAgents<'s> {
         off_log.clear();
         for track in &self.tracks {
             if track.spans(t) && !track.on_log {
-                if let Some(r) = track.path.rows[t - track.path.first] {
+                if let Some(r) = track.log.rows[t - track.log.first] {
                     off_log.push(r);
                 }
             }
@@ -613,16 +680,31 @@ impl<'s> SimulatedAgents<'s> {
             if !track.spans(t + 1) {
                 continue;
             }
-            if t + 1 == track.path.first {
+            if t + 1 == track.log.first {
                 track.start_at(t + 1, dt);
+            } else if track.on_log && track.clear_of(t, &around) {
+                // On its log with nothing it could react to in reach: it stays on its log, and its
+                // state is the log's (brought up to date when next it is stepped in full).
+                debug_assert!(
+                    {
+                        let mut full = track.clone();
+                        full.sync(t, dt);
+                        advance(&mut full, t, dt, &idm, &around);
+                        full.on_log
+                    },
+                    "a track clear of everything stays on its log"
+                );
+                track.stale = true;
             } else {
+                track.sync(t, dt);
                 advance(track, t, dt, &idm, &around);
             }
-            if let Some(row_index) = track.path.rows[t + 1 - track.path.first] {
-                if !track.on_log {
-                    let (position, yaw_rad) = track.pose();
-                    moved.push(Moved { row: row_index, position, yaw_rad, v_mps: track.v_mps });
-                }
+            if track.on_log {
+                continue;
+            }
+            if let Some(row_index) = track.log.rows[t + 1 - track.log.first] {
+                let (position, yaw_rad) = track.pose();
+                moved.push(Moved { row: row_index, position, yaw_rad, v_mps: track.v_mps });
             }
         }
         self.off_log = off_log;
@@ -773,11 +855,11 @@ fn obstacle_ahead(track: &mut Track, t: usize, idm: &ReactiveIdm, around: &Aroun
         ego_ahead,
         logged_ego_ahead,
     } = *around;
-    let own_row = track.path.rows.get(t.wrapping_sub(track.path.first)).copied().flatten();
+    let own_row = track.log.rows.get(t.wrapping_sub(track.log.first)).copied().flatten();
     let position = track.position();
     let reach = idm.lookahead_m(track.v_mps);
-    let half_length = 0.5 * track.path.extent.length_m;
-    let half_width = 0.5 * track.path.extent.width_m;
+    let half_length = track.log.half_length_m;
+    let half_width = track.log.half_width_m;
     // Far enough for the largest box (a bus's half-diagonal) beyond the reach.
     let length = reach + half_length + 10.0;
     // An agent on its log looks only at the ego and at the agents off their log; where none of
@@ -844,7 +926,7 @@ fn obstacle_ahead(track: &mut Track, t: usize, idm: &ReactiveIdm, around: &Aroun
             continue;
         }
         let a = current.row(r);
-        if a.track_id == track.path.track_id {
+        if a.track_id == track.log.track_id {
             continue;
         }
         let was = logged[r].footprint();
@@ -860,11 +942,20 @@ fn obstacle_ahead(track: &mut Track, t: usize, idm: &ReactiveIdm, around: &Aroun
 
 /// The tracks of `scene` that react, on their log from their first frame: the scene's moving
 /// tracks ([`Scene::moving_paths`], found once per scene).
-fn reactive_tracks(scene: &Scene) -> Vec<Track<'_>> {
+fn reactive_tracks<'s>(scene: &'s Scene, idm: &ReactiveIdm) -> Vec<Track<'s>> {
     scene
         .moving_paths()
         .iter()
-        .map(|path| Track { path, s_m: 0.0, v_mps: 0.0, on_log: true, window_end: 0, at: PathIndex::default() })
+        .map(|path| Track {
+            path,
+            log: LogView::of(path, idm),
+            s_m: 0.0,
+            v_mps: 0.0,
+            on_log: true,
+            window_end: 0,
+            at: PathIndex::default(),
+            stale: false,
+        })
         .collect()
 }
 
@@ -875,8 +966,8 @@ pub fn mean_log_deviation_m(scene: &Scene, agents: &SimulatedAgents<'_>, frames:
     let mut total = 0.0;
     let mut rows = 0;
     for track in &agents.tracks {
-        for (k, cell) in track.path.rows.iter().enumerate() {
-            let t = track.path.first + k;
+        for (k, cell) in track.log.rows.iter().enumerate() {
+            let t = track.log.first + k;
             if t > agents.now || t >= frames {
                 break;
             }
@@ -1005,6 +1096,32 @@ mod tests {
             let (v0, v1) = (agents.frame(t)[1].speed_mps(), agents.frame(t + 1)[1].speed_mps());
             assert!((v1 - v0) / DT >= -idm.max_brake_mps2 - 1e-9, "frame {t}");
         }
+    }
+
+    #[test]
+    fn an_agent_far_from_everything_is_skipped_and_still_stops_behind_the_ego_it_reaches() {
+        // The ego stands at x = 130, out of the agent's reach at first (it starts at x = 0).
+        let scene = road_of(200);
+        let idm = ReactiveIdm::DEFAULT;
+        let ego = EgoPose { position: Point::new(130.0, 0.0), yaw_rad: 0.0, speed_mps: 0.0 };
+        let mut agents = SimulatedAgents::new(&scene, idm);
+        let mut skipped = Vec::new();
+        for _ in 0..scene.frames.len() - 1 {
+            agents.step(&ego, Some(&ego));
+            skipped.push(agents.tracks[0].stale);
+        }
+        let far = |t: usize| 130.0 - scene.frames[t].agents[1].centroid.x > agents.tracks[0].log.clear_reach_m + 3.0;
+        assert!(far(0) && skipped[0], "skipped while far from the ego");
+        assert!((0..skipped.len()).all(|t| !far(t) || skipped[t]), "skipped in every frame it is far");
+        assert!(!skipped[skipped.len() - 1], "stepped in full once near");
+        // Where it was skipped it is its log; then it stops behind the ego at its gap.
+        for (t, _) in skipped.iter().enumerate().filter(|(_, s)| **s) {
+            assert_eq!(agents.frame(t + 1)[1], scene.frames[t + 1].agents[1], "frame {}", t + 1);
+        }
+        let last = scene.frames.len() - 1;
+        let gap = 130.0 - 0.5 * Extent::L5KIT_EGO.length_m - agents.frame(last)[1].centroid.x - 2.25;
+        assert!(agents.frame(last)[1].speed_mps() < 0.05, "stopped");
+        assert!((gap - idm.min_gap_m).abs() < 1.0, "at its gap ({gap:.2} m, s0 {})", idm.min_gap_m);
     }
 
     #[test]
