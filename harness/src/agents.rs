@@ -17,7 +17,7 @@
 
 use scenarios::columns::FrameColumns;
 use scenarios::geometry::{box_union, Point};
-use scenarios::tracks::{Coarse, LoggedPath};
+use scenarios::tracks::{Coarse, LoggedPath, RunBoxes};
 use scenarios::{AgentState, OrientedBox, Scene};
 use serde::{Deserialize, Serialize};
 
@@ -121,9 +121,8 @@ const MIN_CATCH_UP_MPS: f64 = 0.5;
 /// simulated state along it.
 #[derive(Clone, Debug)]
 struct Track<'s> {
-    path: &'s LoggedPath,
-    /// What every step reads of `path`, held here: the tracks of a scene lie side by side, so a
-    /// step finds where its path's arrays are without first loading the path (cold by then).
+    /// What a step reads of its logged path, held here: the tracks of a scene lie side by side,
+    /// so a step finds where the path's arrays are without first loading the path (cold by then).
     log: LogView<'s>,
     /// Simulated arc length and speed along the path (set through [`Track::move_to`]).
     s_m: f64,
@@ -147,29 +146,41 @@ struct LogView<'s> {
     track_id: u64,
     /// Beyond this distance (plus the other's radius) from the track nothing is in reach of
     /// [`obstacle_ahead`]'s first test at any speed: its longest look-ahead, half the track's
-    /// length and width, its 10 m margin, and 1 cm more.
+    /// length and width, [`CORRIDOR_MARGIN_M`], and 1 cm more.
     clear_reach_m: f64,
     half_length_m: f64,
     half_width_m: f64,
     first: usize,
     arc: &'s [f64],
     points: &'s [Point],
+    yaws: &'s [f64],
     rows: &'s [Option<u32>],
     coarse: &'s [Coarse],
+    coarse_boxes: &'s RunBoxes,
 }
+
+/// How far beyond its reach and its own front a track's corridor search looks: enough for the
+/// largest box (a bus's half-diagonal).
+const CORRIDOR_MARGIN_M: f64 = 10.0;
 
 impl<'s> LogView<'s> {
     fn of(path: &'s LoggedPath, idm: &ReactiveIdm) -> Self {
         LogView {
             track_id: path.track_id,
-            clear_reach_m: idm.lookahead_max_m + 0.5 * path.extent.length_m + 10.0 + 0.5 * path.extent.width_m + 0.01,
+            clear_reach_m: idm.lookahead_max_m
+                + 0.5 * path.extent.length_m
+                + CORRIDOR_MARGIN_M
+                + 0.5 * path.extent.width_m
+                + 0.01,
             half_length_m: 0.5 * path.extent.length_m,
             half_width_m: 0.5 * path.extent.width_m,
             first: path.first,
             arc: &path.arc,
             points: &path.points,
+            yaws: &path.yaws,
             rows: &path.rows,
             coarse: &path.coarse,
+            coarse_boxes: &path.coarse_boxes,
         }
     }
 }
@@ -308,7 +319,7 @@ impl Track<'_> {
     /// path stands still.
     fn pose(&self) -> (Point, f64) {
         let (position, k, moving) = self.locate();
-        let yaw = if moving { (self.log.points[k + 1] - self.log.points[k]).heading() } else { self.path.yaws[k] };
+        let yaw = if moving { (self.log.points[k + 1] - self.log.points[k]).heading() } else { self.log.yaws[k] };
         (position, yaw)
     }
 
@@ -330,7 +341,7 @@ impl Track<'_> {
         debug_assert_eq!(end, first + coarse[first..].partition_point(|c| c.arc0 <= to_m));
         self.window_end = end;
         let at = [origin.x, origin.y, origin.x, origin.y];
-        let bounds = self.path.coarse_boxes.of(first..end).map_or(at, |run| box_union(&[at, run]));
+        let bounds = self.log.coarse_boxes.of(first..end).map_or(at, |run| box_union(&[at, run]));
         debug_assert_eq!(
             bounds,
             coarse[first..end].iter().fold(at, |u, c| box_union(&[u, c.bounds])),
@@ -860,8 +871,7 @@ fn obstacle_ahead(track: &mut Track, t: usize, idm: &ReactiveIdm, around: &Aroun
     let reach = idm.lookahead_m(track.v_mps);
     let half_length = track.log.half_length_m;
     let half_width = track.log.half_width_m;
-    // Far enough for the largest box (a bus's half-diagonal) beyond the reach.
-    let length = reach + half_length + 10.0;
+    let length = reach + half_length + CORRIDOR_MARGIN_M;
     // An agent on its log looks only at the ego and at the agents off their log; where none of
     // them is within the path's length of it (every point of the stretch ahead is), nothing can
     // be in its corridor, and the stretch is not even built.
@@ -947,7 +957,6 @@ fn reactive_tracks<'s>(scene: &'s Scene, idm: &ReactiveIdm) -> Vec<Track<'s>> {
         .moving_paths()
         .iter()
         .map(|path| Track {
-            path,
             log: LogView::of(path, idm),
             s_m: 0.0,
             v_mps: 0.0,
@@ -1038,7 +1047,7 @@ mod tests {
         let scene = road();
         let agents = SimulatedAgents::new(&scene, ReactiveIdm::DEFAULT);
         assert_eq!(agents.reactive_tracks(), 1, "the pedestrian and the parked car replay their log");
-        assert_eq!(agents.tracks[0].path.track_id, 1);
+        assert_eq!(agents.tracks[0].log.track_id, 1);
     }
 
     #[test]
