@@ -367,6 +367,11 @@ pub struct Profile {
     /// closed-loop validation drives and the checkpoint keeps (0: the raw weights).
     #[serde(default)]
     pub weight_ema: f64,
+    /// Whether BC-perturb and BPTT leave out the logged frames where the ego waits for nothing
+    /// its input shows ([`crate::samples::unexplained_wait`]): at rest, the way ahead clear, its
+    /// lane not held by a light (paper: every frame).
+    #[serde(default)]
+    pub curate_waits: bool,
     /// Steps between validation points of the loss curve.
     pub eval_every: usize,
     /// Closed-loop validation of BC-perturb and BPTT: at step 0 and about this many more points
@@ -460,6 +465,7 @@ impl Profile {
             perturbation: Perturbation::PAPER,
             history_dropout: 0.0,
             weight_ema: 0.0,
+            curate_waits: false,
             eval_every: 100,
             closed_loop_points: 0,
             route: true,
@@ -525,6 +531,7 @@ impl Profile {
                 p.perturbation.speed_std_mps = 1.0;
                 p.history_dropout = 0.5;
                 p.weight_ema = 0.999;
+                p.curate_waits = true;
                 Ok(p)
             }
             "paper" => {
@@ -579,6 +586,9 @@ impl Profile {
         });
         if self.weight_ema > 0.0 && !method.is_rl() {
             v["weight_ema"] = self.weight_ema.into();
+        }
+        if self.curate_waits && !method.is_rl() {
+            v["curate_waits"] = true.into();
         }
         if !self.route {
             v["route"] = false.into();
@@ -671,6 +681,9 @@ impl Profile {
                 "BC-perturb and BPTT validate and keep an exponential moving average of their weights (decay {}; paper: the raw weights)",
                 self.weight_ema
             )
+        }))
+        .chain(self.curate_waits.then(|| {
+            "BC-perturb and BPTT leave out the frames where the logged ego waits at rest with the way ahead clear and no light holding its lane (the generated world's drivers wait there for traffic beyond the recorded 50 m; paper: every frame)".to_string()
         }))
         .chain((self.closed_loop_points > 0).then(|| {
             format!(

@@ -2,9 +2,9 @@
 //! in that frame (open-loop targets), ChauffeurNet-style perturbation, and the timelines that the
 //! BPTT unroll re-expresses in each new ego frame.
 
-use harness::kinematics::to_local;
+use harness::kinematics::{to_local, LocalFrame};
 use scenarios::rng::Rng;
-use scenarios::{Point, Scene};
+use scenarios::{LightState, Point, Scene, TrafficControl};
 
 use crate::observation::{
     ObsInput, ObservationBatch, WorldPose, AGENTS, AGENT_FRAMES, CROSSWALKS, FEATURES, FIRST_LANE, LANES, POINTS,
@@ -28,6 +28,71 @@ pub fn sample_refs(scenes: &[Scene], future: usize) -> Vec<SampleRef> {
         }
     }
     out
+}
+
+/// The frames of `refs` that a profile with [`crate::Profile::curate_waits`] trains on: all but
+/// the [`unexplained_wait`]s.
+pub fn curated_refs(scenes: &[Scene], refs: Vec<SampleRef>, future: usize) -> Vec<SampleRef> {
+    refs.into_iter().filter(|r| !unexplained_wait(&scenes[r.scene], r.frame, future)).collect()
+}
+
+/// Speed below which the logged ego counts as at rest, m/s.
+const REST_MPS: f64 = 0.2;
+/// Motion over the horizon above which a wait counts as a start, m.
+const START_M: f64 = 0.3;
+/// An agent whose centre is less than this far ahead of the ego's, m, and less than
+/// [`BLOCKING_SIDE_M`] to either side of its heading, explains a wait.
+const BLOCKING_AHEAD_M: f64 = 25.0;
+/// The half-width of the stretch of [`BLOCKING_AHEAD_M`], m.
+const BLOCKING_SIDE_M: f64 = 3.0;
+/// How far from the lane the ego is on its centre may be, m.
+const ON_LANE_M: f64 = 2.0;
+
+/// Whether the logged ego at frame `t` waits for nothing it can see: at rest, still within
+/// [`START_M`] of where it is `future` frames later, no agent in the [`BLOCKING_AHEAD_M`] ×
+/// 2·[`BLOCKING_SIDE_M`] m ahead of it, and its lane not held by a red, yellow or unknown light
+/// (green, uncontrolled, stop or yield control, or no lane found under it).
+///
+/// In the generated world a driver waits at such places for what the log does not hold: gap
+/// acceptance of 5.5–8 s against traffic with priority (vehicles 75–110 m away, and agents are
+/// recorded within 50 m of the ego), a reservation of the junction or room in the exit lane. To a
+/// network these frames say "at rest, the way clear: stay", and they outnumber the starts from the
+/// same states about 7 to 1 (`docs/learned.md`). Dropping them leaves the waits the input
+/// explains (a light, an agent ahead) and every start.
+pub fn unexplained_wait(scene: &Scene, t: usize, future: usize) -> bool {
+    let Some(later) = scene.frames.get(t + future) else { return false };
+    let ego = &scene.frames[t].ego;
+    if ego.speed_mps >= REST_MPS || later.ego.position.distance(ego.position) > START_M {
+        return false;
+    }
+    let frame = LocalFrame::new(ego.position, ego.yaw_rad);
+    let blocked = scene.frames[t].agents.iter().any(|a| {
+        let l = frame.point(a.centroid);
+        l.x > 0.0 && l.x < BLOCKING_AHEAD_M && l.y.abs() < BLOCKING_SIDE_M
+    });
+    if blocked {
+        return false;
+    }
+    // A signalised lane is held unless its light is green (red, yellow, or none recorded).
+    let held = ego_lane(scene, ego.position, ego.yaw_rad).is_some_and(|id| {
+        scene.map.lane(id).traffic_control == TrafficControl::Signal
+            && scene.frames[t].light_of(id) != Some(LightState::Green)
+    });
+    !held
+}
+
+/// The lane under an ego at `p` heading `yaw_rad`: the nearest lane of the scene's route within
+/// [`ON_LANE_M`] of `p` whose direction there is within 45° of the heading, else the map's
+/// nearest such lane.
+fn ego_lane(scene: &Scene, p: Point, yaw_rad: f64) -> Option<scenarios::LaneId> {
+    let map = &scene.map;
+    let on_route = scene
+        .route()
+        .iter()
+        .filter_map(|&id| scenarios::route::is_on(map, id, p, yaw_rad, ON_LANE_M).map(|at| (at.distance_m, id)))
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, id)| id);
+    on_route.or_else(|| map.aligned_lane(p, yaw_rad, ON_LANE_M))
 }
 
 /// ChauffeurNet / l5kit perturbation of the current ego pose: Gaussian offsets with these

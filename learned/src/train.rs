@@ -14,7 +14,8 @@ use crate::observation::{AGENTS, AGENT_FRAMES, ELEMENTS, FEATURES, POINTS};
 use crate::profile::lr_at;
 use crate::profile::{Method, Profile};
 use crate::samples::{
-    open_loop_batch, sample_refs, unroll_batch, Offset, SampleRef, UnrollBatch, FIRST_STATIC, STATIC_ELEMENTS,
+    curated_refs, open_loop_batch, sample_refs, unroll_batch, Offset, SampleRef, UnrollBatch, FIRST_STATIC,
+    STATIC_ELEMENTS,
 };
 use crate::validation::{
     better_closed_loop, closed_loop_point, ClosedLoopPoint, CurvePoint, TrainEvent, TrainingPlanner,
@@ -245,7 +246,20 @@ pub fn train(
         .transpose()
         .map_err(|e| TrainError::Torch(format!("starting the weight average: {e}")))?;
     let mut window = (0, train.window(0)?);
-    let mut refs = sample_refs(&window.1, profile.horizon);
+    let training_refs = |scenes: &[Scene]| {
+        let all = sample_refs(scenes, profile.horizon);
+        if !profile.curate_waits {
+            return all;
+        }
+        let frames = all.len();
+        let kept = curated_refs(scenes, all, profile.horizon);
+        tracing::info!(
+            "{} of {frames} training frames are waits for nothing in view and left out",
+            frames - kept.len()
+        );
+        kept
+    };
+    let mut refs = training_refs(&window.1);
     let val_refs_all = sample_refs(val, profile.horizon);
     if refs.is_empty() || val_refs_all.is_empty() {
         return Err(TrainError::Data("no training or validation frames with a full horizon".into()));
@@ -293,7 +307,7 @@ pub fn train(
         let k = train.window_at(step, settings.steps);
         if k != window.0 {
             window = (k, train.window(k)?);
-            refs = sample_refs(&window.1, profile.horizon);
+            refs = training_refs(&window.1);
             if refs.is_empty() {
                 return Err(TrainError::Data(format!("training window {k} has no frame with a full horizon")));
             }

@@ -3,29 +3,14 @@
 
 use std::f64::consts::FRAC_PI_2;
 
+mod common;
+
+use common::lane;
 use learned::observation::*;
 use scenarios::{
-    AgentKind, AgentState, Crosswalk, EgoState, Extent, Frame, Lane, LaneId, LaneLight, LightState, Map, MapData,
-    Point, Scene, TrafficControl,
+    AgentKind, AgentState, Crosswalk, EgoState, Extent, Frame, LaneId, LaneLight, LightState, Map, MapData, Point,
+    Scene, TrafficControl,
 };
-
-fn lane(id: u32, from: Point, to: Point, control: TrafficControl) -> Lane {
-    let n = Point::new(-(to.y - from.y), to.x - from.x) * (1.75 / from.distance(to));
-    Lane {
-        id: LaneId(id),
-        source_id: format!("lane{id}"),
-        centerline: vec![from, to],
-        left_boundary: vec![from + n, to + n],
-        right_boundary: vec![from - n, to - n],
-        successors: vec![],
-        predecessors: vec![],
-        left_neighbours: vec![],
-        right_neighbours: vec![],
-        traffic_control: control,
-        in_junction: false,
-        speed_limit_mps: None,
-    }
-}
 
 fn agent(id: u64, kind: AgentKind, x: f64, y: f64, yaw: f64) -> AgentState {
     AgentState {

@@ -29,8 +29,9 @@ const ALIGNED_RAD: f64 = std::f64::consts::FRAC_PI_4;
 /// A lane within this much of its end (m) is left for the next one.
 const END_MARGIN_M: f64 = 0.5;
 
-/// Whether a vehicle at `p` heading `yaw_rad` is on lane `id` (within `radius_m`, aligned).
-fn is_on(map: &Map, id: LaneId, p: Point, yaw_rad: f64, radius_m: f64) -> Option<LanePoint> {
+/// Whether a vehicle at `p` heading `yaw_rad` is on lane `id` (within `radius_m`, aligned within
+/// 45°): where on it, if so.
+pub fn is_on(map: &Map, id: LaneId, p: Point, yaw_rad: f64, radius_m: f64) -> Option<LanePoint> {
     let o = map.nearest_on_lane(id, p);
     (o.distance_m <= radius_m && wrap_angle(o.heading_rad - yaw_rad).abs() < ALIGNED_RAD).then_some(o)
 }
