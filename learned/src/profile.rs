@@ -367,8 +367,8 @@ pub struct Profile {
     /// closed-loop validation drives and the checkpoint keeps (0: the raw weights).
     #[serde(default)]
     pub weight_ema: f64,
-    /// Whether BC-perturb and BPTT leave out the logged frames where the ego waits for nothing
-    /// its input shows ([`crate::samples::unexplained_wait`]): at rest, the way ahead clear, its
+    /// Whether BC-perturb and BPTT leave out the logged frames where the ego waits with nothing
+    /// in the way ahead ([`crate::samples::unexplained_wait`]): at rest, the way ahead clear, its
     /// lane not held by a light (paper: every frame).
     #[serde(default)]
     pub curate_waits: bool,
@@ -683,7 +683,7 @@ impl Profile {
             )
         }))
         .chain(self.curate_waits.then(|| {
-            "BC-perturb and BPTT leave out the frames where the logged ego waits at rest with the way ahead clear and no light holding its lane (the generated world's drivers wait there for traffic beyond the recorded 50 m; paper: every frame)".to_string()
+            "BC-perturb and BPTT leave out the frames where the logged ego waits at rest with the way ahead clear and no light holding its lane (there the generated world's drivers mostly wait for a pedestrian on a crosswalk their movement crosses, or a vehicle in a conflicting movement; paper: every frame)".to_string()
         }))
         .chain((self.closed_loop_points > 0).then(|| {
             format!(

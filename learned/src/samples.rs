@@ -48,17 +48,19 @@ const BLOCKING_SIDE_M: f64 = 3.0;
 /// How far from the lane the ego is on its centre may be, m.
 const ON_LANE_M: f64 = 2.0;
 
-/// Whether the logged ego at frame `t` waits for nothing it can see: at rest, still within
+/// Whether the logged ego at frame `t` waits with nothing in the way ahead of it: at rest, still within
 /// [`START_M`] of where it is `future` frames later, no agent in the [`BLOCKING_AHEAD_M`] ×
 /// 2·[`BLOCKING_SIDE_M`] m ahead of it, and its lane not held by a red, yellow or unknown light
 /// (green, uncontrolled, stop or yield control, or no lane found under it).
 ///
-/// In the generated world a driver waits at such places for what the log does not hold: gap
-/// acceptance of 5.5–8 s against traffic with priority (vehicles 75–110 m away, and agents are
-/// recorded within 50 m of the ego), a reservation of the junction or room in the exit lane. To a
-/// network these frames say "at rest, the way clear: stay", and they outnumber the starts from the
-/// same states about 7 to 1 (`docs/learned.md`). Dropping them leaves the waits the input
-/// explains (a light, an agent ahead) and every start.
+/// What the generated world's drivers wait for there, measured by instrumenting its traffic
+/// model (train scenes 0–199, 3,080 such frames; `docs/learned.md`): a pedestrian on a crosswalk
+/// their junction movement crosses (80 %; the pedestrian within 35 m of the ego in 88 % of
+/// those), a vehicle holding a conflicting movement (18 %), a gap in priority traffic or nothing
+/// found (the rest). The cause is recorded, and mostly within the network's 35 m, but outside the
+/// corridor this rule looks at, and the network does not learn it: to it such a frame says "at
+/// rest, the way ahead clear: stay", outnumbering the starts from the same states about 7 to 1.
+/// Dropping them leaves the waits for a light or an agent ahead, and every start.
 pub fn unexplained_wait(scene: &Scene, t: usize, future: usize) -> bool {
     let Some(later) = scene.frames.get(t + future) else { return false };
     let ego = &scene.frames[t].ego;
