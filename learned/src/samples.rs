@@ -48,8 +48,8 @@ const BLOCKING_SIDE_M: f64 = 3.0;
 /// How far from the lane the ego is on its centre may be, m.
 const ON_LANE_M: f64 = 2.0;
 
-/// Whether the logged ego at frame `t` waits with nothing in the way ahead of it: at rest, still within
-/// [`START_M`] of where it is `future` frames later, no agent in the [`BLOCKING_AHEAD_M`] ×
+/// Whether the logged ego at frame `t` waits with nothing in the way ahead of it: at rest, still
+/// within [`START_M`] of where it is `future` frames later, no agent in the [`BLOCKING_AHEAD_M`] ×
 /// 2·[`BLOCKING_SIDE_M`] m ahead of it, and its lane not held by a red, yellow or unknown light
 /// (green, uncontrolled, stop or yield control, or no lane found under it).
 ///

@@ -114,7 +114,7 @@ fn curation_drops_exactly_the_unexplained_waits() {
     let per_scene = |refs: &[learned::samples::SampleRef], s: usize| refs.iter().filter(|r| r.scene == s).count();
     assert_eq!(per_scene(&all, 0), FRAMES - 1 - HORIZON);
     assert_eq!(per_scene(&kept, 0), per_scene(&all, 0), "held by the red light");
-    assert_eq!(per_scene(&kept, 1), 0, "at rest for no reason in view");
+    assert_eq!(per_scene(&kept, 1), 0, "at rest with the way ahead clear");
     assert_eq!(per_scene(&kept, 2), per_scene(&all, 2), "driving");
     assert!(kept.iter().all(|r| all.contains(r)));
 }
