@@ -15,7 +15,9 @@
 //! Lane points farther than 35 m from the ego are unavailable (as l5kit). Types extend l5kit's
 //! global-graph embedding: 0 ego; 1 other agent, 2 car, 3 cyclist, 4 pedestrian; lanes 5 + light
 //! (5 unknown, 6 green, 7 yellow, 8 red, 9 no control); 10 crosswalk; 11 a lane ending at a stop
-//! sign, 12 at a yield sign; a lane of the ego's route is its kind's type + 8 (13…20). Buses and
+//! sign, 12 at a yield sign; a lane of the ego's route is its kind's type + 8 (13…20), and 21
+//! where it is a junction lane whose movement is blocked now (a pedestrian on a crosswalk it
+//! crosses, a vehicle on a lane it conflicts with: [`scenarios::right_of_way`]). Buses and
 //! trucks are type 1, as l5kit's VAN/TRUCK. Differences from l5kit, all deliberate: agents are
 //! chosen nearest first with ties broken by track id (l5kit takes a Python set's order),
 //! crosswalks nearest first (l5kit: map order), lanes are the map's centerlines (l5kit: the mean
@@ -47,9 +49,14 @@ pub const CROSSWALKS: usize = 20;
 /// Retrieval radius for agents, lanes and crosswalks, m.
 pub const RADIUS_M: f64 = 35.0;
 /// Number of type indices ([`type_index`]).
-pub const TYPES: i64 = 21;
+pub const TYPES: i64 = 22;
 /// What a lane of the route adds to its type.
 pub const ROUTE_TYPE_OFFSET: i64 = 8;
+/// The type of a junction lane of the route whose movement is blocked now
+/// ([`scenarios::right_of_way::movement_blocked`]: a pedestrian on a crosswalk it crosses, or a
+/// vehicle on a lane it conflicts with), in place of its own: what the drivers of the log wait
+/// for where their way ahead is clear.
+pub const BLOCKED_MOVEMENT_TYPE: i64 = 21;
 
 /// First element index of each group.
 pub const FIRST_AGENT: usize = 1;
@@ -563,10 +570,21 @@ fn fill(
         LANES + route.len(),
     );
     let ordered = lanes.iter().filter(|l| on_route(l.0)).chain(lanes.iter().filter(|l| !on_route(l.0)));
+    let agents_now = input.agents[0].unwrap_or(&[]);
     for (j, &(id, _)) in ordered.take(LANES).enumerate() {
         let e = FIRST_LANE + j;
         let kind = lane_type_of(input.map, input.lights, id);
-        types[e] = type_index(e, None, (kind, on_route(id))) as u8;
+        let blocked = on_route(id)
+            && input.map.lane(id).in_junction
+            && scenarios::right_of_way::movement_blocked(
+                input.map,
+                id,
+                scenarios::Point::new(input.ego.x, input.ego.y),
+                input.ego.yaw_rad,
+                agents_now,
+                RADIUS_M,
+            );
+        types[e] = if blocked { BLOCKED_MOVEMENT_TYPE } else { type_index(e, None, (kind, on_route(id))) } as u8;
         let limit = input.map.lane(id).speed_limit_mps.unwrap_or(0.0);
         for (p, q) in input.map.resampled_centerline(id, POINTS).iter().enumerate() {
             let l = ego_frame.point(*q);

@@ -14,7 +14,7 @@ use crate::TrainError;
 
 /// Version of the training code: part of every config hash, so a change that alters training
 /// results makes old checkpoints stale. Bump it with such a change.
-pub const TRAINING_CODE_VERSION: u32 = 3;
+pub const TRAINING_CODE_VERSION: u32 = 4;
 
 /// Version of the RL training code: part of the RL planners' config hash (with
 /// [`TRAINING_CODE_VERSION`]).
@@ -368,8 +368,8 @@ pub struct Profile {
     #[serde(default)]
     pub weight_ema: f64,
     /// Whether BC-perturb and BPTT leave out the logged frames where the ego waits with nothing
-    /// in the way ahead ([`crate::samples::unexplained_wait`]): at rest, the way ahead clear, its
-    /// lane not held by a light (paper: every frame).
+    /// in view to wait for ([`crate::samples::unexplained_wait`]): at rest, the way ahead clear,
+    /// no movement of its route given way to, its lane not held by a light (paper: every frame).
     #[serde(default)]
     pub curate_waits: bool,
     /// Steps between validation points of the loss curve.
@@ -607,7 +607,7 @@ impl Profile {
     /// How this profile differs from the paper's setup, in words (printed into manifests).
     pub fn differences(&self) -> Vec<String> {
         let input = if self.route {
-            "the input also carries stop and yield control (lane types 11, 12), lane speed limits and the route's lanes (types + 8, chosen first); the paper's carries none of them"
+            "the input also carries stop and yield control (lane types 11, 12), lane speed limits and the route's lanes (types + 8, chosen first; 21 where its junction movement is blocked now by a pedestrian on a crosswalk it crosses or a vehicle on a conflicting lane); the paper's carries none of them"
         } else {
             "the input also carries stop and yield control (lane types 11, 12) and lane speed limits, but not the route (route=off); the paper's carries none of them"
         };
@@ -683,7 +683,7 @@ impl Profile {
             )
         }))
         .chain(self.curate_waits.then(|| {
-            "BC-perturb and BPTT leave out the frames where the logged ego waits at rest with the way ahead clear and no light holding its lane (there the generated world's drivers mostly wait for a pedestrian on a crosswalk their movement crosses, or a vehicle in a conflicting movement; paper: every frame)".to_string()
+            "BC-perturb and BPTT leave out the frames where the logged ego waits at rest with the way ahead clear, no junction movement of its route given way to (a pedestrian on a crosswalk it crosses, a vehicle on a conflicting lane) and no light holding its lane (paper: every frame)".to_string()
         }))
         .chain((self.closed_loop_points > 0).then(|| {
             format!(

@@ -50,17 +50,19 @@ const ON_LANE_M: f64 = 2.0;
 
 /// Whether the logged ego at frame `t` waits with nothing in the way ahead of it: at rest, still
 /// within [`START_M`] of where it is `future` frames later, no agent in the [`BLOCKING_AHEAD_M`] ×
-/// 2·[`BLOCKING_SIDE_M`] m ahead of it, and its lane not held by a red, yellow or unknown light
-/// (green, uncontrolled, stop or yield control, or no lane found under it).
+/// 2·[`BLOCKING_SIDE_M`] m ahead of it, no junction movement of its route given way to
+/// ([`scenarios::right_of_way::movement_blocked`] by the agents within the observation's 35 m),
+/// and its lane not held by a red, yellow or unknown light (green, uncontrolled, stop or yield
+/// control, or no lane found under it).
 ///
-/// What the generated world's drivers wait for there, measured by instrumenting its traffic
-/// model (train scenes 0–199, 3,080 such frames; `docs/learned.md`): a pedestrian on a crosswalk
-/// their junction movement crosses (80 %; the pedestrian within 35 m of the ego in 88 % of
-/// those), a vehicle holding a conflicting movement (18 %), a gap in priority traffic or nothing
-/// found (the rest). The cause is recorded, and mostly within the network's 35 m, but outside the
-/// corridor this rule looks at, and the network does not learn it: to it such a frame says "at
-/// rest, the way ahead clear: stay", outnumbering the starts from the same states about 7 to 1.
-/// Dropping them leaves the waits for a light or an agent ahead, and every start.
+/// What the generated world's drivers wait for with the corridor ahead clear, measured by
+/// instrumenting its traffic model (train scenes 0–199, 3,080 such frames; `docs/learned.md`):
+/// a pedestrian on a crosswalk their junction movement crosses (80 %), a vehicle holding a
+/// conflicting movement (18 %), a gap in priority traffic or nothing found (the rest). The
+/// observation types a route movement given way to ([`crate::observation::BLOCKED_MOVEMENT_TYPE`]),
+/// so those waits stay in the data with their cause in view (7,141 of the 9,381 training frames
+/// that the corridor and light alone leave unexplained); the rest (2,240) say to the network
+/// "at rest, the way clear: stay" with nothing to tell them from a start, and are left out.
 pub fn unexplained_wait(scene: &Scene, t: usize, future: usize) -> bool {
     let Some(later) = scene.frames.get(t + future) else { return false };
     let ego = &scene.frames[t].ego;
@@ -73,6 +75,22 @@ pub fn unexplained_wait(scene: &Scene, t: usize, future: usize) -> bool {
         l.x > 0.0 && l.x < BLOCKING_AHEAD_M && l.y.abs() < BLOCKING_SIDE_M
     });
     if blocked {
+        return false;
+    }
+    // A movement of the route given way to (a pedestrian on its crosswalk, a vehicle on a
+    // conflicting lane) explains the wait; the observation shows it.
+    let given_way = scene.route().iter().any(|&id| {
+        scene.map.lane(id).in_junction
+            && scenarios::right_of_way::movement_blocked(
+                &scene.map,
+                id,
+                ego.position,
+                ego.yaw_rad,
+                &scene.frames[t].agents,
+                crate::observation::RADIUS_M,
+            )
+    });
+    if given_way {
         return false;
     }
     // A signalised lane is held unless its light is green (red, yellow, or none recorded).

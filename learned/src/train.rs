@@ -254,7 +254,7 @@ pub fn train(
         let frames = all.len();
         let kept = curated_refs(scenes, all, profile.horizon);
         tracing::info!(
-            "{} of {frames} training frames are waits at rest with the way ahead clear and left out",
+            "{} of {frames} training frames are waits at rest with nothing in view to wait for and left out",
             frames - kept.len()
         );
         kept

@@ -118,3 +118,60 @@ fn curation_drops_exactly_the_unexplained_waits() {
     assert_eq!(per_scene(&kept, 2), per_scene(&all, 2), "driving");
     assert!(kept.iter().all(|r| all.contains(r)));
 }
+
+/// A junction north of the ego: its northbound approach (lane 0, y −50 → 0, uncontrolled), the
+/// straight connector (lane 1, y 0 → 20), the exit (lane 2, y 20 → 80), and a connector from
+/// the west crossing it at y = 10 (lane 3, from lane 4); a crosswalk across the connector at y
+/// 14 → 17, 12 m wide. The ego waits at (20, −3) for 40 frames, then drives north through the
+/// junction at 10 m/s, so its route is lanes 0, 1, 2; `agents` are in every frame.
+fn junction_wait(agents: Vec<AgentState>) -> Scene {
+    let p = Point::new;
+    let mut lanes = vec![
+        lane(0, p(20.0, -50.0), p(20.0, 0.0), TrafficControl::None),
+        lane(1, p(20.0, 0.0), p(20.0, 20.0), TrafficControl::None),
+        lane(2, p(20.0, 20.0), p(20.0, 80.0), TrafficControl::None),
+        lane(3, p(0.0, 10.0), p(40.0, 10.0), TrafficControl::None),
+        lane(4, p(-50.0, 10.0), p(0.0, 10.0), TrafficControl::None),
+    ];
+    for (l, pred) in [(1, 0), (2, 1), (3, 4)] {
+        lanes[l].predecessors = vec![LaneId(pred)];
+        lanes[pred as usize].successors = vec![LaneId(l as u32)];
+    }
+    lanes[1].in_junction = true;
+    lanes[3].in_junction = true;
+    let crosswalk = scenarios::Crosswalk { polygon: vec![p(14.0, 14.0), p(26.0, 14.0), p(26.0, 17.0), p(14.0, 17.0)] };
+    let map = Map::new(MapData { id: "junction".into(), lanes, crosswalks: vec![crosswalk], ..Default::default() });
+    let y = |t: usize| if t < 40 { -3.0 } else { -3.0 + (t - 40) as f64 };
+    let frames = (0..80)
+        .map(|t| Frame {
+            timestamp_s: t as f64 * 0.1,
+            ego: EgoState { position: Point::new(20.0, y(t)), yaw_rad: FRAC_PI_2, speed_mps: (y(t + 1) - y(t)) / 0.1 },
+            agents: agents.clone(),
+            traffic_lights: vec![],
+        })
+        .collect();
+    Scene::hand_built("junction wait", 0.1, Some(map), frames)
+}
+
+#[test]
+fn a_movement_given_way_explains_the_wait_and_the_observation_shows_it() {
+    use learned::observation::{ObsInput, ObservationBatch, BLOCKED_MOVEMENT_TYPE, FIRST_CROSSWALK, FIRST_LANE};
+    // Both blockers are off the corridor ahead (more than 3 m aside of the ego's heading).
+    let pedestrian = AgentState { kind: AgentKind::Pedestrian, ..car(7, 24.5, 15.5) };
+    let crossing = AgentState { yaw_rad: 0.0, ..car(8, 8.0, 10.0) };
+    let beside_the_crosswalk = AgentState { kind: AgentKind::Pedestrian, ..car(9, 28.0, 15.5) };
+    let blocked_types = |s: &Scene| {
+        let b = ObservationBatch::build(&[ObsInput::from_log(s, 5)]);
+        b.types[FIRST_LANE..FIRST_CROSSWALK].iter().filter(|&&t| t as i64 == BLOCKED_MOVEMENT_TYPE).count()
+    };
+    for (agents, what) in [(vec![pedestrian], "a pedestrian on the crosswalk"), (vec![crossing], "a crossing car")] {
+        let s = junction_wait(agents);
+        assert_eq!(s.route(), &[LaneId(0), LaneId(1), LaneId(2)]);
+        assert!(!unexplained_wait(&s, 5, HORIZON), "{what}");
+        assert_eq!(blocked_types(&s), 1, "{what}: the route's connector shows it");
+    }
+    for s in [junction_wait(vec![]), junction_wait(vec![beside_the_crosswalk])] {
+        assert!(unexplained_wait(&s, 5, HORIZON));
+        assert_eq!(blocked_types(&s), 0);
+    }
+}

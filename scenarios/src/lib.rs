@@ -29,6 +29,7 @@ pub mod lyft;
 pub mod map;
 pub mod model;
 pub mod parquet;
+pub mod right_of_way;
 pub mod rng;
 pub mod route;
 pub mod set;

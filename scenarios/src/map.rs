@@ -122,6 +122,9 @@ pub struct Map {
     /// Every lane's surface polygon ([`Map::lane_surface`]), indexed for containment, made on
     /// first use.
     lane_surfaces: OnceLock<Vec<Option<BandedPolygon>>>,
+    /// Every junction lane's conflicts and crossings ([`Map::junction_relations`]), made on
+    /// first use.
+    junction_relations: OnceLock<Vec<crate::right_of_way::JunctionRelations>>,
     /// The drivable-area polygons, indexed for containment, and their boxes.
     areas: Vec<BandedPolygon>,
     area_index: BoxTree,
@@ -284,6 +287,7 @@ impl Map {
             lane_run_starts,
             lane_samples: OnceLock::new(),
             lane_surfaces: OnceLock::new(),
+            junction_relations: OnceLock::new(),
         }
     }
 
@@ -653,6 +657,13 @@ impl Map {
         }
         best.to_end_m = along - best_along;
         best
+    }
+
+    /// What junction lane `id` gives way to: the junction lanes of other approaches it
+    /// conflicts with and the crosswalks it crosses ([`crate::right_of_way`]; empty for a lane
+    /// outside a junction). Worked out for the whole map on first use.
+    pub fn junction_relations(&self, id: LaneId) -> &crate::right_of_way::JunctionRelations {
+        &self.junction_relations.get_or_init(|| crate::right_of_way::relations(&self.data))[id.0 as usize]
     }
 
     /// The crosswalk that contains `p`, if any (the first in map order where several do).
