@@ -575,7 +575,6 @@ fn fill(
         let e = FIRST_LANE + j;
         let kind = lane_type_of(input.map, input.lights, id);
         let blocked = on_route(id)
-            && input.map.lane(id).in_junction
             && scenarios::right_of_way::movement_blocked(
                 input.map,
                 id,

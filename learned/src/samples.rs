@@ -80,15 +80,14 @@ pub fn unexplained_wait(scene: &Scene, t: usize, future: usize) -> bool {
     // A movement of the route given way to (a pedestrian on its crosswalk, a vehicle on a
     // conflicting lane) explains the wait; the observation shows it.
     let given_way = scene.route().iter().any(|&id| {
-        scene.map.lane(id).in_junction
-            && scenarios::right_of_way::movement_blocked(
-                &scene.map,
-                id,
-                ego.position,
-                ego.yaw_rad,
-                &scene.frames[t].agents,
-                crate::observation::RADIUS_M,
-            )
+        scenarios::right_of_way::movement_blocked(
+            &scene.map,
+            id,
+            ego.position,
+            ego.yaw_rad,
+            &scene.frames[t].agents,
+            crate::observation::RADIUS_M,
+        )
     });
     if given_way {
         return false;

@@ -53,12 +53,7 @@ pub(crate) fn relations(data: &MapData) -> Vec<JunctionRelations> {
         let Some(px) = &dense[x] else { continue };
         for y in x + 1..data.lanes.len() {
             let Some(py) = &dense[y] else { continue };
-            let (a, b) = (&boxes[x], &boxes[y]);
-            if a[0] > b[2] + CONFLICT_M
-                || b[0] > a[2] + CONFLICT_M
-                || a[1] > b[3] + CONFLICT_M
-                || b[1] > a[3] + CONFLICT_M
-            {
+            if !boxes_within(&boxes[x], &boxes[y], CONFLICT_M) {
                 continue;
             }
             let shared = data.lanes[x].predecessors.iter().any(|p| data.lanes[y].predecessors.contains(p));
@@ -71,8 +66,7 @@ pub(crate) fn relations(data: &MapData) -> Vec<JunctionRelations> {
             }
         }
         for (c, cw) in data.crosswalks.iter().enumerate() {
-            let (a, b) = (&boxes[x], &crosswalk_boxes[c]);
-            if a[0] > b[2] || b[0] > a[2] || a[1] > b[3] || b[1] > a[3] {
+            if !boxes_within(&boxes[x], &crosswalk_boxes[c], 0.0) {
                 continue;
             }
             if let Some(last) = px.iter().rev().find(|p| point_in_polygon(**p, &cw.polygon)) {
@@ -81,6 +75,12 @@ pub(crate) fn relations(data: &MapData) -> Vec<JunctionRelations> {
         }
     }
     out
+}
+
+/// Whether boxes `a` and `b` (`[min x, min y, max x, max y]`) come within `margin_m` of each
+/// other along both axes.
+fn boxes_within(a: &[f64; 4], b: &[f64; 4], margin_m: f64) -> bool {
+    a[0] <= b[2] + margin_m && b[0] <= a[2] + margin_m && a[1] <= b[3] + margin_m && b[1] <= a[3] + margin_m
 }
 
 /// Whether the movement along junction lane `lane` is blocked for an ego at `ego` heading
@@ -108,26 +108,22 @@ pub fn movement_blocked(
         let d = a.centroid - ego;
         d.x * d.x + d.y * d.y < r2
     };
-    for a in agents.iter().filter(near) {
+    // Vehicles count only while the ego has not entered the lane.
+    let not_entered = ahead(map.lane(lane).centerline.first().copied().unwrap_or(ego)) > 0.0;
+    agents.iter().filter(near).any(|a| {
         if a.kind == AgentKind::Pedestrian {
-            let crossed = relations
+            relations
                 .crossings
                 .iter()
-                .any(|(cw, exit)| ahead(*exit) > 0.0 && point_in_polygon(a.centroid, &map.crosswalks()[*cw].polygon));
-            if crossed {
-                return true;
-            }
+                .any(|(cw, exit)| ahead(*exit) > 0.0 && point_in_polygon(a.centroid, &map.crosswalks()[*cw].polygon))
+        } else {
+            not_entered
+                && relations.conflicts.iter().any(|&c| {
+                    let at = map.nearest_on_lane(c, a.centroid);
+                    at.distance_m < ON_CONFLICT_M
+                        && wrap_angle(at.heading_rad - a.yaw_rad).abs() < std::f64::consts::FRAC_PI_4
+                })
         }
-    }
-    let start = map.lane(lane).centerline.first().copied().unwrap_or(ego);
-    if ahead(start) <= 0.0 {
-        return false;
-    }
-    agents.iter().filter(near).filter(|a| a.kind != AgentKind::Pedestrian).any(|a| {
-        relations.conflicts.iter().any(|&c| {
-            let at = map.nearest_on_lane(c, a.centroid);
-            at.distance_m < ON_CONFLICT_M && wrap_angle(at.heading_rad - a.yaw_rad).abs() < std::f64::consts::FRAC_PI_4
-        })
     })
 }
 
