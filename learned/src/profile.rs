@@ -522,7 +522,7 @@ impl Profile {
                         ego_history: true,
                     },
                     800,
-                    settings(7000, 64, 1e-3, 1e-4),
+                    settings(10_000, 64, 1e-3, 1e-4),
                     settings(150, 32, 1e-4, 1e-5),
                 );
                 p.bptt_from_bc = true;
