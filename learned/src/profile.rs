@@ -529,6 +529,7 @@ impl Profile {
                 p.eval_every = 100;
                 p.closed_loop_points = 7;
                 p.perturbation.speed_std_mps = 1.0;
+                p.perturbation.slow_share = 0.25;
                 p.history_dropout = 0.5;
                 p.weight_ema = 0.999;
                 p.curate_waits = true;
@@ -668,6 +669,12 @@ impl Profile {
             format!(
                 "BC-perturb's perturbation also offsets the speed (std {} m/s), which the ego history shows (l5kit: pose only)",
                 self.perturbation.speed_std_mps
+            )
+        }))
+        .chain((self.perturbation.slow_share > 0.0).then(|| {
+            format!(
+                "BC-perturb slows {:.0} % of its perturbed samples to 20-90 % of the log's speed, the target recovering it (l5kit: none)",
+                100.0 * self.perturbation.slow_share
             )
         }))
         .chain((self.history_dropout > 0.0).then(|| {

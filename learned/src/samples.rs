@@ -132,10 +132,17 @@ pub struct Perturbation {
     /// repeat the speed it sees.
     #[serde(default)]
     pub speed_std_mps: f64,
+    /// Chance that a perturbed sample is slowed instead of getting the speed offset: its speed
+    /// (and the history's step) a fraction of the log's, uniform in [0.2, 0.9), its target the
+    /// recovery back to the log's speed. A closed-loop ego that falls behind its log drives at
+    /// half the log's speed for seconds, far outside what a speed offset of std 1 m/s shows the
+    /// network (l5kit: none).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub slow_share: f64,
 }
 
 /// How a training sample is moved off the log: in the ego frame of its frame, and in speed.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Offset {
     /// Along the ego's heading, m.
     pub longitudinal_m: f64,
@@ -145,15 +152,31 @@ pub struct Offset {
     pub yaw_rad: f64,
     /// Speed, m/s (the perturbed speed is never below 0).
     pub speed_mps: f64,
+    /// Factor on the log's speed before `speed_mps` is added (1: the log's; below 1 a slowed
+    /// sample, [`Perturbation::slow_share`]).
+    pub speed_scale: f64,
+}
+
+/// Whether a share is 0 (left out of the serialised profile, so that profiles without it keep
+/// their config hash).
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
+}
+
+impl Default for Offset {
+    fn default() -> Self {
+        Offset::NONE
+    }
 }
 
 impl Offset {
     /// No offset: the logged sample.
-    pub const NONE: Offset = Offset { longitudinal_m: 0.0, lateral_m: 0.0, yaw_rad: 0.0, speed_mps: 0.0 };
+    pub const NONE: Offset =
+        Offset { longitudinal_m: 0.0, lateral_m: 0.0, yaw_rad: 0.0, speed_mps: 0.0, speed_scale: 1.0 };
 
     /// A pose offset (longitudinal m, lateral m, yaw rad) at the logged speed.
     pub fn pose(longitudinal_m: f64, lateral_m: f64, yaw_rad: f64) -> Self {
-        Offset { longitudinal_m, lateral_m, yaw_rad, speed_mps: 0.0 }
+        Offset { longitudinal_m, lateral_m, yaw_rad, speed_mps: 0.0, speed_scale: 1.0 }
     }
 }
 
@@ -165,6 +188,7 @@ impl Perturbation {
         yaw_std_rad: std::f64::consts::FRAC_PI_6,
         probability: 0.5,
         speed_std_mps: 0.0,
+        slow_share: 0.0,
     };
     /// No perturbation.
     pub const NONE: Perturbation = Perturbation {
@@ -173,6 +197,7 @@ impl Perturbation {
         yaw_std_rad: 0.0,
         probability: 0.0,
         speed_std_mps: 0.0,
+        slow_share: 0.0,
     };
 
     /// Draws the offset of one sample: [`Offset::NONE`] but with chance `probability`.
@@ -192,7 +217,11 @@ impl Perturbation {
             rng.normal() * self.yaw_std_rad,
         );
         let speed = if self.speed_std_mps > 0.0 { rng.normal() * self.speed_std_mps } else { 0.0 };
-        Offset { longitudinal_m: lon, lateral_m: lat, yaw_rad: yaw, speed_mps: speed }
+        if self.slow_share > 0.0 && rng.chance(self.slow_share) {
+            let scale = rng.uniform(0.2, 0.9);
+            return Offset { longitudinal_m: lon, lateral_m: lat, yaw_rad: yaw, speed_mps: 0.0, speed_scale: scale };
+        }
+        Offset { longitudinal_m: lon, lateral_m: lat, yaw_rad: yaw, speed_mps: speed, speed_scale: 1.0 }
     }
 }
 
@@ -269,7 +298,8 @@ fn recovery(scene: &Scene, t: usize, start: WorldPose, offset: &Offset, future: 
     let (path, arc) = logged_path(scene, t, future + 20);
     let mut pose = start;
     // The ego's speed relative to the log's.
-    let mut relative_mps = offset.speed_mps.max(-log_speed(scene, t));
+    let v0 = log_speed(scene, t);
+    let mut relative_mps = (v0 * (offset.speed_scale - 1.0) + offset.speed_mps).max(-v0);
     let mut out = Vec::with_capacity(future);
     for k in 1..=future {
         let (along, _) = path.project(Point::new(pose.x, pose.y));
@@ -332,8 +362,8 @@ pub fn perturbed_ego(
 ) -> (harness::kinematics::EgoPose, Option<harness::kinematics::EgoPose>) {
     let logged = WorldPose::of_log(scene, t);
     let moved = offset_pose(logged, offset);
-    let speed_mps = (scene.frames[t].ego.speed_mps + offset.speed_mps).max(0.0);
-    let step_mps = (log_speed(scene, t) + offset.speed_mps).max(0.0);
+    let speed_mps = (scene.frames[t].ego.speed_mps * offset.speed_scale + offset.speed_mps).max(0.0);
+    let step_mps = (log_speed(scene, t) * offset.speed_scale + offset.speed_mps).max(0.0);
     let pose = |p: WorldPose, speed_mps: f64| harness::kinematics::EgoPose {
         position: Point::new(p.x, p.y),
         yaw_rad: p.yaw_rad,
@@ -371,10 +401,10 @@ pub fn open_loop_batch(
             let mut input = ObsInput::from_log(scene, r.frame).with_route(route);
             if *off != Offset::NONE {
                 let moved = offset_pose(input.ego, off);
-                let step_mps = (log_speed(scene, r.frame) + off.speed_mps).max(0.0);
+                let step_mps = (log_speed(scene, r.frame) * off.speed_scale + off.speed_mps).max(0.0);
                 input.ego_prev = input.ego_prev.map(|p| previous_pose(p, input.ego, moved, step_mps, scene.dt_s));
                 input.ego = moved;
-                input.speed_mps = (input.speed_mps + off.speed_mps).max(0.0);
+                input.speed_mps = (input.speed_mps * off.speed_scale + off.speed_mps).max(0.0);
             }
             input
         })
@@ -579,6 +609,51 @@ mod tests {
             last = (*p, v);
         }
         assert!(last.1 > logged(12) - 1.0, "the speed recovers: {} vs {}", last.1, logged(12));
+    }
+
+    #[test]
+    fn a_slowed_sample_shows_the_slower_speed_and_its_target_speeds_back_up() {
+        let scenes = scenarios::set::generate_range(scenarios::generated::Split::Train, 0, 1).unwrap();
+        let s = &scenes[0];
+        let t = moving_frame(s);
+        let refs = [SampleRef { scene: 0, frame: t }; 2];
+        let offsets = [Offset::NONE, Offset { speed_scale: 0.5, ..Offset::NONE }];
+        let b = open_loop_batch(&scenes, &refs, 12, &offsets, true);
+        // The history's step and the speed input are half the log's.
+        let prev = b.obs.point(1, 0, 1);
+        let step = (prev[0] as f64).hypot(prev[1] as f64);
+        let logged_step = log_speed(s, t) * s.dt_s;
+        assert!((step - 0.5 * logged_step).abs() < 1e-4, "{step} against half of {logged_step}");
+        assert!((b.obs.speed_mps[1] - 0.5 * b.obs.speed_mps[0]).abs() < 1e-4);
+        // The target starts at half the log's speed and gains on the log's change of speed by at
+        // most 3 m/s², every step, until it is back near the log's speed.
+        let targets = world_targets(&b, 1, WorldPose::of_log(s, t));
+        let logged = |k: usize| log_speed(s, t + k);
+        let mut last = (WorldPose::of_log(s, t), 0.5 * logged(0));
+        let mut speeds = Vec::new();
+        for (k, p) in targets.iter().enumerate() {
+            let v = (p.x - last.0.x).hypot(p.y - last.0.y) / s.dt_s;
+            let extra = (v - last.1) - (logged(k + 1) - logged(k));
+            assert!(extra <= RECOVERY_MAX_ACCEL_MPS2 * s.dt_s + 1e-4, "step {k}: {extra} m/s beyond the log");
+            speeds.push(v);
+            last = (*p, v);
+        }
+        let gap = |k: usize| logged(k + 1) - speeds[k];
+        assert!(gap(11) < 0.5 * gap(0), "the speed recovers: {} m/s short at first, {} at the end", gap(0), gap(11));
+    }
+
+    #[test]
+    fn the_slow_share_of_perturbed_samples_is_slowed_to_a_fraction_of_the_log() {
+        let p = Perturbation { probability: 1.0, speed_std_mps: 1.0, slow_share: 0.25, ..Perturbation::PAPER };
+        let mut rng = Rng::new(7);
+        let offsets: Vec<Offset> = (0..4000).map(|_| p.draw(&mut rng)).collect();
+        let slowed: Vec<&Offset> = offsets.iter().filter(|o| o.speed_scale != 1.0).collect();
+        let share = slowed.len() as f64 / offsets.len() as f64;
+        assert!((share - 0.25).abs() < 0.03, "share slowed {share}");
+        assert!(slowed.iter().all(|o| (0.2..0.9).contains(&o.speed_scale) && o.speed_mps == 0.0));
+        assert!(offsets.iter().filter(|o| o.speed_scale == 1.0).any(|o| o.speed_mps != 0.0));
+        let none = Perturbation { slow_share: 0.0, ..p };
+        assert!((0..1000).all(|_| none.draw(&mut rng).speed_scale == 1.0));
     }
 
     /// The along-track gap to the log at each target step: the target's arc length on the
