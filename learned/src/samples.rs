@@ -174,6 +174,11 @@ impl Offset {
     pub const NONE: Offset =
         Offset { longitudinal_m: 0.0, lateral_m: 0.0, yaw_rad: 0.0, speed_mps: 0.0, speed_scale: 1.0 };
 
+    /// The perturbed speed for a logged one, m/s: scaled, offset, never below 0.
+    pub fn speed_for(&self, logged_mps: f64) -> f64 {
+        (logged_mps * self.speed_scale + self.speed_mps).max(0.0)
+    }
+
     /// A pose offset (longitudinal m, lateral m, yaw rad) at the logged speed.
     pub fn pose(longitudinal_m: f64, lateral_m: f64, yaw_rad: f64) -> Self {
         Offset { longitudinal_m, lateral_m, yaw_rad, speed_mps: 0.0, speed_scale: 1.0 }
@@ -362,8 +367,8 @@ pub fn perturbed_ego(
 ) -> (harness::kinematics::EgoPose, Option<harness::kinematics::EgoPose>) {
     let logged = WorldPose::of_log(scene, t);
     let moved = offset_pose(logged, offset);
-    let speed_mps = (scene.frames[t].ego.speed_mps * offset.speed_scale + offset.speed_mps).max(0.0);
-    let step_mps = (log_speed(scene, t) * offset.speed_scale + offset.speed_mps).max(0.0);
+    let speed_mps = offset.speed_for(scene.frames[t].ego.speed_mps);
+    let step_mps = offset.speed_for(log_speed(scene, t));
     let pose = |p: WorldPose, speed_mps: f64| harness::kinematics::EgoPose {
         position: Point::new(p.x, p.y),
         yaw_rad: p.yaw_rad,
@@ -401,10 +406,10 @@ pub fn open_loop_batch(
             let mut input = ObsInput::from_log(scene, r.frame).with_route(route);
             if *off != Offset::NONE {
                 let moved = offset_pose(input.ego, off);
-                let step_mps = (log_speed(scene, r.frame) * off.speed_scale + off.speed_mps).max(0.0);
+                let step_mps = off.speed_for(log_speed(scene, r.frame));
                 input.ego_prev = input.ego_prev.map(|p| previous_pose(p, input.ego, moved, step_mps, scene.dt_s));
                 input.ego = moved;
-                input.speed_mps = (input.speed_mps * off.speed_scale + off.speed_mps).max(0.0);
+                input.speed_mps = off.speed_for(input.speed_mps);
             }
             input
         })
