@@ -519,7 +519,7 @@ impl Profile {
                         heads: 4,
                         head_hidden: 256,
                         future_steps: 12,
-                        ego_history: true,
+                        ego_history: false,
                     },
                     800,
                     settings(10_000, 64, 1e-3, 1e-4),
@@ -530,7 +530,6 @@ impl Profile {
                 p.closed_loop_points = 7;
                 p.perturbation.speed_std_mps = 1.0;
                 p.perturbation.slow_share = 0.25;
-                p.history_dropout = 0.5;
                 p.weight_ema = 0.999;
                 p.curate_waits = true;
                 Ok(p)
@@ -667,8 +666,13 @@ impl Profile {
         }))
         .chain((self.perturbation.speed_std_mps > 0.0).then(|| {
             format!(
-                "BC-perturb's perturbation also offsets the speed (std {} m/s), which the ego history shows (l5kit: pose only)",
-                self.perturbation.speed_std_mps
+                "BC-perturb's perturbation also offsets the speed (std {} m/s), {} (l5kit: pose only)",
+                self.perturbation.speed_std_mps,
+                if self.backbone.ego_history {
+                    "which the ego history shows"
+                } else {
+                    "where its target starts (its network, without ego history, does not see it; RL's off-log starts do)"
+                }
             )
         }))
         .chain((self.perturbation.slow_share > 0.0).then(|| {
@@ -676,6 +680,9 @@ impl Profile {
                 "BC-perturb slows {:.0} % of its perturbed samples to 20-90 % of the log's speed, the target recovering it (l5kit: none)",
                 100.0 * self.perturbation.slow_share
             )
+        }))
+        .chain((!self.backbone.ego_history).then(|| {
+            "BC-perturb's and BPTT's network sees the ego now, not one frame ago, so it cannot copy its own speed (Urban Driver: one frame of ego history); the RL heads get the speed".to_string()
         }))
         .chain((self.history_dropout > 0.0).then(|| {
             format!(

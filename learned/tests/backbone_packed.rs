@@ -3,7 +3,7 @@
 //! gradients, to rounding, at the cpu and the paper sizes, with and without ego history.
 
 use learned::model::{observation_tensors, Backbone, BackboneConfig};
-use learned::observation::{ObsInput, ObservationBatch, ELEMENTS, FIRST_CROSSWALK, FIRST_LANE, POINTS};
+use learned::observation::{ObsInput, ObservationBatch, ELEMENTS, FEATURES, FIRST_CROSSWALK, FIRST_LANE, POINTS};
 use learned::tch::{self, nn, Device, Kind, Tensor};
 use learned::Profile;
 use scenarios::generated::Split;
@@ -122,4 +122,32 @@ fn the_packed_pass_is_the_dense_pass_at_the_cpu_size() {
 #[test]
 fn the_packed_pass_is_the_dense_pass_at_the_paper_size() {
     check(BackboneConfig::paper(12));
+}
+
+/// The `cpu` network reads its speed from the scene, not from the ego one frame ago (it copied
+/// that speed, `docs/learned.md` "Without the ego history"): moving the previous ego point leaves
+/// its output as it was, where a network with the history sees the change.
+#[test]
+fn the_cpu_network_does_not_read_the_ego_history() {
+    let _alone = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    let cpu = Profile::named("cpu").unwrap().backbone;
+    assert!(!cpu.ego_history);
+    let b = batch();
+    let mut faster = b.clone();
+    for i in 0..faster.len {
+        assert!(faster.available(i, 0, 1), "observation {i} has a history point");
+        // The ego a step behind at about 20 m/s more than before.
+        faster.points[(i * ELEMENTS * POINTS + 1) * FEATURES] -= 2.0;
+    }
+    for (config, reads) in [(cpu, false), (BackboneConfig { ego_history: true, ..cpu }, true)] {
+        tch::manual_seed(11);
+        let vs = nn::VarStore::new(Device::Cpu);
+        let net = Backbone::new(&vs.root(), config);
+        let out = |b: &ObservationBatch| {
+            let (p, a, t) = observation_tensors(b, Device::Cpu);
+            tch::no_grad(|| net.forward(&p, &a, &t))
+        };
+        let d = max_abs_diff(&out(&b), &out(&faster));
+        assert_eq!(d > 1e-4, reads, "{config:?}: the output moved by {d}");
+    }
 }
