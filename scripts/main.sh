@@ -2,7 +2,7 @@
 # The main job of bench, from a fresh clone: describe the 100 held-out scenes of the embedded
 # urban world, then run every planner over them with 3 seeds: the rule baselines and the six
 # learned planners of the SoftCTRL paper (BC-perturb, BPTT, PPO, SAC, SAC-ExKL, SAC-ImKL).
-# Checkpoints of the cpu profile that are missing from models/ are trained first (about 76 minutes
+# Checkpoints of the cpu profile that are missing from models/ are trained first (about 62 minutes
 # on 2 cores), then reused. The report ends with compare.md and claims.md.
 set -euo pipefail
 cd "$(dirname "$0")/.."
