@@ -165,7 +165,9 @@ pub fn perf(a: PerfArgs, cache: PathBuf) -> Result<()> {
             None => println!("  {what:<16} {:>12} (not measured)", "-"),
         };
         line("simulation", r.sim_steps_per_s);
+        line("  lockstep alone", r.sim_lockstep_steps_per_s);
         line("reactive agents", r.reactive_steps_per_s);
+        line("  lockstep alone", r.reactive_lockstep_steps_per_s);
         line("+ observations", r.obs_steps_per_s);
         line("+ cpu backbone", r.inference_steps_per_s);
     }

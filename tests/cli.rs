@@ -72,6 +72,8 @@ fn perf_measures_the_layers_asked_for() {
     let (sim, obs) = (r["sim_steps_per_s"].as_f64().unwrap(), r["obs_steps_per_s"].as_f64().unwrap());
     assert!(sim > 0.0 && obs > 0.0, "{r}");
     assert_eq!(r["sim_steps_per_s_per_thread"].as_f64(), Some(sim));
+    assert!(r["sim_lockstep_steps_per_s"].as_f64().unwrap() >= sim, "the lockstep is part of each pass: {r}");
+    assert!(r["reactive_lockstep_steps_per_s"].is_null(), "reactive was not asked for: {r}");
     assert!(r["inference_steps_per_s"].is_null(), "inference was not asked for: {r}");
     let out = bench(&["perf", "--count", "1", "--layers", "sim,physics"], cache.path());
     assert!(!out.status.success());

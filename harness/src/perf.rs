@@ -10,7 +10,9 @@
 //! - `inference`: plus the cpu profile's backbone forward pass over the batch.
 //!
 //! The first two are this crate's; the workloads of the last two come from crate `learned`
-//! (`learned::perf`), through the `workload` argument of [`measure`].
+//! (`learned::perf`), through the `workload` argument of [`measure`]. For the first two the
+//! lockstep (the simulator stepping the ego and the agents) is also timed alone, without the
+//! scoring after it: the metrics cost more than the stepping, and the two are told apart.
 
 use std::time::Instant;
 
@@ -19,7 +21,7 @@ use serde::Serialize;
 
 use crate::agents::AgentMode;
 use crate::kinematics::Action;
-use crate::runner::{simulate, SimConfig};
+use crate::runner::{step_lockstep, SimConfig};
 use crate::{EgoView, Plan, Planner, PlannerError, SceneInfo};
 
 /// A layer of the workload: what a pass does beyond stepping the simulator.
@@ -87,6 +89,10 @@ pub struct PerfReport {
     pub sim_steps_per_s: Option<f64>,
     /// Simulation with reactive agents.
     pub reactive_steps_per_s: Option<f64>,
+    /// The `sim` layer's lockstep alone (kinematics, the ego stepped; no scoring).
+    pub sim_lockstep_steps_per_s: Option<f64>,
+    /// The `reactive` layer's lockstep alone (the ego and the reactive agents stepped; no scoring).
+    pub reactive_lockstep_steps_per_s: Option<f64>,
     /// Plus observation building.
     pub obs_steps_per_s: Option<f64>,
     /// Plus the cpu-profile backbone.
@@ -139,33 +145,43 @@ pub fn measure(
     let indexed: Vec<(usize, &Scene)> = scenes.iter().enumerate().collect();
     let steps: usize = scenes.iter().map(|s| s.frames.len().saturating_sub(1)).sum();
     // Each layer is repeated (at least 3 passes and 2 s) and the median pass is reported, so
-    // that one pass's scheduling noise does not decide the figure.
+    // that one pass's scheduling noise does not decide the figure. A pass is the lockstep, timed
+    // on its own, then the scoring; the whole pass and its lockstep get a median each.
     let most = options.min_passes.max(50);
     let rate = |planner: &mut dyn Planner, config: SimConfig| {
-        let mut rates = Vec::new();
+        let (mut whole, mut lockstep) = (Vec::new(), Vec::new());
         let started = Instant::now();
-        while rates.len() < options.min_passes.max(1) || (started.elapsed().as_secs_f64() < 2.0 && rates.len() < most) {
+        while whole.len() < options.min_passes.max(1) || (started.elapsed().as_secs_f64() < 2.0 && whole.len() < most) {
             let pass = Instant::now();
-            let runs = simulate(planner, &indexed, 0, &config, |_| {});
+            let stepped = step_lockstep(planner, &indexed, 0, &config, |_| {});
+            let stepping = pass.elapsed();
+            let runs = stepped.score();
+            let all = pass.elapsed();
             assert!(runs.iter().all(|r| r.error.is_none()), "the perf workload does not fail");
-            rates.push(steps as f64 / pass.elapsed().as_secs_f64().max(1e-9));
+            whole.push(steps as f64 / all.as_secs_f64().max(1e-9));
+            lockstep.push(steps as f64 / stepping.as_secs_f64().max(1e-9));
         }
-        rates.sort_by(f64::total_cmp);
-        rates[rates.len() / 2]
+        (median(whole), median(lockstep))
     };
     let log = SimConfig::default();
     let mut measured = [None; 4];
+    let mut lockstep = [None; 2];
     for (k, layer) in PerfLayer::ALL.into_iter().enumerate() {
         if !options.layers.contains(&layer) {
             continue;
         }
-        measured[k] = Some(match layer {
+        let (whole, stepping) = match layer {
             PerfLayer::Sim => rate(&mut ZeroControl, log),
             PerfLayer::Reactive => rate(&mut ZeroControl, SimConfig { agents: AgentMode::Reactive, ..log }),
             PerfLayer::Obs | PerfLayer::Inference => rate(workload(layer).ok_or(Unavailable(layer))?.as_mut(), log),
-        });
+        };
+        measured[k] = Some(whole);
+        if let Some(slot) = lockstep.get_mut(k) {
+            *slot = Some(stepping);
+        }
     }
     let [sim, reactive, obs, inference] = measured;
+    let [sim_lockstep, reactive_lockstep] = lockstep;
     let threads = rayon::current_num_threads();
     Ok(PerfReport {
         scenes: scenes.len(),
@@ -174,12 +190,20 @@ pub fn measure(
         cores: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
         sim_steps_per_s: sim,
         reactive_steps_per_s: reactive,
+        sim_lockstep_steps_per_s: sim_lockstep,
+        reactive_lockstep_steps_per_s: reactive_lockstep,
         obs_steps_per_s: obs,
         inference_steps_per_s: inference,
         sim_steps_per_s_per_thread: sim.map(|r| r / threads as f64),
         reactive_steps_per_s_per_thread: reactive.map(|r| r / threads as f64),
         obs_steps_per_s_per_thread: obs.map(|r| r / threads as f64),
     })
+}
+
+/// The median of `rates` (the upper one of an even count).
+fn median(mut rates: Vec<f64>) -> f64 {
+    rates.sort_by(f64::total_cmp);
+    rates[rates.len() / 2]
 }
 
 #[cfg(test)]
@@ -201,6 +225,9 @@ mod tests {
         let options = PerfOptions { layers: vec![PerfLayer::Sim], min_passes: 1 };
         let r = measure(scenes, &options, &|_| None).unwrap();
         assert!(r.sim_steps_per_s.is_some_and(|v| v > 0.0) && r.reactive_steps_per_s.is_none());
+        // The lockstep is part of every pass, so its median rate is at least the whole pass's.
+        assert!(r.sim_lockstep_steps_per_s.is_some_and(|v| v >= r.sim_steps_per_s.unwrap()));
+        assert!(r.reactive_lockstep_steps_per_s.is_none());
         assert_eq!(r.scene_steps, scene.frames.len() - 1);
         let options = PerfOptions { layers: vec![PerfLayer::Obs], min_passes: 1 };
         assert!(measure(scenes, &options, &|_| None).unwrap_err().to_string().contains("`obs`"));

@@ -107,15 +107,37 @@ fn panic_text(p: Box<dyn std::any::Any + Send>) -> String {
         .unwrap_or_else(|| "unknown panic".into())
 }
 
-/// Simulates `scenes` (with their indices in the set) in lockstep with `planner` and `seed`.
+/// Simulates `scenes` (with their indices in the set) in lockstep with `planner` and `seed`, then
+/// scores them: [`step_lockstep`] followed by [`Stepped::score`].
 /// `progress` is called after each frame with the number of scene-frames simulated so far.
 pub fn simulate(
     planner: &mut dyn Planner,
     scenes: &[(usize, &Scene)],
     seed: u64,
     config: &SimConfig,
-    mut progress: impl FnMut(usize),
+    progress: impl FnMut(usize),
 ) -> Vec<SceneRun> {
+    step_lockstep(planner, scenes, seed, config, progress).score()
+}
+
+/// The scenes of one [`simulate`] call driven to their end (or their error), not yet scored: the
+/// simulator's half of the work, kept apart so that `bench perf` can time it without the metrics.
+pub struct Stepped<'a, 's> {
+    scenes: &'a [(usize, &'s Scene)],
+    poses: Vec<Vec<EgoPose>>,
+    errors: Vec<Option<String>>,
+    worlds: Vec<Option<SimulatedAgents<'s>>>,
+}
+
+/// The lockstep of [`simulate`]: every scene stepped with `planner`'s plans (and its agents, where
+/// they react) to its last frame, nothing scored.
+pub fn step_lockstep<'a, 's>(
+    planner: &mut dyn Planner,
+    scenes: &'a [(usize, &'s Scene)],
+    seed: u64,
+    config: &SimConfig,
+    mut progress: impl FnMut(usize),
+) -> Stepped<'a, 's> {
     let infos: Vec<SceneInfo> = scenes.iter().map(|(_, s)| SceneInfo::of(s).with_route(config.route)).collect();
     let mut poses: Vec<Vec<EgoPose>> = scenes
         .iter()
@@ -192,14 +214,23 @@ pub fn simulate(
     if errors.iter().any(Option::is_some) {
         tracing::warn!("planner {planner_name}: {} scene(s) failed", errors.iter().flatten().count());
     }
-    scenes
-        .par_iter()
-        .zip(poses.into_par_iter())
-        .zip(errors.into_par_iter())
-        .zip(worlds.into_par_iter())
-        .map(|((((index, scene), poses), error), world)| {
-            let (frames, metrics) = score_with(scene, world.as_ref(), &poses);
-            SceneRun { scene_index: *index, scene_id: scene.id.clone(), poses, error, frames, metrics }
-        })
-        .collect()
+    Stepped { scenes, poses, errors, worlds }
+}
+
+impl Stepped<'_, '_> {
+    /// Every scene's metrics against its simulated ego (and its agents as simulated), in
+    /// parallel over the scenes: the runs [`simulate`] returns.
+    pub fn score(self) -> Vec<SceneRun> {
+        let Stepped { scenes, poses, errors, worlds } = self;
+        scenes
+            .par_iter()
+            .zip(poses.into_par_iter())
+            .zip(errors.into_par_iter())
+            .zip(worlds.into_par_iter())
+            .map(|((((index, scene), poses), error), world)| {
+                let (frames, metrics) = score_with(scene, world.as_ref(), &poses);
+                SceneRun { scene_index: *index, scene_id: scene.id.clone(), poses, error, frames, metrics }
+            })
+            .collect()
+    }
 }
