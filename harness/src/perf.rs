@@ -164,24 +164,21 @@ pub fn measure(
         (median(whole), median(lockstep))
     };
     let log = SimConfig::default();
+    // Per layer: (whole pass, lockstep alone).
     let mut measured = [None; 4];
-    let mut lockstep = [None; 2];
     for (k, layer) in PerfLayer::ALL.into_iter().enumerate() {
         if !options.layers.contains(&layer) {
             continue;
         }
-        let (whole, stepping) = match layer {
+        measured[k] = Some(match layer {
             PerfLayer::Sim => rate(&mut ZeroControl, log),
             PerfLayer::Reactive => rate(&mut ZeroControl, SimConfig { agents: AgentMode::Reactive, ..log }),
             PerfLayer::Obs | PerfLayer::Inference => rate(workload(layer).ok_or(Unavailable(layer))?.as_mut(), log),
-        };
-        measured[k] = Some(whole);
-        if let Some(slot) = lockstep.get_mut(k) {
-            *slot = Some(stepping);
-        }
+        });
     }
-    let [sim, reactive, obs, inference] = measured;
-    let [sim_lockstep, reactive_lockstep] = lockstep;
+    let [sim_pass, reactive_pass, obs_pass, inference_pass] = measured;
+    let whole = |pass: Option<(f64, f64)>| pass.map(|(whole, _)| whole);
+    let (sim, reactive, obs) = (whole(sim_pass), whole(reactive_pass), whole(obs_pass));
     let threads = rayon::current_num_threads();
     Ok(PerfReport {
         scenes: scenes.len(),
@@ -190,10 +187,10 @@ pub fn measure(
         cores: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
         sim_steps_per_s: sim,
         reactive_steps_per_s: reactive,
-        sim_lockstep_steps_per_s: sim_lockstep,
-        reactive_lockstep_steps_per_s: reactive_lockstep,
+        sim_lockstep_steps_per_s: sim_pass.map(|(_, lockstep)| lockstep),
+        reactive_lockstep_steps_per_s: reactive_pass.map(|(_, lockstep)| lockstep),
         obs_steps_per_s: obs,
-        inference_steps_per_s: inference,
+        inference_steps_per_s: whole(inference_pass),
         sim_steps_per_s_per_thread: sim.map(|r| r / threads as f64),
         reactive_steps_per_s_per_thread: reactive.map(|r| r / threads as f64),
         obs_steps_per_s_per_thread: obs.map(|r| r / threads as f64),
